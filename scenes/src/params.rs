@@ -1,0 +1,296 @@
+//! Bed parameters: serde structs whose defaults describe a nominal, in-lab-like bed.
+
+use serde::{Deserialize, Serialize};
+
+use crate::error::{SceneError, check};
+
+/// Everything that shapes a bed. Scenario files deserialise straight into it
+/// (`[bed]`, `[bed.soil]`, `[bed.spears]`, `[bed.weeds]`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct BedParams {
+    /// Length of the planted row segment along x, metres. Crowns are planted on
+    /// x in [`margin_m`, `length_m` - `margin_m`].
+    pub length_m: f32,
+    /// Width of the bed across y, metres (centred on y = 0).
+    pub width_m: f32,
+    /// Distance kept free of crowns at both ends of the row, metres.
+    pub margin_m: f32,
+    /// Soil relief and appearance.
+    pub soil: SoilParams,
+    /// Crowns and spears.
+    pub spears: SpearParams,
+    /// Weeds and debris.
+    pub weeds: WeedParams,
+}
+
+impl Default for BedParams {
+    fn default() -> Self {
+        Self {
+            length_m: 5.0,
+            width_m: 1.0,
+            margin_m: 0.2,
+            soil: SoilParams::default(),
+            spears: SpearParams::default(),
+            weeds: WeedParams::default(),
+        }
+    }
+}
+
+/// Soil: a heightfield plus a millimetre-scale albedo texture (grain, clods, stones, straw).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SoilParams {
+    /// Heightfield grid spacing, metres. 10 mm resolves clods and ridges; finer relief
+    /// lives in the albedo/normal texture.
+    pub grid_m: f32,
+    /// Amplitude of the low-frequency fBm relief, metres (in-lab beds are raked flat).
+    pub relief_amplitude_m: f32,
+    /// Feature size of the relief, metres.
+    pub relief_scale_m: f32,
+    /// Drop of the bed edges below the bed centre (ridge profile), metres.
+    pub ridge_drop_m: f32,
+    /// Clods (soil lumps) per square metre.
+    pub clods_per_m2: f32,
+    /// Typical clod radius, metres.
+    pub clod_radius_m: f32,
+    /// Stones per square metre (drawn into the texture, slightly raised).
+    pub stones_per_m2: f32,
+    /// Straw-mulch pieces per square metre (texture only).
+    pub straw_per_m2: f32,
+    /// Mean soil albedo as linear RGB (dark brown loam by default).
+    pub albedo_rgb: [f32; 3],
+    /// Relative albedo variation of the grain (0 = uniform).
+    pub albedo_variation: f32,
+    /// Moisture in [0, 1]: darkens the soil (wet soil is about half as bright).
+    pub moisture: f32,
+}
+
+impl Default for SoilParams {
+    fn default() -> Self {
+        Self {
+            grid_m: 0.01,
+            relief_amplitude_m: 0.004,
+            relief_scale_m: 0.15,
+            ridge_drop_m: 0.01,
+            clods_per_m2: 60.0,
+            clod_radius_m: 0.012,
+            stones_per_m2: 25.0,
+            straw_per_m2: 0.0,
+            albedo_rgb: [0.16, 0.10, 0.06],
+            albedo_variation: 0.35,
+            moisture: 0.2,
+        }
+    }
+}
+
+/// Crowns along the row and the spears that emerge from them.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SpearParams {
+    /// Smallest crown spacing along the row, metres.
+    pub crown_spacing_min_m: f32,
+    /// Largest crown spacing along the row, metres.
+    pub crown_spacing_max_m: f32,
+    /// Standard deviation of the crowns' offset across the bed, metres.
+    pub crown_offset_sd_m: f32,
+    /// Mean number of spears per crown (Poisson, at least one).
+    pub spears_per_crown: f32,
+    /// Radius around the crown within which spears emerge, metres.
+    pub cluster_radius_m: f32,
+    /// Probability that a spear's height is drawn from the harvest window; the rest
+    /// are uniform in [`height_min_m`, `height_max_m`] (just emerged to over-mature).
+    pub ready_fraction: f32,
+    /// Shortest spear, metres.
+    pub height_min_m: f32,
+    /// Tallest spear, metres.
+    pub height_max_m: f32,
+    /// Lower end of the harvest window (exclusive), metres.
+    pub harvest_min_m: f32,
+    /// Upper end of the harvest window (exclusive), metres.
+    pub harvest_max_m: f32,
+    /// Largest tilt from vertical that still counts as upright (harvestable), radians.
+    pub upright_tolerance_rad: f32,
+    /// Mean base diameter, metres (market grades 8-22 mm).
+    pub diameter_mean_m: f32,
+    /// Standard deviation of the base diameter, metres.
+    pub diameter_sd_m: f32,
+    /// Smallest base diameter, metres.
+    pub diameter_min_m: f32,
+    /// Largest base diameter, metres.
+    pub diameter_max_m: f32,
+    /// Tip radius as a fraction of the base radius.
+    pub taper: f32,
+    /// Standard deviation of the tilt of upright spears, radians (mostly < 10 deg).
+    pub tilt_sd_rad: f32,
+    /// Fraction of leaning spears (tilt 15-45 deg).
+    pub leaning_fraction: f32,
+    /// Fraction of fallen (horizontal) spears.
+    pub fallen_fraction: f32,
+    /// Largest centreline curvature, 1/m.
+    pub curvature_max_per_m: f32,
+    /// Probability of a purple tint at tip and base.
+    pub purple_fraction: f32,
+    /// Linear-RGB base colour of the spears.
+    pub colour_rgb: [f32; 3],
+}
+
+impl Default for SpearParams {
+    fn default() -> Self {
+        Self {
+            crown_spacing_min_m: 0.25,
+            crown_spacing_max_m: 0.35,
+            crown_offset_sd_m: 0.06,
+            spears_per_crown: 1.6,
+            cluster_radius_m: 0.05,
+            ready_fraction: 0.4,
+            height_min_m: 0.03,
+            height_max_m: 0.35,
+            harvest_min_m: 0.20,
+            harvest_max_m: 0.25,
+            upright_tolerance_rad: 15f32.to_radians(),
+            diameter_mean_m: 0.013,
+            diameter_sd_m: 0.003,
+            diameter_min_m: 0.006,
+            diameter_max_m: 0.020,
+            taper: 0.75,
+            tilt_sd_rad: 4f32.to_radians(),
+            leaning_fraction: 0.05,
+            fallen_fraction: 0.03,
+            curvature_max_per_m: 0.6,
+            purple_fraction: 0.2,
+            colour_rgb: [0.10, 0.30, 0.04],
+        }
+    }
+}
+
+/// Weeds (small rosettes of leaves) and debris.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct WeedParams {
+    /// Weeds per square metre of bed.
+    pub per_m2: f32,
+    /// Largest weed radius, metres.
+    pub radius_max_m: f32,
+    /// Fern stubs (short cut stems) per square metre.
+    pub stubs_per_m2: f32,
+}
+
+impl Default for WeedParams {
+    fn default() -> Self {
+        Self { per_m2: 0.0, radius_max_m: 0.04, stubs_per_m2: 0.0 }
+    }
+}
+
+impl BedParams {
+    /// Checks every value; the error names the offending key (`bed.…`).
+    ///
+    /// # Errors
+    /// [`SceneError::OutOfRange`] for the first invalid value.
+    pub fn validate(&self) -> Result<(), SceneError> {
+        let s = &self.soil;
+        let p = &self.spears;
+        let pos = "must be > 0";
+        let nonneg = "must be >= 0";
+        let frac = "must be in [0, 1]";
+        check(self.length_m > 0.0 && self.length_m <= 1000.0, "bed.length_m", self.length_m.into(), "must be in (0, 1000] m")?;
+        check(
+            self.width_m > 0.0 && self.width_m <= 1.4,
+            "bed.width_m",
+            self.width_m.into(),
+            "must be in (0, 1.4] m (the enclosure's width)",
+        )?;
+        check(
+            self.margin_m >= 0.0 && 2.0 * self.margin_m < self.length_m,
+            "bed.margin_m",
+            self.margin_m.into(),
+            "must be >= 0 and leave room for crowns",
+        )?;
+        check(s.grid_m >= 0.002 && s.grid_m <= 0.05, "bed.soil.grid_m", s.grid_m.into(), "must be in [0.002, 0.05] m")?;
+        check(
+            s.relief_amplitude_m >= 0.0 && s.relief_amplitude_m < 0.05,
+            "bed.soil.relief_amplitude_m",
+            s.relief_amplitude_m.into(),
+            "must be in [0, 0.05) m",
+        )?;
+        check(s.relief_scale_m > 0.0, "bed.soil.relief_scale_m", s.relief_scale_m.into(), pos)?;
+        check(s.ridge_drop_m >= 0.0 && s.ridge_drop_m < 0.1, "bed.soil.ridge_drop_m", s.ridge_drop_m.into(), "must be in [0, 0.1) m")?;
+        check(s.clods_per_m2 >= 0.0, "bed.soil.clods_per_m2", s.clods_per_m2.into(), nonneg)?;
+        check(s.clod_radius_m > 0.0 && s.clod_radius_m < 0.1, "bed.soil.clod_radius_m", s.clod_radius_m.into(), "must be in (0, 0.1) m")?;
+        check(s.stones_per_m2 >= 0.0, "bed.soil.stones_per_m2", s.stones_per_m2.into(), nonneg)?;
+        check(s.straw_per_m2 >= 0.0, "bed.soil.straw_per_m2", s.straw_per_m2.into(), nonneg)?;
+        for (i, c) in s.albedo_rgb.iter().enumerate() {
+            check((0.0..=1.0).contains(c), &format!("bed.soil.albedo_rgb[{i}]"), (*c).into(), frac)?;
+        }
+        check((0.0..=1.0).contains(&s.albedo_variation), "bed.soil.albedo_variation", s.albedo_variation.into(), frac)?;
+        check((0.0..=1.0).contains(&s.moisture), "bed.soil.moisture", s.moisture.into(), frac)?;
+        check(p.crown_spacing_min_m > 0.0, "bed.spears.crown_spacing_min_m", p.crown_spacing_min_m.into(), pos)?;
+        check(
+            p.crown_spacing_max_m >= p.crown_spacing_min_m,
+            "bed.spears.crown_spacing_max_m",
+            p.crown_spacing_max_m.into(),
+            "must be >= crown_spacing_min_m",
+        )?;
+        check(p.crown_offset_sd_m >= 0.0, "bed.spears.crown_offset_sd_m", p.crown_offset_sd_m.into(), nonneg)?;
+        check(
+            p.spears_per_crown >= 0.0 && p.spears_per_crown <= 20.0,
+            "bed.spears.spears_per_crown",
+            p.spears_per_crown.into(),
+            "must be in [0, 20]",
+        )?;
+        check(p.cluster_radius_m >= 0.0, "bed.spears.cluster_radius_m", p.cluster_radius_m.into(), nonneg)?;
+        check((0.0..=1.0).contains(&p.ready_fraction), "bed.spears.ready_fraction", p.ready_fraction.into(), frac)?;
+        check(p.height_min_m > 0.0, "bed.spears.height_min_m", p.height_min_m.into(), pos)?;
+        check(
+            p.height_max_m >= p.height_min_m && p.height_max_m < 1.0,
+            "bed.spears.height_max_m",
+            p.height_max_m.into(),
+            "must be >= height_min_m and < 1 m",
+        )?;
+        check(p.harvest_min_m > 0.0, "bed.spears.harvest_min_m", p.harvest_min_m.into(), pos)?;
+        check(p.harvest_max_m > p.harvest_min_m, "bed.spears.harvest_max_m", p.harvest_max_m.into(), "must be > harvest_min_m")?;
+        check(
+            p.upright_tolerance_rad >= 0.0 && p.upright_tolerance_rad < 1.6,
+            "bed.spears.upright_tolerance_rad",
+            p.upright_tolerance_rad.into(),
+            "must be in [0, pi/2]",
+        )?;
+        check(p.diameter_min_m > 0.0, "bed.spears.diameter_min_m", p.diameter_min_m.into(), pos)?;
+        check(
+            p.diameter_max_m >= p.diameter_min_m && p.diameter_max_m < 0.1,
+            "bed.spears.diameter_max_m",
+            p.diameter_max_m.into(),
+            "must be >= diameter_min_m and < 0.1 m",
+        )?;
+        check(p.diameter_mean_m > 0.0, "bed.spears.diameter_mean_m", p.diameter_mean_m.into(), pos)?;
+        check(p.diameter_sd_m >= 0.0, "bed.spears.diameter_sd_m", p.diameter_sd_m.into(), nonneg)?;
+        check(p.taper > 0.0 && p.taper <= 1.0, "bed.spears.taper", p.taper.into(), "must be in (0, 1]")?;
+        check(p.tilt_sd_rad >= 0.0, "bed.spears.tilt_sd_rad", p.tilt_sd_rad.into(), nonneg)?;
+        check((0.0..=1.0).contains(&p.leaning_fraction), "bed.spears.leaning_fraction", p.leaning_fraction.into(), frac)?;
+        check(
+            (0.0..=1.0).contains(&p.fallen_fraction) && p.fallen_fraction + p.leaning_fraction <= 1.0,
+            "bed.spears.fallen_fraction",
+            p.fallen_fraction.into(),
+            "must be in [0, 1 - leaning_fraction]",
+        )?;
+        check(
+            p.curvature_max_per_m >= 0.0 && p.curvature_max_per_m < 5.0,
+            "bed.spears.curvature_max_per_m",
+            p.curvature_max_per_m.into(),
+            "must be in [0, 5) 1/m",
+        )?;
+        check((0.0..=1.0).contains(&p.purple_fraction), "bed.spears.purple_fraction", p.purple_fraction.into(), frac)?;
+        for (i, c) in p.colour_rgb.iter().enumerate() {
+            check((0.0..=1.0).contains(c), &format!("bed.spears.colour_rgb[{i}]"), (*c).into(), frac)?;
+        }
+        check(self.weeds.per_m2 >= 0.0, "bed.weeds.per_m2", self.weeds.per_m2.into(), nonneg)?;
+        check(
+            self.weeds.radius_max_m > 0.0 && self.weeds.radius_max_m < 0.3,
+            "bed.weeds.radius_max_m",
+            self.weeds.radius_max_m.into(),
+            "must be in (0, 0.3) m",
+        )?;
+        check(self.weeds.stubs_per_m2 >= 0.0, "bed.weeds.stubs_per_m2", self.weeds.stubs_per_m2.into(), nonneg)?;
+        Ok(())
+    }
+}
