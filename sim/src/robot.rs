@@ -1,0 +1,217 @@
+//! The robot model: kinematic platform driven by the closed-form IK, with joint-rate
+//! and torque checks from a lumped-mass inverse-dynamics model.
+//!
+//! # Why a kinematic platform and not a fully dynamic delta
+//! The delta's closed chain (three motor-driven upper arms, parallelogram forearms,
+//! spherical joints) was stable in rapier with force-based motors, and tracked its
+//! set-points within 0.04 mm at 1000 Hz (shared/NOTES.md). That error is 100 times below
+//! what matters here (the cut-height tolerance is ±5 mm), while the chain costs about
+//! 36 µs a step alone and makes every contact of the tool a contact of a 10-body
+//! island. So the platform follows its planned trajectory exactly (a kinematic body in
+//! rapier, whose tool colliders detect contacts with spears and soil), and the motors
+//! are modelled where they bite: every planned and every executed state is mapped
+//! through the inverse kinematics to joint angles, rates and torques, and the planner
+//! rejects any swing that would exceed the joint range, the motor rate or the motor
+//! torque. Torques follow the usual lumped-mass model of delta dynamics (Codourey
+//! 1998): upper arm inertia about the motor axis plus half of each forearm at the
+//! elbow, the other half and the tool at the platform, mapped through the Jacobian
+//! transpose.
+
+use glam::DVec3;
+
+use crate::error::SimError;
+use crate::robot_params::RobotParams;
+use crate::trajectory::MotionState;
+
+/// Gravity, m/s².
+pub const GRAVITY_M_PER_S2: f64 = 9.81;
+
+/// Joint-space state of the robot at one instant.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct JointState {
+    /// Upper-arm angles, rad.
+    pub angles_rad: [f64; 3],
+    /// Upper-arm rates, rad/s.
+    pub rates_rad_per_s: [f64; 3],
+    /// Motor torques needed, N·m.
+    pub torques_n_m: [f64; 3],
+}
+
+/// Which limit a state breaks.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Limit {
+    /// Cartesian speed.
+    Speed,
+    /// Cartesian acceleration.
+    Acceleration,
+    /// Cartesian jerk.
+    Jerk,
+    /// Outside the cylindrical workspace or unreachable by the IK.
+    Workspace,
+    /// Joint angle range.
+    JointRange,
+    /// Motor rate.
+    JointSpeed,
+    /// Motor torque.
+    Torque,
+}
+
+/// The harvesting robot: parameters plus the kinematic and dynamic model.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Robot {
+    /// The parameters.
+    pub params: RobotParams,
+    mount: DVec3,
+}
+
+/// Relative margin the planner keeps below every limit, so that states between the
+/// sampled ones stay inside too.
+pub const PLANNING_MARGIN: f64 = 0.97;
+
+impl Robot {
+    /// A robot from validated parameters.
+    ///
+    /// # Errors
+    /// [`SimError::InvalidParameter`] from [`RobotParams::validate`].
+    pub fn new(params: RobotParams) -> Result<Self, SimError> {
+        params.validate()?;
+        Ok(Self { params, mount: DVec3::from_array(params.mount_m) })
+    }
+
+    /// Robot base frame origin in the rig frame, m.
+    #[must_use]
+    pub fn mount_m(&self) -> DVec3 {
+        self.mount
+    }
+
+    /// Platform position (rig frame) of a blade position (rig frame).
+    #[must_use]
+    pub fn platform_from_blade(&self, blade_m: DVec3) -> DVec3 {
+        blade_m + DVec3::Z * self.params.tool.length_m
+    }
+
+    /// Blade position (rig frame) of a platform position (rig frame).
+    #[must_use]
+    pub fn blade_from_platform(&self, platform_m: DVec3) -> DVec3 {
+        platform_m - DVec3::Z * self.params.tool.length_m
+    }
+
+    fn angles(&self, platform_rig_m: DVec3) -> Result<[f64; 3], SimError> {
+        self.params.geometry.inverse(platform_rig_m - self.mount)
+    }
+
+    /// Joint angles, rates and torques for a platform state (rig frame), with
+    /// `payload_kg` carried by the glove.
+    ///
+    /// # Errors
+    /// [`SimError::Unreachable`] when the IK has no solution at or near the state.
+    pub fn joint_state(&self, s: &MotionState, payload_kg: f64) -> Result<JointState, SimError> {
+        const H: f64 = 1e-4;
+        let g = &self.params.geometry;
+        let m = &self.params.masses;
+        let (p, v, a) = (s.position_m, s.velocity_m_per_s, s.acceleration_m_per_s2);
+        let at = |h: f64| self.angles(p + v * h + a * (0.5 * h * h));
+        let (th, tp, tm) = (at(0.0)?, at(H)?, at(-H)?);
+        let jac = g.jacobian(th)?;
+        let rf = g.upper_arm_m;
+        let inertia = m.upper_arm_kg * rf * rf / 3.0 + 0.5 * m.forearm_kg * rf * rf;
+        let arm_weight_moment = (0.5 * m.upper_arm_kg + 0.5 * m.forearm_kg) * GRAVITY_M_PER_S2 * rf;
+        let platform_kg = m.platform_kg + 1.5 * m.forearm_kg + payload_kg;
+        let force = platform_kg * (a + DVec3::Z * GRAVITY_M_PER_S2);
+        let mut out = JointState { angles_rad: th, ..JointState::default() };
+        for i in 0..3 {
+            let rate = (tp[i] - tm[i]) / (2.0 * H);
+            let accel = (tp[i] - 2.0 * th[i] + tm[i]) / (H * H);
+            out.rates_rad_per_s[i] = rate;
+            out.torques_n_m[i] = inertia * accel - arm_weight_moment * th[i].cos() + jac[i].dot(force);
+        }
+        Ok(out)
+    }
+
+    /// Checks a state against every limit, scaled by `margin` (1 = the limits
+    /// themselves, [`PLANNING_MARGIN`] for planning). Returns the joint state if it
+    /// passes.
+    ///
+    /// # Errors
+    /// The first [`Limit`] broken.
+    pub fn check(&self, s: &MotionState, jerk_m_per_s3: f64, payload_kg: f64, margin: f64) -> Result<JointState, Limit> {
+        let l = &self.params.limits;
+        if s.velocity_m_per_s.length() > l.max_speed_m_per_s * margin {
+            return Err(Limit::Speed);
+        }
+        if s.acceleration_m_per_s2.length() > l.max_acceleration_m_per_s2 * margin {
+            return Err(Limit::Acceleration);
+        }
+        if jerk_m_per_s3 > l.max_jerk_m_per_s3 * margin {
+            return Err(Limit::Jerk);
+        }
+        let r = (s.position_m - self.mount).truncate().length();
+        if r > l.working_radius_m {
+            return Err(Limit::Workspace);
+        }
+        let js = self.joint_state(s, payload_kg).map_err(|_| Limit::Workspace)?;
+        for i in 0..3 {
+            let th = js.angles_rad[i];
+            if th < l.joint_min_rad || th > l.joint_max_rad {
+                return Err(Limit::JointRange);
+            }
+            if js.rates_rad_per_s[i].abs() > l.max_joint_speed_rad_per_s * margin {
+                return Err(Limit::JointSpeed);
+            }
+            if js.torques_n_m[i].abs() > l.max_joint_torque_n_m * margin {
+                return Err(Limit::Torque);
+            }
+        }
+        Ok(js)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn robot() -> Robot {
+        Robot::new(RobotParams::default()).unwrap_or_else(|e| panic!("{e}"))
+    }
+
+    #[test]
+    fn static_torque_balances_the_platform_weight() {
+        let r = robot();
+        let p = r.mount_m() + DVec3::new(0.0, 0.0, -1.0);
+        let js = r.joint_state(&MotionState::at_rest(p), 0.0).unwrap_or_else(|e| panic!("{e}"));
+        // By symmetry the three torques are equal, and small for a 1.6 kg platform.
+        assert!((js.torques_n_m[0] - js.torques_n_m[1]).abs() < 1e-3);
+        assert!(js.torques_n_m[0].abs() < 30.0, "{:?}", js.torques_n_m);
+        assert!(js.rates_rad_per_s.iter().all(|w| w.abs() < 1e-6));
+    }
+
+    #[test]
+    fn fast_moves_need_more_torque_and_rate() {
+        let r = robot();
+        let p = r.mount_m() + DVec3::new(0.2, 0.1, -1.0);
+        let slow = r.joint_state(&MotionState::at_rest(p), 0.0).unwrap_or_else(|e| panic!("{e}"));
+        let fast = r
+            .joint_state(
+                &MotionState {
+                    position_m: p,
+                    velocity_m_per_s: DVec3::new(0.0, 8.0, 0.0),
+                    acceleration_m_per_s2: DVec3::new(0.0, 90.0, 0.0),
+                },
+                0.0,
+            )
+            .unwrap_or_else(|e| panic!("{e}"));
+        let max = |a: [f64; 3]| a.iter().fold(0.0_f64, |m, x| m.max(x.abs()));
+        assert!(max(fast.torques_n_m) > 3.0 * max(slow.torques_n_m));
+        assert!(max(fast.rates_rad_per_s) > 5.0);
+    }
+
+    #[test]
+    fn the_whole_bed_width_is_reachable_at_cut_height() {
+        let r = robot();
+        for iy in -10..=10 {
+            let blade = DVec3::new(r.mount_m().x, f64::from(iy) * 0.055, 0.02);
+            let s = MotionState::at_rest(r.platform_from_blade(blade));
+            assert!(r.check(&s, 0.0, 0.0, 1.0).is_ok(), "{blade:?}");
+        }
+    }
+}
