@@ -1,0 +1,114 @@
+//! Targets sources: where the robot's targets come from. [`OracleTargets`] hands the
+//! robot the ground truth (the harvestable spears), optionally with position noise and
+//! latency, so that the robot can be measured alone; the perception pipeline (a later
+//! issue) implements the same trait.
+
+use glam::Vec3;
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, Normal};
+use serde::{Deserialize, Serialize};
+
+use crate::target::{Obstacle, Target};
+
+/// Where a run's targets come from.
+pub trait TargetSource {
+    /// Name for reports (`"oracle"`, `"pipeline"`).
+    fn name(&self) -> &str;
+    /// Targets that became available at or before `t_s` and were not returned before.
+    fn poll(&mut self, t_s: f64) -> Vec<Target>;
+    /// Everything standing that the tool should avoid, as far as the source knows.
+    fn obstacles(&self) -> &[Obstacle];
+}
+
+/// Settings of the oracle (scenario section `[oracle]`).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct OracleParams {
+    /// Standard deviation of the target position error in x and y, m. Default 0.
+    pub position_noise_m: f64,
+    /// Delay from a spear entering the cameras' view to its target reaching the
+    /// robot, s. Default 0.
+    pub latency_s: f64,
+    /// Rig-frame x at which a spear enters the cameras' view, m. Default 0.85 (the far
+    /// edge of the viewed ground region).
+    pub view_far_x_m: f64,
+    /// Blade height above the ground the targets ask for, m. Default 0.02.
+    pub cut_height_m: f64,
+}
+
+impl Default for OracleParams {
+    fn default() -> Self {
+        Self { position_noise_m: 0.0, latency_s: 0.0, view_far_x_m: 0.85, cut_height_m: 0.02 }
+    }
+}
+
+/// Ground-truth targets: every harvestable spear, cut point at the requested height on
+/// its centreline.
+#[derive(Debug, Clone)]
+pub struct OracleTargets {
+    targets: Vec<Target>,
+    next: usize,
+    obstacles: Vec<Obstacle>,
+}
+
+impl OracleTargets {
+    /// Targets for a bed seen from a tractor. Deterministic in `seed`.
+    #[must_use]
+    pub fn new(bed: &scenes::Bed, tractor: &scenes::TractorParams, params: &OracleParams, seed: u64) -> Self {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x0a_c1e0);
+        let noise = Normal::new(0.0, params.position_noise_m.max(0.0)).ok();
+        let v = f64::from(tractor.speed_m_per_s).max(1e-6);
+        let mut targets: Vec<Target> = bed
+            .spears
+            .iter()
+            .filter(|s| s.harvestable)
+            .map(|s| {
+                // Centreline point at the cut height (bisection along s).
+                let h = params.cut_height_m as f32;
+                let (mut lo, mut hi) = (0.0_f32, 1.0_f32);
+                for _ in 0..30 {
+                    let mid = 0.5 * (lo + hi);
+                    if s.height_at(mid) < h { lo = mid } else { hi = mid }
+                }
+                let mut p = s.point_at(0.5 * (lo + hi));
+                if let Some(n) = noise.filter(|_| params.position_noise_m > 0.0) {
+                    p += Vec3::new(n.sample(&mut rng) as f32, n.sample(&mut rng) as f32, 0.0);
+                }
+                let seen_s = (f64::from(s.base_m.x - tractor.start_x_m) - params.view_far_x_m) / v;
+                Target { id: s.id, cut_point_m: p, height_m: s.height_m, available_s: seen_s.max(0.0) + params.latency_s }
+            })
+            .collect();
+        targets.sort_by(|a, b| a.available_s.total_cmp(&b.available_s).then(a.id.cmp(&b.id)));
+        let obstacles = bed
+            .spears
+            .iter()
+            .map(|s| Obstacle { id: s.id, base_m: s.base_m, radius_m: 0.5 * s.diameter_m, height_m: s.height_m })
+            .collect();
+        Self { targets, next: 0, obstacles }
+    }
+
+    /// All targets, in order of availability.
+    #[must_use]
+    pub fn targets(&self) -> &[Target] {
+        &self.targets
+    }
+}
+
+impl TargetSource for OracleTargets {
+    fn name(&self) -> &str {
+        "oracle"
+    }
+
+    fn poll(&mut self, t_s: f64) -> Vec<Target> {
+        let start = self.next;
+        while self.next < self.targets.len() && self.targets[self.next].available_s <= t_s {
+            self.next += 1;
+        }
+        self.targets[start..self.next].to_vec()
+    }
+
+    fn obstacles(&self) -> &[Obstacle] {
+        &self.obstacles
+    }
+}
