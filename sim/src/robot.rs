@@ -145,14 +145,17 @@ impl Robot {
         if jerk_m_per_s3 > l.max_jerk_m_per_s3 * margin {
             return Err(Limit::Jerk);
         }
+        // Planning keeps clear of the workspace edge and the joint stops too (the
+        // margin in metres and radians is (1 - margin) / 2).
+        let edge = 0.5 * (1.0 - margin);
         let r = (s.position_m - self.mount).truncate().length();
-        if r > l.working_radius_m {
+        if r > l.working_radius_m - edge {
             return Err(Limit::Workspace);
         }
         let js = self.joint_state(s, payload_kg).map_err(|_| Limit::Workspace)?;
         for i in 0..3 {
             let th = js.angles_rad[i];
-            if th < l.joint_min_rad || th > l.joint_max_rad {
+            if th < l.joint_min_rad + edge || th > l.joint_max_rad - edge {
                 return Err(Limit::JointRange);
             }
             if js.rates_rad_per_s[i].abs() > l.max_joint_speed_rad_per_s * margin {

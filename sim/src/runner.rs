@@ -198,7 +198,7 @@ pub fn run(config: &RunConfig<'_>, source: &mut dyn TargetSource, progress: &mut
         let mut release_now = false;
         let (mut target_index, mut carrying) = (None, false);
         if let Some((plan, idx, released)) = active.as_mut() {
-            let pass_start = plan.segments.get(1).map_or(plan.cut_s, |s| s.start_s);
+            let pass_start = plan.segments.get(2).map_or(plan.cut_s, |s| s.start_s);
             if !*released && plan.release_s <= t + 0.5 * dt {
                 release_now = true;
                 *released = true;

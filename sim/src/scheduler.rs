@@ -130,7 +130,8 @@ impl Scheduler {
     pub fn decide(&mut self, now_s: f64, start: &MotionState, planner: &SwingPlanner<'_>, obstacles: &[Obstacle]) -> Option<SwingPlan> {
         let sw = &planner.robot.params.swing;
         self.expire(now_s, sw.approach_lead_m / sw.cutting_speed_m_per_s + 0.03);
-        let angles = [0.0, 0.5 * sw.max_pass_angle_rad, -0.5 * sw.max_pass_angle_rad, sw.max_pass_angle_rad, -sw.max_pass_angle_rad];
+        let a = sw.max_pass_angle_rad;
+        let angles = [0.0, 0.25 * a, -0.25 * a, 0.5 * a, -0.5 * a, 0.75 * a, -0.75 * a, a, -a];
         let sides = [self.next_side, -self.next_side];
         let horizon = now_s + MAX_APPROACH_S;
         for idx in 0..self.pending.len().min(CANDIDATES) {

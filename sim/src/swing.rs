@@ -28,6 +28,10 @@ pub const SPEAR_DENSITY_KG_PER_M3: f64 = 1050.0;
 const RIM_CLEARANCE_M: f64 = 0.03;
 /// Flight times tried for the throw, s.
 const FLIGHT_TIMES_S: [f64; 9] = [0.10, 0.13, 0.16, 0.19, 0.22, 0.26, 0.30, 0.35, 0.40];
+/// Height above the cut from which the approach dives onto the pass, m.
+const DIVE_HEIGHT_M: f64 = 0.08;
+/// Duration of the dive, s.
+const DIVE_S: f64 = 0.05;
 /// Step of the cut-time search, s.
 pub const CUT_TIME_STEP_S: f64 = 0.005;
 /// Samples per segment for the joint-space (IK, rate, torque) check.
@@ -64,7 +68,7 @@ pub struct SwingPlan {
     pub side: f64,
     /// Pass direction's angle away from the y axis, rad.
     pub pass_angle_rad: f64,
-    /// The segments: approach, pass, throw, recover.
+    /// The segments: approach, dive, pass, throw, recover.
     pub segments: Vec<QuinticSegment>,
     /// When the blade centre is at the cut point, s.
     pub cut_s: f64,
@@ -240,8 +244,10 @@ impl<'a> SwingPlanner<'a> {
         let (Some(first), Some(last)) = (segments.first(), segments.last()) else { return 0 };
         let (t0, t1) = (first.start_s, last.end_s());
         let centre = target.cut_point_m.as_dvec3();
-        let near: Vec<&Obstacle> =
-            obstacles.iter().filter(|o| o.id != target.id && (o.base_m.as_dvec3() - centre).truncate().length() < 0.6).collect();
+        let near: Vec<&Obstacle> = obstacles.iter().filter(|o| (o.base_m.as_dvec3() - centre).truncate().length() < 0.6).collect();
+        // The target itself is an obstacle to the approach (hitting it from above would
+        // cut it off high), not to the dive and the pass.
+        let approach_end = first.end_s();
         let mut hit = vec![false; near.len()];
         let mut t = t0;
         let mut k = 0;
@@ -251,7 +257,7 @@ impl<'a> SwingPlanner<'a> {
             }
             let blade = self.robot.blade_from_platform(segments[k].state_at(t).position_m);
             for (i, o) in near.iter().enumerate() {
-                if hit[i] {
+                if hit[i] || (o.id == target.id && t > approach_end) {
                     continue;
                 }
                 let base = self.rig.rig_from_world(o.base_m.as_dvec3(), t);
@@ -293,12 +299,22 @@ impl<'a> SwingPlanner<'a> {
             let approach_s = cut_s - lead_s - start_s;
             // The approach first (cheap, and what usually fails), then the rest.
             let s_in = self.pass_start(target, side, angle, cut_s);
-            let approach = QuinticSegment::hermite(start_s, approach_s, start, &s_in);
-            if self.segment_ok(&approach, 0.0)
+            // The approach dives onto the pass from above, so that the blade is low only
+            // over the last few centimetres before the spear.
+            let dive = MotionState {
+                position_m: s_in.position_m + DVec3::Z * DIVE_HEIGHT_M - s_in.velocity_m_per_s * DIVE_S,
+                velocity_m_per_s: s_in.velocity_m_per_s - DVec3::Z * (2.0 * DIVE_HEIGHT_M / DIVE_S),
+                acceleration_m_per_s2: DVec3::ZERO,
+            };
+            let approach = QuinticSegment::hermite(start_s, approach_s - DIVE_S, start, &dive);
+            let dive_seg = QuinticSegment::hermite(start_s + approach_s - DIVE_S, DIVE_S, &dive, &s_in);
+            if approach_s > DIVE_S + 0.02
+                && self.segment_ok(&approach, 0.0)
+                && self.segment_ok(&dive_seg, 0.0)
                 && let Some((_, [pass, throw, recover], release, landing)) = self.pass_throw_recover(target, side, angle, cut_s)
             {
-                let segments = vec![approach, pass, throw, recover];
-                let predicted_contacts = self.predicted_contacts(&segments[..3], obstacles, target);
+                let segments = vec![approach, dive_seg, pass, throw, recover];
+                let predicted_contacts = self.predicted_contacts(&segments[..4], obstacles, target);
                 return Some(SwingPlan {
                     target_id: target.id,
                     side,
