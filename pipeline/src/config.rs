@@ -1,0 +1,255 @@
+//! The one configuration struct of the pipeline, [`PipelineConfig`], and its parts.
+//!
+//! Every threshold of thesis §4.1.2–4.1.3 (Algorithm 2) lives here; these are what users
+//! tune. All structs deserialise with `deny_unknown_fields`, so a misspelt key in a
+//! `pipeline.toml` or scenario file is an error naming the key. Each default says why
+//! it was chosen. Units are in the field names (`_m`, `_px`, `_m2`, ...).
+
+use serde::{Deserialize, Serialize};
+
+/// All thresholds of the per-timestep pipeline (DESIGN.md §5.2).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields, default)]
+pub struct PipelineConfig {
+    /// Stage 1: colour → probability map.
+    pub probability: ProbabilityConfig,
+    /// Stage 2: the ground grid the maps are warped onto.
+    pub ground: GroundConfig,
+    /// Stage 3: blobs, lines and hypotheses.
+    pub hypotheses: HypothesisConfig,
+    /// Stage 4: ground motion from optical flow.
+    pub flow: FlowConfig,
+    /// Stage 4: Kalman tracking.
+    pub tracking: TrackingConfig,
+    /// Stage 5: harvest decision.
+    pub decision: DecisionConfig,
+}
+
+/// Stage 1 parameters (thesis §4.1.2.1).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ProbabilityConfig {
+    /// Gamma applied to each YCbCr channel in [0, 1] as `v^(1/gamma)`; 1.5 is the thesis value.
+    pub gamma: f64,
+    /// Index of the principal axis used as the map (0 = largest variance). The thesis
+    /// uses the second axis (1): the first follows brightness, the second plant colour.
+    pub principal_axis: usize,
+    /// Stride (px, both directions) of the pixel sample the PCA is fitted on. 8 gives
+    /// ~50 k samples at 2048x1536: the 3x3 covariance is then stable to well under 1 %.
+    pub pca_sample_stride_px: usize,
+    /// A typical plant colour (sRGB). Orients the PCA sign (green scores high) and maps
+    /// to probability 1. Measured on young spears under the enclosure lights.
+    pub plant_reference_rgb: [u8; 3],
+    /// Where the probability map is 0: the image's median colour along the axis is
+    /// used (soil covers most of every view); this is the fallback reference colour
+    /// when the median is degenerate (as green as the plant reference).
+    pub soil_reference_rgb: [u8; 3],
+}
+
+impl Default for ProbabilityConfig {
+    fn default() -> Self {
+        Self {
+            gamma: 1.5,
+            principal_axis: 1,
+            pca_sample_stride_px: 8,
+            plant_reference_rgb: [70, 140, 50],
+            soil_reference_rgb: [110, 85, 60],
+        }
+    }
+}
+
+/// Stage 2 parameters: the region of interest on the ground plane (rig frame, metres).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct GroundConfig {
+    /// Near edge of the region along travel (m). 0.25 m keeps the camera feet
+    /// (x = 0) outside it: a spear under a foot casts no toe there.
+    pub x_min_m: f64,
+    /// Far edge along travel (m); 0.85 m keeps 0.3 m toes inside the cameras' views.
+    pub x_max_m: f64,
+    /// Right edge across the bed (m); -0.5 m is the half width of a 1 m bed.
+    pub y_min_m: f64,
+    /// Left edge across the bed (m).
+    pub y_max_m: f64,
+    /// Ground grid resolution (m per px); 1 mm as in the thesis (figure 4.6).
+    pub m_per_px: f64,
+}
+
+impl Default for GroundConfig {
+    fn default() -> Self {
+        Self { x_min_m: 0.25, x_max_m: 0.85, y_min_m: -0.5, y_max_m: 0.5, m_per_px: 0.001 }
+    }
+}
+
+/// Stage 3 parameters (thesis §4.1.2.3).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct HypothesisConfig {
+    /// Probability threshold in [0, 1] for a plant pixel; halfway between soil (0) and
+    /// the plant reference (1).
+    pub probability_threshold: f64,
+    /// Length (px) of the line structuring element of the closing, oriented per camera
+    /// along the toe direction at the region's centre. 9 px bridges the gaps left by
+    /// bract scales and soil occlusion without merging neighbouring spears (>= 15 mm apart).
+    pub closing_length_px: u32,
+    /// Blobs below this area (px = mm^2) are clutter: a 6 mm spear 0.05 m tall casts ~300.
+    pub min_blob_area_px: u32,
+    /// Blobs below this eccentricity are not line-like (a toe of 6x more length than
+    /// width has e ≈ 0.99; soil clods and weeds' leaves are rounder).
+    pub min_eccentricity: f64,
+    /// Typical toe area mu_A (px) in the score S; a 13 mm spear of 0.22 m at mid-range.
+    pub typical_blob_area_px: f64,
+    /// Acceptance: mean blob score S below this (thesis: 0.6).
+    pub max_mean_score: f64,
+    /// Typical toe length mu_l (m) of the t-test (thesis §4.1.2.3).
+    pub typical_toe_length_m: f64,
+    /// Spread sigma_l (m) of toe lengths of the t-test; wide so that spears of any
+    /// height 0.08–0.35 m are tracked (the window is applied by the decision stage).
+    pub toe_length_sigma_m: f64,
+    /// Acceptance: t = |(l_bar - mu_l) / (sigma_l / sqrt 3)| below this (thesis: 1).
+    pub max_t: f64,
+    /// Acceptance: the Frobenius norm of Sigma_h (m^2) below this; (10 mm)^2.
+    pub max_covariance_norm_m2: f64,
+    /// Floor added to Sigma_h on its diagonal (m^2): ideal lines intersect in a point
+    /// and give a zero ellipse; (1 mm)^2 is the ground grid's resolution.
+    pub min_position_variance_m2: f64,
+    /// Fewest untruncated toes a hypothesis needs for a height: a single toe's height
+    /// cannot be checked against another view, and a toe merged with a neighbour's
+    /// gives a wild value.
+    pub min_height_toes: usize,
+    /// Acceptance: largest deviation (m) of a toe's height h_i from their mean.
+    pub max_height_spread_m: f64,
+    /// Floor of the height measurement variance Sigma_l (m^2); (5 mm)^2.
+    pub min_height_variance_m2: f64,
+    /// A triple is only formed when the triangle's longest side is below this (m).
+    pub max_triangle_side_m: f64,
+    /// Drop blobs that touch the grid border. When false (default) such a blob still
+    /// gives a line through the base (the position) but no toe length (height): toes of
+    /// spears near the bed's sides reach past the grid.
+    pub reject_truncated_blobs: bool,
+    /// Hypotheses whose means lie closer than this (m) are one spear: the best is kept.
+    pub min_separation_m: f64,
+    /// Toe length from the blob's far end (extent along its line) instead of eq. 4.3's
+    /// twice the centroid distance; the toe widens towards its tip (a 0.22 m spear's
+    /// by ~1.4x), which moves the centroid tipwards and makes eq. 4.3 overestimate.
+    pub toe_length_from_extent: bool,
+    /// Upper bound on blobs per camera considered for triples (largest first); bounds
+    /// the cubic cost of triple enumeration on cluttered views.
+    pub max_blobs_per_camera: usize,
+}
+
+impl Default for HypothesisConfig {
+    fn default() -> Self {
+        Self {
+            probability_threshold: 0.5,
+            closing_length_px: 9,
+            min_blob_area_px: 150,
+            min_eccentricity: 0.9,
+            typical_blob_area_px: 3000.0,
+            max_mean_score: 0.6,
+            typical_toe_length_m: 0.2,
+            toe_length_sigma_m: 0.35,
+            max_t: 1.0,
+            max_covariance_norm_m2: 1.0e-4,
+            min_position_variance_m2: 1.0e-6,
+            min_height_toes: 2,
+            max_height_spread_m: 0.03,
+            min_height_variance_m2: 2.5e-5,
+            max_triangle_side_m: 0.02,
+            reject_truncated_blobs: false,
+            min_separation_m: 0.01,
+            toe_length_from_extent: false,
+            max_blobs_per_camera: 64,
+        }
+    }
+}
+
+/// Stage 4 parameters: ground motion U_k from pyramidal Lucas–Kanade.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct FlowConfig {
+    /// Resolution (m per px) of the luminance ground image the flow runs on; 2 mm
+    /// quarters the cost and still resolves 0.1 mm (LK is good to ~0.05 px).
+    pub m_per_px: f64,
+    /// Feature points in a regular grid: columns x rows.
+    pub grid_cols: usize,
+    /// See `grid_cols`.
+    pub grid_rows: usize,
+    /// Pyramid levels above the base (kornia `max_level`); 3 covers 60 px motions.
+    pub pyramid_levels: usize,
+    /// Minimum eigenvalue of the LK structure tensor per window pixel (intensities in
+    /// [0, 1]); kornia's default 1e-4 rejects soil texture at the coarse pyramid levels,
+    /// where fine clods blur out; 1e-6 still rejects flat (saturated or black) regions.
+    pub min_eigen_threshold: f64,
+    /// Fewer tracked points than this: the motion is not measured this step.
+    pub min_tracked_points: usize,
+    /// Floor of each motion variance (m^2) added to Q; (1 mm)^2 per step keeps
+    /// unconfirmed tracks' covariance growing so that they are pruned.
+    pub min_motion_variance_m2: f64,
+}
+
+impl Default for FlowConfig {
+    fn default() -> Self {
+        Self {
+            m_per_px: 0.002,
+            grid_cols: 8,
+            grid_rows: 5,
+            pyramid_levels: 3,
+            min_eigen_threshold: 1.0e-6,
+            min_tracked_points: 6,
+            min_motion_variance_m2: 1.0e-6,
+        }
+    }
+}
+
+/// Stage 4 parameters: the Kalman tracker (thesis §4.1.3).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct TrackingConfig {
+    /// Process noise of the height state per step (m^2); spears do not grow within a
+    /// pass, so this only absorbs modelling error: (2 mm)^2.
+    pub height_process_variance_m2: f64,
+    /// Gate on the squared Mahalanobis distance of the position innovation (2 dof);
+    /// 13.8 is the chi-square 99.9 % quantile.
+    pub gate_mahalanobis_sq: f64,
+    /// Prune a track in view when its position standard deviation (largest axis) exceeds this (m).
+    pub max_position_sigma_m: f64,
+    /// Track length m_h (associated detections) before a track is valid (thesis: 3).
+    pub min_track_length: u32,
+    /// Tracks whose predicted x falls below this (m, rig frame) are dropped: past the
+    /// robot's workspace behind the bar.
+    pub forget_x_m: f64,
+}
+
+impl Default for TrackingConfig {
+    fn default() -> Self {
+        Self {
+            height_process_variance_m2: 4.0e-6,
+            gate_mahalanobis_sq: 13.8,
+            max_position_sigma_m: 0.006,
+            min_track_length: 3,
+            forget_x_m: -1.5,
+        }
+    }
+}
+
+/// Stage 5 parameters: the harvest decision.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct DecisionConfig {
+    /// Harvest window, lower bound (m, exclusive): 0.20 m (thesis Algorithm 2).
+    pub min_height_m: f64,
+    /// Harvest window, upper bound (m, exclusive): 0.25 m.
+    pub max_height_m: f64,
+    /// Cut point height above the ground plane (m): 2 cm (thesis §4.1.3).
+    pub cut_height_m: f64,
+    /// Decide when a valid track leaves the region of interest (using every detection
+    /// of the pass) instead of as soon as it is valid.
+    pub decide_on_exit: bool,
+}
+
+impl Default for DecisionConfig {
+    fn default() -> Self {
+        Self { min_height_m: 0.20, max_height_m: 0.25, cut_height_m: 0.02, decide_on_exit: false }
+    }
+}

@@ -1,0 +1,143 @@
+//! Stage 4a, ground motion U_k between timesteps (thesis §4.1.3: "Lucas–Kanade optical
+//! flow ... u_k, v_k, Sigma_u, Sigma_v obtained from the pixel-wise displacement").
+//!
+//! Sparse pyramidal Lucas–Kanade (kornia-imgproc `calc_optical_flow_pyr_lk`) on a
+//! regular grid of points between consecutive summed ground images; U_k is the median
+//! displacement and the spread (1.4826 MAD, squared, plus a floor) gives Sigma_u, Sigma_v.
+//! Deliberate difference: the flow runs on the ground-projected *luminance* rather than
+//! the probability map, because the probability map is flat (0) on soil and so has no
+//! texture to track; luminance of the same ground cells carries the soil texture.
+
+use crate::config::FlowConfig;
+use crate::ground::GroundGrid;
+use kornia_image::{Image, ImageSize};
+use kornia_imgproc::optical_flow_pyr_lk::{BorderMode, PyrLKParams, calc_optical_flow_pyr_lk};
+use nalgebra::Vector2;
+
+/// Flow errors.
+#[derive(Debug, thiserror::Error)]
+pub enum FlowError {
+    /// The two images differ in size or do not match the grid.
+    #[error("flow images: {0}")]
+    BadInput(String),
+    /// The LK solver failed.
+    #[error("Lucas-Kanade: {0}")]
+    Solver(String),
+}
+
+/// The ground motion between two timesteps (rig frame: static ground moves by U_k).
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct GroundMotion {
+    /// (u_k, v_k): displacement of static ground points (m).
+    pub displacement_m: [f64; 2],
+    /// (Sigma_u, Sigma_v): variances of the displacement (m^2).
+    pub variance_m2: [f64; 2],
+    /// Points tracked / points seeded.
+    pub tracked_points: usize,
+    /// Points seeded.
+    pub seeded_points: usize,
+    /// False when too few points tracked and the displacement is a fallback.
+    pub measured: bool,
+}
+
+impl GroundMotion {
+    /// No motion with the given variance (first frame, or fallback).
+    #[must_use]
+    pub fn unmeasured(displacement_m: [f64; 2], variance_m2: f64) -> Self {
+        Self { displacement_m, variance_m2: [variance_m2; 2], tracked_points: 0, seeded_points: 0, measured: false }
+    }
+}
+
+fn median(v: &mut [f64]) -> f64 {
+    let n = v.len();
+    if n == 0 {
+        return 0.0;
+    }
+    v.sort_by(f64::total_cmp);
+    if n % 2 == 1 { v[n / 2] } else { 0.5 * (v[n / 2 - 1] + v[n / 2]) }
+}
+
+/// Measures U_k from `prev` to `next` (luminance on `grid`, row-major u8).
+/// `initial_m` is a guess of the displacement (e.g. the previous U_k) that seeds LK.
+///
+/// # Errors
+/// [`FlowError::BadInput`] for mismatched sizes, [`FlowError::Solver`].
+pub fn ground_motion(
+    prev: &[u8],
+    next: &[u8],
+    grid: &GroundGrid,
+    initial_m: [f64; 2],
+    cfg: &FlowConfig,
+) -> Result<GroundMotion, FlowError> {
+    let (w, h) = (grid.width_px as usize, grid.height_px as usize);
+    if prev.len() != w * h || next.len() != w * h {
+        return Err(FlowError::BadInput(format!("{} and {} px for a {w}x{h} grid", prev.len(), next.len())));
+    }
+    let size = ImageSize { width: w, height: h };
+    let to_f32 = |v: &[u8]| v.iter().map(|&p| f32::from(p) / 255.0).collect::<Vec<f32>>();
+    let a = Image::<f32, 1>::new(size, to_f32(prev)).map_err(|e| FlowError::Solver(e.to_string()))?;
+    let b = Image::<f32, 1>::new(size, to_f32(next)).map_err(|e| FlowError::Solver(e.to_string()))?;
+    let margin = 12.0f32;
+    let (cols, rows) = (cfg.grid_cols.max(1), cfg.grid_rows.max(1));
+    let mut pts = Vec::with_capacity(cols * rows);
+    #[allow(clippy::cast_precision_loss)]
+    for r in 0..rows {
+        for c in 0..cols {
+            let x = margin + (w as f32 - 2.0 * margin) * (c as f32 + 0.5) / cols as f32;
+            let y = margin + (h as f32 - 2.0 * margin) * (r as f32 + 0.5) / rows as f32;
+            pts.push([x, y]);
+        }
+    }
+    // Ground displacement (dx, dy) -> pixel (dcol, drow) = (-dy, -dx) / res.
+    let res = grid.m_per_px;
+    #[allow(clippy::cast_possible_truncation)]
+    let guess = [(-initial_m[1] / res) as f32, (-initial_m[0] / res) as f32];
+    let init: Vec<[f32; 2]> = pts.iter().map(|p| [p[0] + guess[0], p[1] + guess[1]]).collect();
+    let params = PyrLKParams {
+        max_level: cfg.pyramid_levels,
+        use_initial_flow: true,
+        border_mode: BorderMode::Reject,
+        #[allow(clippy::cast_possible_truncation)]
+        min_eigen_threshold: cfg.min_eigen_threshold as f32,
+        ..PyrLKParams::default()
+    };
+    let res_lk = calc_optical_flow_pyr_lk(&a, &b, &pts, Some(&init), &params).map_err(|e| FlowError::Solver(e.to_string()))?;
+    #[allow(clippy::cast_precision_loss)]
+    let (wf, hf) = (w as f32, h as f32);
+    let mut du = Vec::new();
+    let mut dv = Vec::new();
+    for ((p, q), &s) in pts.iter().zip(&res_lk.next_pts).zip(&res_lk.status) {
+        if s == 0 || !q[0].is_finite() || !q[1].is_finite() || q[0] < 0.0 || q[1] < 0.0 || q[0] >= wf || q[1] >= hf {
+            continue;
+        }
+        // pixel displacement -> ground metres
+        du.push(-f64::from(q[1] - p[1]) * res);
+        dv.push(-f64::from(q[0] - p[0]) * res);
+    }
+    let floor = cfg.min_motion_variance_m2.max(0.0);
+    if du.len() < cfg.min_tracked_points.max(1) {
+        let mut m = GroundMotion::unmeasured(initial_m, floor * 100.0);
+        m.tracked_points = du.len();
+        m.seeded_points = pts.len();
+        return Ok(m);
+    }
+    let mu = median(&mut du.clone());
+    let mv = median(&mut dv.clone());
+    let mut adu: Vec<f64> = du.iter().map(|x| (x - mu).abs()).collect();
+    let mut adv: Vec<f64> = dv.iter().map(|x| (x - mv).abs()).collect();
+    let su = 1.4826 * median(&mut adu);
+    let sv = 1.4826 * median(&mut adv);
+    Ok(GroundMotion {
+        displacement_m: [mu, mv],
+        variance_m2: [su * su + floor, sv * sv + floor],
+        tracked_points: du.len(),
+        seeded_points: pts.len(),
+        measured: true,
+    })
+}
+
+/// A convenience: the displacement as a vector.
+#[must_use]
+pub fn displacement(m: &GroundMotion) -> Vector2<f64> {
+    Vector2::new(m.displacement_m[0], m.displacement_m[1])
+}

@@ -1,0 +1,323 @@
+//! Stage 2, ground projection (thesis §4.1.2.2, Algorithm 2 lines 9–12).
+//!
+//! Each camera's probability map is backward-warped onto a metric grid on the ground
+//! plane (1 px = 1 mm by default) through H_i = [p1 p2 p4]. The grid is viewed from
+//! above: column index grows towards -y (to the right of travel), row index grows
+//! towards -x (behind), so travel is "up" in the image and the rig's motion makes
+//! ground content move down the image.
+//!
+//! Two implementations: [`project_to_ground`] uses imageproc's `warp_into` with the
+//! homography (pinhole only; the reference), and [`GroundWarpMap`] precomputes, once per
+//! calibration, the source pixel and bilinear weights of every grid cell (including
+//! lens distortion) so that a timestep only gathers. Deliberate difference from the
+//! thesis: only the region of interest is warped, not the whole ground plane.
+
+use crate::calib::Camera;
+use crate::config::GroundConfig;
+use image::{GrayImage, Luma};
+use imageproc::geometric_transformations::{Border, Interpolation, Projection};
+use nalgebra::{Matrix3, Vector2};
+
+/// Ground projection errors.
+#[derive(Debug, thiserror::Error)]
+pub enum GroundError {
+    /// The region of interest is empty, inverted, too large or not finite.
+    #[error("invalid ground region: {0}")]
+    BadRegion(String),
+    /// The homography is singular.
+    #[error("camera {camera}: ground homography is singular")]
+    SingularHomography {
+        /// Camera name.
+        camera: String,
+    },
+    /// The camera sees too little of the region of interest.
+    #[error("camera {camera}: only {fraction_pct:.1} % of the ground region is in view")]
+    RegionNotInView {
+        /// Camera name.
+        camera: String,
+        /// Visible share of grid cells.
+        fraction_pct: f64,
+    },
+    /// Image of the wrong size for this camera.
+    #[error("camera {camera}: image is {got_w}x{got_h}, calibration says {want_w}x{want_h}")]
+    ImageSize {
+        /// Camera name.
+        camera: String,
+        /// Given width.
+        got_w: u32,
+        /// Given height.
+        got_h: u32,
+        /// Calibrated width.
+        want_w: u32,
+        /// Calibrated height.
+        want_h: u32,
+    },
+}
+
+/// Share of the region a camera must see; below it the calibration is unusable.
+const MIN_VISIBLE_FRACTION: f64 = 0.5;
+
+/// The metric ground grid of a region of interest.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GroundGrid {
+    /// Far edge along travel (m).
+    pub x_max_m: f64,
+    /// Left edge (m).
+    pub y_max_m: f64,
+    /// Metres per pixel.
+    pub m_per_px: f64,
+    /// Columns (across the bed).
+    pub width_px: u32,
+    /// Rows (along travel).
+    pub height_px: u32,
+}
+
+impl GroundGrid {
+    /// Builds the grid of a region.
+    ///
+    /// # Errors
+    /// [`GroundError::BadRegion`] when the region is empty, inverted, not finite, or
+    /// larger than 16 k px a side.
+    pub fn new(cfg: &GroundConfig) -> Result<Self, GroundError> {
+        Self::from_bounds(cfg.x_min_m, cfg.x_max_m, cfg.y_min_m, cfg.y_max_m, cfg.m_per_px)
+    }
+
+    /// Builds a grid from explicit bounds.
+    ///
+    /// # Errors
+    /// See [`GroundGrid::new`].
+    pub fn from_bounds(x_min_m: f64, x_max_m: f64, y_min_m: f64, y_max_m: f64, m_per_px: f64) -> Result<Self, GroundError> {
+        let vals = [x_min_m, x_max_m, y_min_m, y_max_m, m_per_px];
+        if vals.iter().any(|v| !v.is_finite()) || m_per_px <= 0.0 || x_max_m <= x_min_m || y_max_m <= y_min_m {
+            return Err(GroundError::BadRegion(format!("x [{x_min_m}, {x_max_m}] m, y [{y_min_m}, {y_max_m}] m, {m_per_px} m/px")));
+        }
+        let w = ((y_max_m - y_min_m) / m_per_px).round();
+        let h = ((x_max_m - x_min_m) / m_per_px).round();
+        if !(1.0..=16384.0).contains(&w) || !(1.0..=16384.0).contains(&h) {
+            return Err(GroundError::BadRegion(format!("grid of {w}x{h} px")));
+        }
+        #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
+        Ok(Self { x_max_m, y_max_m, m_per_px, width_px: w as u32, height_px: h as u32 })
+    }
+
+    /// Near edge along travel (m).
+    #[must_use]
+    pub fn x_min_m(&self) -> f64 {
+        self.x_max_m - f64::from(self.height_px) * self.m_per_px
+    }
+
+    /// Right edge (m).
+    #[must_use]
+    pub fn y_min_m(&self) -> f64 {
+        self.y_max_m - f64::from(self.width_px) * self.m_per_px
+    }
+
+    /// Ground point (m) of continuous pixel coordinates (col, row); pixel centres at +0.5.
+    #[must_use]
+    pub fn ground_from_pixel(&self, col: f64, row: f64) -> Vector2<f64> {
+        Vector2::new(self.x_max_m - row * self.m_per_px, self.y_max_m - col * self.m_per_px)
+    }
+
+    /// Continuous pixel coordinates (col, row) of a ground point.
+    #[must_use]
+    pub fn pixel_from_ground(&self, p: &Vector2<f64>) -> (f64, f64) {
+        ((self.y_max_m - p.y) / self.m_per_px, (self.x_max_m - p.x) / self.m_per_px)
+    }
+
+    /// Whether a ground point lies in the region.
+    #[must_use]
+    pub fn contains(&self, p: &Vector2<f64>) -> bool {
+        p.x >= self.x_min_m() && p.x <= self.x_max_m && p.y >= self.y_min_m() && p.y <= self.y_max_m
+    }
+
+    /// The affine map from pixel coordinates (col, row, 1), taken at pixel centres, to
+    /// ground (x, y, 1).
+    #[must_use]
+    pub fn ground_from_pixel_matrix(&self) -> Matrix3<f64> {
+        let r = self.m_per_px;
+        Matrix3::new(0.0, -r, self.x_max_m - 0.5 * r, -r, 0.0, self.y_max_m - 0.5 * r, 0.0, 0.0, 1.0)
+    }
+}
+
+/// Warps a probability map onto the ground grid with imageproc's homography warp
+/// (bilinear, 0 outside the image). Pinhole only: distortion is ignored here.
+///
+/// # Errors
+/// [`GroundError::SingularHomography`] when H is singular, [`GroundError::ImageSize`].
+pub fn project_to_ground(map: &GrayImage, camera: &Camera, grid: &GroundGrid) -> Result<GrayImage, GroundError> {
+    check_size(camera, map.width(), map.height())?;
+    // pixel_of_cell = H * ground_from_pixel; imageproc wants the map input -> output.
+    let image_from_cell = camera.ground_homography() * grid.ground_from_pixel_matrix();
+    let cell_from_image = image_from_cell.try_inverse().ok_or_else(|| GroundError::SingularHomography { camera: camera.name.clone() })?;
+    let scale = cell_from_image[(2, 2)];
+    if scale.abs() < 1e-15 {
+        return Err(GroundError::SingularHomography { camera: camera.name.clone() });
+    }
+    #[allow(clippy::cast_possible_truncation)]
+    let m: [f32; 9] = std::array::from_fn(|i| (cell_from_image[(i / 3, i % 3)] / scale) as f32);
+    let proj = Projection::from_matrix(m).ok_or_else(|| GroundError::SingularHomography { camera: camera.name.clone() })?;
+    let mut out = GrayImage::new(grid.width_px, grid.height_px);
+    imageproc::geometric_transformations::warp_into(map, proj, Interpolation::Bilinear, Border::Constant(Luma([0])), &mut out);
+    Ok(out)
+}
+
+fn check_size(camera: &Camera, w: u32, h: u32) -> Result<(), GroundError> {
+    if w != camera.width || h != camera.height {
+        return Err(GroundError::ImageSize {
+            camera: camera.name.clone(),
+            got_w: w,
+            got_h: h,
+            want_w: camera.width,
+            want_h: camera.height,
+        });
+    }
+    Ok(())
+}
+
+/// Marker of a grid cell the camera does not see.
+const OUTSIDE: u32 = u32::MAX;
+
+/// A precomputed backward warp of one camera onto a ground grid: for every cell the
+/// top-left source pixel (inside a crop rectangle) and 8-bit bilinear weights.
+#[derive(Debug, Clone)]
+pub struct GroundWarpMap {
+    /// The grid warped onto.
+    pub grid: GroundGrid,
+    /// The crop of the camera image the cells sample: (x0, y0, width, height) px.
+    pub crop: (u32, u32, u32, u32),
+    /// Per cell: index into the crop of the top-left source pixel, or `u32::MAX`.
+    index: Vec<u32>,
+    /// Per cell: (wx, wy) bilinear weights in 1/256.
+    weights: Vec<[u8; 2]>,
+    /// Share of cells the camera sees.
+    pub visible_fraction: f64,
+}
+
+impl GroundWarpMap {
+    /// Precomputes the warp of `camera` onto `grid` (distortion included).
+    ///
+    /// # Errors
+    /// [`GroundError::RegionNotInView`] when the camera sees less than half the grid.
+    pub fn new(camera: &Camera, grid: &GroundGrid) -> Result<Self, GroundError> {
+        Self::build(camera, grid, false)
+    }
+
+    /// As [`GroundWarpMap::new`] with the crop set to the whole image, so that indices
+    /// address the camera image directly (for [`GroundWarpMap::warp_with`] on RGB).
+    ///
+    /// # Errors
+    /// As [`GroundWarpMap::new`].
+    pub fn new_full_image(camera: &Camera, grid: &GroundGrid) -> Result<Self, GroundError> {
+        Self::build(camera, grid, true)
+    }
+
+    fn build(camera: &Camera, grid: &GroundGrid, full_image: bool) -> Result<Self, GroundError> {
+        let (gw, gh) = (grid.width_px as usize, grid.height_px as usize);
+        let mut src = vec![(f64::NAN, f64::NAN); gw * gh];
+        let (mut x0, mut y0, mut x1, mut y1) = (u32::MAX, u32::MAX, 0u32, 0u32);
+        let (wmax, hmax) = (f64::from(camera.width) - 1.0, f64::from(camera.height) - 1.0);
+        for row in 0..gh {
+            for col in 0..gw {
+                #[allow(clippy::cast_precision_loss)]
+                let g = grid.ground_from_pixel(col as f64 + 0.5, row as f64 + 0.5);
+                if let Some(p) = camera.project_ground(g.x, g.y) {
+                    // Bilinear needs the 2x2 neighbourhood inside the image.
+                    if p.x >= 0.0 && p.y >= 0.0 && p.x < wmax && p.y < hmax {
+                        src[row * gw + col] = (p.x, p.y);
+                        #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
+                        let (ix, iy) = (p.x.floor() as u32, p.y.floor() as u32);
+                        x0 = x0.min(ix);
+                        y0 = y0.min(iy);
+                        x1 = x1.max(ix + 1);
+                        y1 = y1.max(iy + 1);
+                    }
+                }
+            }
+        }
+        let visible = src.iter().filter(|p| p.0.is_finite()).count();
+        #[allow(clippy::cast_precision_loss)]
+        let visible_fraction = visible as f64 / (gw * gh) as f64;
+        if visible_fraction < MIN_VISIBLE_FRACTION {
+            return Err(GroundError::RegionNotInView { camera: camera.name.clone(), fraction_pct: 100.0 * visible_fraction });
+        }
+        let crop = if full_image { (0, 0, camera.width, camera.height) } else { (x0, y0, x1 - x0 + 1, y1 - y0 + 1) };
+        let (x0, y0) = (crop.0, crop.1);
+        let cw = crop.2;
+        let mut index = vec![OUTSIDE; gw * gh];
+        let mut weights = vec![[0u8; 2]; gw * gh];
+        for (i, &(px, py)) in src.iter().enumerate() {
+            if px.is_finite() {
+                let (fx, fy) = (px.floor(), py.floor());
+                #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
+                {
+                    let (ix, iy) = (fx as u32 - x0, fy as u32 - y0);
+                    index[i] = iy * cw + ix;
+                    // Weights rounded to 1/256; 255 at most so that the 4 weights stay in u8 arithmetic.
+                    weights[i] = [((px - fx) * 256.0).round().min(255.0) as u8, ((py - fy) * 256.0).round().min(255.0) as u8];
+                }
+            }
+        }
+        Ok(Self { grid: *grid, crop, index, weights, visible_fraction })
+    }
+
+    /// Whether a cell is seen by the camera.
+    #[must_use]
+    pub fn sees(&self, col: u32, row: u32) -> bool {
+        self.index.get((row * self.grid.width_px + col) as usize).is_some_and(|&i| i != OUTSIDE)
+    }
+
+    /// Gathers a single-channel crop (row-major, `crop.2` wide) into the grid with
+    /// bilinear interpolation; unseen cells get 0.
+    ///
+    /// # Errors
+    /// [`GroundError::BadRegion`] when `src` is smaller than the crop or `dst` is not the grid's size.
+    pub fn warp_into(&self, src: &[u8], dst: &mut [u8]) -> Result<(), GroundError> {
+        let cw = self.crop.2 as usize;
+        if src.len() < cw * self.crop.3 as usize || dst.len() != self.index.len() {
+            return Err(GroundError::BadRegion(format!(
+                "warp buffers: src {} (need {}), dst {} (need {})",
+                src.len(),
+                cw * self.crop.3 as usize,
+                dst.len(),
+                self.index.len()
+            )));
+        }
+        for ((d, &i), w) in dst.iter_mut().zip(&self.index).zip(&self.weights) {
+            if i == OUTSIDE {
+                *d = 0;
+                continue;
+            }
+            let i = i as usize;
+            let (wx, wy) = (u32::from(w[0]), u32::from(w[1]));
+            let (p00, p01) = (u32::from(src[i]), u32::from(src[i + 1]));
+            let (p10, p11) = (u32::from(src[i + cw]), u32::from(src[i + cw + 1]));
+            let top = p00 * (256 - wx) + p01 * wx;
+            let bot = p10 * (256 - wx) + p11 * wx;
+            #[allow(clippy::cast_possible_truncation)]
+            {
+                *d = ((top * (256 - wy) + bot * wy + (1 << 15)) >> 16) as u8;
+            }
+        }
+        Ok(())
+    }
+
+    /// Gathers with a caller-supplied sampler: `sample(i)` returns the value (0..=255) at
+    /// crop index `i`; the result is the bilinear blend of the 2x2 neighbourhood.
+    pub fn warp_with<F: Fn(usize) -> u32 + Sync>(&self, sample: F, dst: &mut [u8]) {
+        let cw = self.crop.2 as usize;
+        for ((d, &i), w) in dst.iter_mut().zip(&self.index).zip(&self.weights) {
+            if i == OUTSIDE {
+                *d = 0;
+                continue;
+            }
+            let i = i as usize;
+            let (wx, wy) = (u32::from(w[0]), u32::from(w[1]));
+            let top = sample(i) * (256 - wx) + sample(i + 1) * wx;
+            let bot = sample(i + cw) * (256 - wx) + sample(i + cw + 1) * wx;
+            #[allow(clippy::cast_possible_truncation)]
+            {
+                *d = ((top * (256 - wy) + bot * wy + (1 << 15)) >> 16).min(255) as u8;
+            }
+        }
+    }
+}

@@ -1,0 +1,33 @@
+//! # pipeline — the harvester's perception (thesis chapter 4, DESIGN.md §5.2)
+//!
+//! The crate that would run on the real harvester: three RGB images and a time stamp in,
+//! tracks and harvest targets in the rig ground frame out. It depends on image and linear
+//! algebra crates only — never on the twin's scenes, render or sim crates (a test checks).
+//!
+//! Stages (each a public function over plain types with its own error type):
+//! 1. [`probability`] — YCbCr, gamma, PCA second axis → probability map;
+//! 2. [`ground`] — H_i = [p1 p2 p4] warp onto a 1 mm ground grid over the ROI;
+//! 3. [`hypotheses`] — blobs, TLS lines, triples, eq. 4.1–4.3, Steiner covariance, heights;
+//! 4. [`flow`] + [`tracking`] — U_k from pyramidal LK, Kalman filter per track;
+//! 5. [`decision`] — harvest targets, cut point 2 cm above ground.
+//!
+//! [`Pipeline`] runs them per timestep; [`offline`] runs a folder of frames
+//! (`harvest-twin perceive`). All thresholds are in [`config::PipelineConfig`].
+
+pub mod calib;
+pub mod config;
+pub mod decision;
+pub mod flow;
+pub mod ground;
+pub mod hypotheses;
+pub mod offline;
+pub mod overlay;
+pub mod pipeline;
+pub mod probability;
+pub mod synthetic;
+pub mod tracking;
+
+pub use calib::{CalibError, Calibration, Camera};
+pub use config::PipelineConfig;
+pub use decision::HarvestTarget;
+pub use pipeline::{Pipeline, PipelineError, StageTimings, StepOutput, TrackReport};

@@ -1,0 +1,380 @@
+//! The per-timestep pipeline object (thesis Algorithm 2): stages 1–5 over three camera
+//! images, with per-stage wall-clock timings.
+//!
+//! Precomputed once per calibration: each camera's ground warp map (the ROI only, with
+//! distortion) and the crop of its image that the ROI covers, so that a timestep maps
+//! colours only inside the crop and gathers the ground grid. Cameras run in parallel
+//! (rayon) within each stage.
+
+use crate::calib::{Calibration, Camera};
+use crate::config::PipelineConfig;
+use crate::decision::{HarvestTarget, decide};
+use crate::flow::{FlowError, GroundMotion, ground_motion};
+use crate::ground::{GroundError, GroundGrid, GroundWarpMap};
+use crate::hypotheses::{CameraGeometry, HypothesisError, HypothesisOutput, find_hypotheses};
+use crate::probability::{ColourModel, ProbabilityError};
+use crate::tracking::{Tracker, TrackingError};
+use image::{GrayImage, RgbImage};
+use nalgebra::Matrix3;
+use rayon::prelude::*;
+use serde::Serialize;
+use std::time::Instant;
+
+/// Pipeline errors (one variant per stage).
+#[derive(Debug, thiserror::Error)]
+pub enum PipelineError {
+    /// Not three cameras / images.
+    #[error("pipeline needs 3 cameras, calibration has {0}")]
+    CameraCount(usize),
+    /// Image count differs from camera count.
+    #[error("step got {got} images for {want} cameras")]
+    ImageCount {
+        /// Images given.
+        got: usize,
+        /// Cameras.
+        want: usize,
+    },
+    /// Stage 1.
+    #[error("camera {camera}: probability map: {source}")]
+    Probability {
+        /// Camera name.
+        camera: String,
+        /// Cause.
+        source: ProbabilityError,
+    },
+    /// Stage 2.
+    #[error(transparent)]
+    Ground(#[from] GroundError),
+    /// Stage 3.
+    #[error(transparent)]
+    Hypotheses(#[from] HypothesisError),
+    /// Stage 4a.
+    #[error(transparent)]
+    Flow(#[from] FlowError),
+    /// Stage 4b.
+    #[error(transparent)]
+    Tracking(#[from] TrackingError),
+    /// Time stamps must increase.
+    #[error("time stamp {t_s} s is not after the previous {prev_s} s")]
+    Time {
+        /// This step's time.
+        t_s: f64,
+        /// Previous step's time.
+        prev_s: f64,
+    },
+}
+
+/// Wall-clock milliseconds of each stage of one step.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
+pub struct StageTimings {
+    /// Stage 1: colour model fit + map of the ROI crops.
+    pub probability_ms: f64,
+    /// Stage 2: warps onto the ground grid (probability and flow luminance).
+    pub ground_projection_ms: f64,
+    /// Stage 3: threshold, closing, labelling, blobs, hypotheses.
+    pub hypotheses_ms: f64,
+    /// Stage 4a: optical flow.
+    pub flow_ms: f64,
+    /// Stage 4b: Kalman tracking.
+    pub tracking_ms: f64,
+    /// Stage 5: decision.
+    pub decision_ms: f64,
+    /// Whole step.
+    pub total_ms: f64,
+}
+
+impl StageTimings {
+    /// (name, ms) pairs in stage order.
+    #[must_use]
+    pub fn named(&self) -> [(&'static str, f64); 6] {
+        [
+            ("probability", self.probability_ms),
+            ("ground_projection", self.ground_projection_ms),
+            ("hypotheses", self.hypotheses_ms),
+            ("flow", self.flow_ms),
+            ("tracking", self.tracking_ms),
+            ("decision", self.decision_ms),
+        ]
+    }
+}
+
+/// A track as reported by a step.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct TrackReport {
+    /// Track id.
+    pub track_id: u64,
+    /// Associated detections m_h.
+    pub length: u32,
+    /// (x, y, l), m.
+    pub state: [f64; 3],
+    /// 3x3 covariance, row-major, m^2.
+    pub covariance: [[f64; 3]; 3],
+    /// Valid (m_h reached).
+    pub valid: bool,
+    /// In the region of interest.
+    pub in_view: bool,
+    /// Marked for harvest.
+    pub targeted: bool,
+}
+
+/// The result of one timestep.
+#[derive(Debug, Clone)]
+pub struct StepOutput {
+    /// Step counter (0-based).
+    pub frame: u64,
+    /// Time stamp (s).
+    pub t_s: f64,
+    /// Stage 3 diagnostics (blobs, hypotheses, masks).
+    pub hypotheses: HypothesisOutput,
+    /// U_k used for the prediction into this step.
+    pub motion: GroundMotion,
+    /// Live tracks after the step.
+    pub tracks: Vec<TrackReport>,
+    /// Targets decided in this step.
+    pub new_targets: Vec<HarvestTarget>,
+    /// Per-stage timings.
+    pub timings: StageTimings,
+    /// Per-camera probability ground images (grid size).
+    pub ground: Vec<GrayImage>,
+    /// Colour models fitted this step (per camera).
+    pub colour_models: Vec<ColourModel>,
+}
+
+/// The perception pipeline of one rig.
+#[derive(Debug)]
+pub struct Pipeline {
+    cameras: Vec<Camera>,
+    geometry: Vec<CameraGeometry>,
+    config: PipelineConfig,
+    grid: GroundGrid,
+    warp: Vec<GroundWarpMap>,
+    flow_grid: GroundGrid,
+    flow_warp: Vec<GroundWarpMap>,
+    tracker: Tracker,
+    prev_flow: Option<Vec<u8>>,
+    last_motion_m: [f64; 2],
+    prev_t_s: Option<f64>,
+    frame: u64,
+}
+
+fn ms(since: Instant) -> f64 {
+    since.elapsed().as_secs_f64() * 1e3
+}
+
+impl Pipeline {
+    /// Builds the pipeline: validates the camera count, builds the grids and the warp maps.
+    ///
+    /// # Errors
+    /// [`PipelineError::CameraCount`], [`PipelineError::Ground`] (bad region, region not in view).
+    pub fn new(calibration: &Calibration, config: PipelineConfig) -> Result<Self, PipelineError> {
+        if calibration.cameras.len() != 3 {
+            return Err(PipelineError::CameraCount(calibration.cameras.len()));
+        }
+        let grid = GroundGrid::new(&config.ground)?;
+        let g = &config.ground;
+        let flow_grid = GroundGrid::from_bounds(g.x_min_m, g.x_max_m, g.y_min_m, g.y_max_m, config.flow.m_per_px)?;
+        let warp = calibration.cameras.par_iter().map(|c| GroundWarpMap::new(c, &grid)).collect::<Result<Vec<_>, _>>()?;
+        let flow_warp =
+            calibration.cameras.par_iter().map(|c| GroundWarpMap::new_full_image(c, &flow_grid)).collect::<Result<Vec<_>, _>>()?;
+        let geometry = calibration.cameras.iter().map(|c| CameraGeometry { foot_m: c.foot_m(), height_m: c.centre_m().z }).collect();
+        Ok(Self {
+            cameras: calibration.cameras.clone(),
+            geometry,
+            config,
+            grid,
+            warp,
+            flow_grid,
+            flow_warp,
+            tracker: Tracker::new(),
+            prev_flow: None,
+            last_motion_m: [0.0, 0.0],
+            prev_t_s: None,
+            frame: 0,
+        })
+    }
+
+    /// The configuration.
+    #[must_use]
+    pub fn config(&self) -> &PipelineConfig {
+        &self.config
+    }
+
+    /// The ground grid of the region of interest.
+    #[must_use]
+    pub fn grid(&self) -> &GroundGrid {
+        &self.grid
+    }
+
+    /// The cameras.
+    #[must_use]
+    pub fn cameras(&self) -> &[Camera] {
+        &self.cameras
+    }
+
+    /// The tracker (live tracks).
+    #[must_use]
+    pub fn tracker(&self) -> &Tracker {
+        &self.tracker
+    }
+
+    /// The ground homographies H_i (diagnostics).
+    #[must_use]
+    pub fn homographies(&self) -> Vec<Matrix3<f64>> {
+        self.cameras.iter().map(Camera::ground_homography).collect()
+    }
+
+    /// One timestep on the three camera images taken at `t_s`.
+    ///
+    /// # Errors
+    /// [`PipelineError::ImageCount`], [`PipelineError::Time`], and each stage's error
+    /// (e.g. [`GroundError::ImageSize`] for an image of the wrong size).
+    pub fn step(&mut self, images: &[&RgbImage], t_s: f64) -> Result<StepOutput, PipelineError> {
+        let t_all = Instant::now();
+        if !t_s.is_finite() {
+            return Err(PipelineError::Time { t_s, prev_s: self.prev_t_s.unwrap_or(f64::NAN) });
+        }
+        if images.len() != self.cameras.len() {
+            return Err(PipelineError::ImageCount { got: images.len(), want: self.cameras.len() });
+        }
+        if let Some(prev) = self.prev_t_s
+            && (t_s.is_nan() || t_s <= prev)
+        {
+            return Err(PipelineError::Time { t_s, prev_s: prev });
+        }
+        for (img, cam) in images.iter().zip(&self.cameras) {
+            if img.width() != cam.width || img.height() != cam.height {
+                return Err(GroundError::ImageSize {
+                    camera: cam.name.clone(),
+                    got_w: img.width(),
+                    got_h: img.height(),
+                    want_w: cam.width,
+                    want_h: cam.height,
+                }
+                .into());
+            }
+        }
+        let mut timings = StageTimings::default();
+
+        // Stage 1: colour model + map of each camera's ROI crop.
+        let t = Instant::now();
+        let pcfg = &self.config.probability;
+        let stage1: Vec<(ColourModel, Vec<u8>)> = (0..3)
+            .into_par_iter()
+            .map(|i| {
+                let crop = self.warp[i].crop;
+                let model = ColourModel::fit(images[i], crop, pcfg)
+                    .map_err(|source| PipelineError::Probability { camera: self.cameras[i].name.clone(), source })?;
+                let mut buf = vec![0u8; crop.2 as usize * crop.3 as usize];
+                model
+                    .map_crop(images[i], crop, &mut buf)
+                    .map_err(|source| PipelineError::Probability { camera: self.cameras[i].name.clone(), source })?;
+                Ok((model, buf))
+            })
+            .collect::<Result<Vec<_>, PipelineError>>()?;
+        timings.probability_ms = ms(t);
+
+        // Stage 2: ground projection of the maps and of the luminance for the flow.
+        let t = Instant::now();
+        let (gw, gh) = (self.grid.width_px, self.grid.height_px);
+        let fsize = self.flow_grid.width_px as usize * self.flow_grid.height_px as usize;
+        let stage2: Vec<(GrayImage, Vec<u8>)> = (0..3)
+            .into_par_iter()
+            .map(|i| {
+                let mut g = GrayImage::new(gw, gh);
+                self.warp[i].warp_into(&stage1[i].1, &mut g)?;
+                let raw = images[i].as_raw();
+                let luma = |j: usize| {
+                    let p = &raw[3 * j..3 * j + 3];
+                    (77 * u32::from(p[0]) + 150 * u32::from(p[1]) + 29 * u32::from(p[2]) + 128) >> 8
+                };
+                let mut f = vec![0u8; fsize];
+                self.flow_warp[i].warp_with(luma, &mut f);
+                Ok((g, f))
+            })
+            .collect::<Result<Vec<_>, GroundError>>()?;
+        let mut ground = Vec::with_capacity(3);
+        let mut flow_img = vec![0u16; fsize];
+        for (g, f) in stage2 {
+            ground.push(g);
+            for (a, b) in flow_img.iter_mut().zip(&f) {
+                *a += u16::from(*b);
+            }
+        }
+        #[allow(clippy::cast_possible_truncation)]
+        let flow_img: Vec<u8> = flow_img.iter().map(|v| (v / 3) as u8).collect();
+        timings.ground_projection_ms = ms(t);
+
+        // Stage 3 and 4a are independent: run them side by side.
+        let t = Instant::now();
+        let flow_cfg = &self.config.flow;
+        let (hyp, motion) = rayon::join(
+            || {
+                let t = Instant::now();
+                (find_hypotheses(&ground, &self.geometry, &self.grid, &self.config.hypotheses), ms(t))
+            },
+            || {
+                let t = Instant::now();
+                let m = match &self.prev_flow {
+                    Some(prev) => ground_motion(prev, &flow_img, &self.flow_grid, self.last_motion_m, flow_cfg),
+                    None => Ok(GroundMotion::unmeasured([0.0, 0.0], flow_cfg.min_motion_variance_m2)),
+                };
+                (m, ms(t))
+            },
+        );
+        let (hyp, hyp_ms) = hyp;
+        let (motion, flow_ms) = motion;
+        let hyp = hyp?;
+        let motion = motion?;
+        timings.hypotheses_ms = hyp_ms;
+        timings.flow_ms = flow_ms;
+        let _ = ms(t);
+
+        // Stage 4b: tracking.
+        let t = Instant::now();
+        let _diag = self.tracker.step(&hyp.hypotheses, &motion, &self.grid, &self.config.tracking)?;
+        timings.tracking_ms = ms(t);
+
+        // Stage 5: decision.
+        let t = Instant::now();
+        let new_targets = decide(&mut self.tracker, self.frame, t_s, &self.config.decision);
+        timings.decision_ms = ms(t);
+
+        if motion.measured {
+            self.last_motion_m = motion.displacement_m;
+        }
+        self.prev_flow = Some(flow_img);
+        self.prev_t_s = Some(t_s);
+        let frame = self.frame;
+        self.frame += 1;
+        let tracks = self
+            .tracker
+            .tracks
+            .iter()
+            .map(|tr| {
+                let s = tr.estimate.state();
+                let c = tr.estimate.covariance();
+                TrackReport {
+                    track_id: tr.id,
+                    length: tr.length,
+                    state: [s[0], s[1], s[2]],
+                    covariance: std::array::from_fn(|r| std::array::from_fn(|k| c[(r, k)])),
+                    valid: tr.valid,
+                    in_view: tr.in_view,
+                    targeted: tr.targeted,
+                }
+            })
+            .collect();
+        timings.total_ms = ms(t_all);
+        Ok(StepOutput {
+            frame,
+            t_s,
+            hypotheses: hyp,
+            motion,
+            tracks,
+            new_targets,
+            timings,
+            ground,
+            colour_models: stage1.into_iter().map(|(m, _)| m).collect(),
+        })
+    }
+}

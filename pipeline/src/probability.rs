@@ -1,0 +1,262 @@
+//! Stage 1, the 2D probability map (thesis §4.1.2.1, Algorithm 2 lines 5–8).
+//!
+//! RGB → YCbCr (full range, BT.601 as in JPEG and OpenCV's `COLOR_RGB2YCrCb`), gamma
+//! correction `v^(1/gamma)` per channel (gamma = 1.5), PCA over the pixel colours, and
+//! the second principal axis as the map. Resolutions of DESIGN.md §5.2: the PCA sign is
+//! oriented so that a reference plant colour scores high, and the map is normalised to
+//! [0, 1] with the image's median colour (soil) at 0 and the plant reference at 1,
+//! clamped; maps are stored as `u8` = round(255 p).
+//!
+//! Because gamma acts per channel and the projection on the axis is linear, the map of
+//! a pixel is a sum of three per-channel lookups of its 8-bit Y, Cb, Cr: the
+//! [`ColourModel`] evaluates it with three 256-entry tables. The PCA is fitted on a
+//! strided sample of the pixels (see [`crate::config::ProbabilityConfig`]).
+
+use crate::config::ProbabilityConfig;
+use image::{GrayImage, RgbImage};
+use nalgebra::{Matrix3, SymmetricEigen, Vector3};
+
+/// Probability-map errors.
+#[derive(Debug, thiserror::Error)]
+pub enum ProbabilityError {
+    /// The image (or crop) holds no pixel to sample.
+    #[error("image region {width}x{height} has no pixels to fit the colour model on")]
+    Empty {
+        /// Width.
+        width: u32,
+        /// Height.
+        height: u32,
+    },
+    /// A configuration value is out of range.
+    #[error("probability config: {0}")]
+    BadConfig(String),
+    /// The chosen principal axis does not separate the plant reference from the soil.
+    #[error("principal axis {axis} does not separate plant from soil colours (difference {difference:.2e})")]
+    DegenerateAxis {
+        /// The axis index.
+        axis: usize,
+        /// Projection difference between plant reference and soil level.
+        difference: f64,
+    },
+}
+
+/// Full-range 8-bit YCbCr of an sRGB pixel (integer BT.601, as OpenCV/JPEG).
+#[inline]
+#[must_use]
+pub fn ycbcr_u8(r: u8, g: u8, b: u8) -> [u8; 3] {
+    // 14-bit fixed point like OpenCV; chroma centred at 128.
+    const HALF: i32 = 1 << 13;
+    let (r, g, b) = (i32::from(r), i32::from(g), i32::from(b));
+    let y = (4899 * r + 9617 * g + 1868 * b + HALF) >> 14;
+    let cb = ((-2765 * r - 5427 * g + 8192 * b + HALF) >> 14) + 128;
+    let cr = ((8192 * r - 6860 * g - 1332 * b + HALF) >> 14) + 128;
+    #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
+    [y.clamp(0, 255) as u8, cb.clamp(0, 255) as u8, cr.clamp(0, 255) as u8]
+}
+
+/// Gamma-corrected YCbCr in [0, 1] of an sRGB pixel: the colour the PCA works on.
+#[must_use]
+pub fn gamma_ycbcr(rgb: [u8; 3], gamma: f64) -> Vector3<f64> {
+    let ycc = ycbcr_u8(rgb[0], rgb[1], rgb[2]);
+    Vector3::from_fn(|i, _| (f64::from(ycc[i]) / 255.0).powf(1.0 / gamma))
+}
+
+/// The principal axes of the colour sample (diagnostics of stage 1).
+#[derive(Debug, Clone, PartialEq)]
+pub struct ColourPca {
+    /// Mean gamma-corrected (Y, Cb, Cr).
+    pub mean: [f64; 3],
+    /// Principal axes, largest variance first (unit vectors, sign oriented per [`ColourModel`]).
+    pub axes: [[f64; 3]; 3],
+    /// Variances along the axes, largest first.
+    pub variances: [f64; 3],
+    /// Pixels sampled.
+    pub samples: usize,
+}
+
+/// The pixel → probability function of one image: axis, normalisation and lookup tables.
+#[derive(Debug, Clone)]
+pub struct ColourModel {
+    /// The PCA it was built from.
+    pub pca: ColourPca,
+    /// The axis used (index into `pca.axes`), oriented so that plants score high.
+    pub axis: [f64; 3],
+    /// Projection of the median sample colour (maps to 0).
+    pub zero_level: f64,
+    /// Projection of the plant reference colour (maps to 1).
+    pub one_level: f64,
+    /// Fixed-point lookup tables (x 256 x 255) for Y, Cb, Cr.
+    lut: [[i32; 256]; 3],
+}
+
+/// Fixed-point scale of the lookup tables.
+const LUT_SHIFT: i32 = 8;
+
+impl ColourModel {
+    /// Fits the model on a strided sample of `img` restricted to `crop` (x, y, w, h).
+    ///
+    /// # Errors
+    /// [`ProbabilityError::Empty`], [`ProbabilityError::BadConfig`],
+    /// [`ProbabilityError::DegenerateAxis`].
+    pub fn fit(img: &RgbImage, crop: (u32, u32, u32, u32), cfg: &ProbabilityConfig) -> Result<Self, ProbabilityError> {
+        if !(cfg.gamma.is_finite() && cfg.gamma > 0.0) || cfg.principal_axis > 2 || cfg.pca_sample_stride_px == 0 {
+            return Err(ProbabilityError::BadConfig(format!(
+                "gamma {} (> 0), principal_axis {} (0..=2), pca_sample_stride_px {} (>= 1)",
+                cfg.gamma, cfg.principal_axis, cfg.pca_sample_stride_px
+            )));
+        }
+        let (x0, y0) = (crop.0.min(img.width()), crop.1.min(img.height()));
+        let x1 = crop.0.saturating_add(crop.2).min(img.width());
+        let y1 = crop.1.saturating_add(crop.3).min(img.height());
+        // Per-channel gamma table over 8-bit values.
+        let g: Vec<f64> = (0..256).map(|v| (f64::from(v) / 255.0).powf(1.0 / cfg.gamma)).collect();
+        let mut colours: Vec<Vector3<f64>> = Vec::new();
+        let stride = cfg.pca_sample_stride_px;
+        for y in (y0..y1).step_by(stride) {
+            for x in (x0..x1).step_by(stride) {
+                let p = img.get_pixel(x, y).0;
+                let c = ycbcr_u8(p[0], p[1], p[2]);
+                colours.push(Vector3::new(g[c[0] as usize], g[c[1] as usize], g[c[2] as usize]));
+            }
+        }
+        if colours.len() < 3 {
+            return Err(ProbabilityError::Empty { width: x1 - x0, height: y1 - y0 });
+        }
+        #[allow(clippy::cast_precision_loss)]
+        let n = colours.len() as f64;
+        let mean = colours.iter().sum::<Vector3<f64>>() / n;
+        let cov = colours.iter().fold(Matrix3::zeros(), |acc, c| {
+            let d = c - mean;
+            acc + d * d.transpose()
+        }) / n;
+        let eig = SymmetricEigen::new(cov);
+        let mut order = [0usize, 1, 2];
+        order.sort_by(|&a, &b| eig.eigenvalues[b].total_cmp(&eig.eigenvalues[a]));
+        let axes: [[f64; 3]; 3] = std::array::from_fn(|i| {
+            let v = eig.eigenvectors.column(order[i]);
+            [v[0], v[1], v[2]]
+        });
+        let variances: [f64; 3] = std::array::from_fn(|i| eig.eigenvalues[order[i]].max(0.0));
+        if axes.iter().flatten().chain(variances.iter()).any(|v| !v.is_finite()) {
+            return Err(ProbabilityError::DegenerateAxis { axis: cfg.principal_axis, difference: 0.0 });
+        }
+        let mut axis = Vector3::from(axes[cfg.principal_axis]);
+        let mut proj: Vec<f64> = colours.iter().map(|c| axis.dot(c)).collect();
+        let mid = proj.len() / 2;
+        proj.select_nth_unstable_by(mid, f64::total_cmp);
+        let mut zero = proj[mid];
+        let plant = gamma_ycbcr(cfg.plant_reference_rgb, cfg.gamma);
+        let mut one = axis.dot(&plant);
+        // A median as green as the plant reference (a view full of plants): use the soil reference.
+        if (one - zero).abs() < 1e-3 {
+            zero = axis.dot(&gamma_ycbcr(cfg.soil_reference_rgb, cfg.gamma));
+        }
+        if (one - zero).abs() < 1e-3 {
+            return Err(ProbabilityError::DegenerateAxis { axis: cfg.principal_axis, difference: (one - zero).abs() });
+        }
+        // Orient the sign so that plants score high.
+        if one < zero {
+            axis = -axis;
+            one = -one;
+            zero = -zero;
+        }
+        let scale = 255.0 * f64::from(1 << LUT_SHIFT) / (one - zero);
+        let mut lut = [[0i32; 256]; 3];
+        for (ch, table) in lut.iter_mut().enumerate() {
+            for (v, entry) in table.iter_mut().enumerate() {
+                let mut val = axis[ch] * g[v] * scale;
+                if ch == 0 {
+                    val -= zero * scale;
+                }
+                #[allow(clippy::cast_possible_truncation)]
+                {
+                    *entry = val.round() as i32;
+                }
+            }
+        }
+        let mut pca = ColourPca { mean: [mean.x, mean.y, mean.z], axes, variances, samples: colours.len() };
+        pca.axes[cfg.principal_axis] = [axis.x, axis.y, axis.z];
+        Ok(Self { pca, axis: [axis.x, axis.y, axis.z], zero_level: zero, one_level: one, lut })
+    }
+
+    /// Probability (0..=255) of one sRGB pixel.
+    #[inline]
+    #[must_use]
+    pub fn probability_u8(&self, r: u8, g: u8, b: u8) -> u8 {
+        let c = ycbcr_u8(r, g, b);
+        let acc = self.lut[0][c[0] as usize] + self.lut[1][c[1] as usize] + self.lut[2][c[2] as usize];
+        #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
+        {
+            ((acc + (1 << (LUT_SHIFT - 1))) >> LUT_SHIFT).clamp(0, 255) as u8
+        }
+    }
+
+    /// Probability in [0, 1] of one sRGB pixel, in floating point (the reference the
+    /// lookup tables approximate to within 1/255).
+    #[must_use]
+    pub fn probability(&self, rgb: [u8; 3], gamma: f64) -> f64 {
+        let v = gamma_ycbcr(rgb, gamma);
+        ((Vector3::from(self.axis).dot(&v) - self.zero_level) / (self.one_level - self.zero_level)).clamp(0.0, 1.0)
+    }
+
+    /// Writes the map of the crop (x, y, w, h) of `img` into `dst` (row-major, w wide).
+    ///
+    /// # Errors
+    /// [`ProbabilityError::BadConfig`] when the crop leaves the image or `dst` has the wrong length.
+    pub fn map_crop(&self, img: &RgbImage, crop: (u32, u32, u32, u32), dst: &mut [u8]) -> Result<(), ProbabilityError> {
+        let (x0, y0, w, h) = crop;
+        if x0.saturating_add(w) > img.width() || y0.saturating_add(h) > img.height() || dst.len() != (w as usize) * (h as usize) {
+            return Err(ProbabilityError::BadConfig(format!(
+                "crop {crop:?} of a {}x{} image into {} px",
+                img.width(),
+                img.height(),
+                dst.len()
+            )));
+        }
+        let raw = img.as_raw();
+        let iw = img.width() as usize;
+        for (r, out_row) in dst.chunks_exact_mut(w as usize).enumerate() {
+            let start = ((y0 as usize + r) * iw + x0 as usize) * 3;
+            let src_row = &raw[start..start + 3 * w as usize];
+            for (o, px) in out_row.iter_mut().zip(src_row.chunks_exact(3)) {
+                *o = self.probability_u8(px[0], px[1], px[2]);
+            }
+        }
+        Ok(())
+    }
+}
+
+/// The probability map of a whole image with its colour model (stage 1 output).
+#[derive(Debug, Clone)]
+pub struct ProbabilityMap {
+    /// p in [0, 1] as u8 = round(255 p), same size as the input.
+    pub map: GrayImage,
+    /// The colour model (PCA diagnostics, normalisation levels).
+    pub model: ColourModel,
+}
+
+/// Stage 1 on a whole image: fits the colour PCA and maps every pixel.
+///
+/// # Errors
+/// As [`ColourModel::fit`].
+///
+/// # Example
+/// ```
+/// use image::{Rgb, RgbImage};
+/// use pipeline::{config::ProbabilityConfig, probability::probability_map};
+/// // Soil of two brightnesses (the first principal axis), a green spear (the second).
+/// let mut img = RgbImage::from_fn(64, 64, |x, y| {
+///     if (x / 3 + y / 3) % 2 == 0 { Rgb([110, 85, 60]) } else { Rgb([55, 43, 30]) }
+/// });
+/// for y in 20..44 { for x in 28..36 { img.put_pixel(x, y, Rgb([70, 140, 50])); } }
+/// let m = probability_map(&img, &ProbabilityConfig::default()).unwrap();
+/// assert!(m.map.get_pixel(31, 30).0[0] > 200);
+/// assert!(m.map.get_pixel(5, 5).0[0] < 20);
+/// ```
+pub fn probability_map(img: &RgbImage, cfg: &ProbabilityConfig) -> Result<ProbabilityMap, ProbabilityError> {
+    let crop = (0, 0, img.width(), img.height());
+    let model = ColourModel::fit(img, crop, cfg)?;
+    let mut map = GrayImage::new(img.width(), img.height());
+    model.map_crop(img, crop, &mut map)?;
+    Ok(ProbabilityMap { map, model })
+}

@@ -1,0 +1,114 @@
+//! Stage-3 geometry against closed forms: ideal toes drawn from known cameras, the
+//! Steiner ellipse of an equilateral triangle, and the height formula's round trip.
+#![allow(clippy::unwrap_used, clippy::expect_used, missing_docs)]
+
+use image::{GrayImage, Luma};
+use nalgebra::Vector2;
+use pipeline::Calibration;
+use pipeline::config::{GroundConfig, HypothesisConfig};
+use pipeline::ground::GroundGrid;
+use pipeline::hypotheses::{CameraGeometry, find_hypotheses, height_from_toe, intersect_lines, steiner_matrix, toe_from_height};
+
+/// Draws the ideal toe of a vertical segment (base, height) seen from `cam`: a strip of
+/// `width_m` from the base along the direction away from the camera foot.
+fn draw_toe(img: &mut GrayImage, grid: &GroundGrid, cam: &CameraGeometry, base: Vector2<f64>, height_m: f64, width_m: f64) {
+    let u = (base - cam.foot_m).normalize();
+    let n = Vector2::new(-u.y, u.x);
+    let l = toe_from_height(height_m, (base - cam.foot_m).norm(), cam.height_m).unwrap();
+    for row in 0..grid.height_px {
+        for col in 0..grid.width_px {
+            let p = grid.ground_from_pixel(f64::from(col) + 0.5, f64::from(row) + 0.5) - base;
+            let (s, t) = (p.dot(&u), p.dot(&n));
+            if s >= 0.0 && s <= l && t.abs() <= width_m / 2.0 {
+                img.put_pixel(col, row, Luma([255]));
+            }
+        }
+    }
+}
+
+#[test]
+fn ideal_toes_give_base_within_1mm_and_height_within_3mm() {
+    let calib = Calibration::nominal(2048, 1536).unwrap();
+    let cams: Vec<CameraGeometry> = calib.cameras.iter().map(|c| CameraGeometry { foot_m: c.foot_m(), height_m: c.centre_m().z }).collect();
+    let grid = GroundGrid::new(&GroundConfig::default()).unwrap();
+    let cfg = HypothesisConfig::default();
+    for &(bx, by, h) in &[(0.45, 0.02, 0.22), (0.38, -0.17, 0.24), (0.52, 0.21, 0.15), (0.33, 0.0, 0.30)] {
+        let base = Vector2::new(bx, by);
+        let mut ground = Vec::new();
+        for cam in &cams {
+            let mut img = GrayImage::new(grid.width_px, grid.height_px);
+            draw_toe(&mut img, &grid, cam, base, h, 0.012);
+            ground.push(img);
+        }
+        let out = find_hypotheses(&ground, &cams, &grid, &cfg).unwrap();
+        let acc: Vec<_> = out.accepted().collect();
+        assert_eq!(acc.len(), 1, "spear at ({bx}, {by}) h {h}: {:#?}", out.hypotheses);
+        let hyp = acc[0];
+        let err_mm = (hyp.mean_m - base).norm() * 1e3;
+        assert!(err_mm < 1.0, "base error {err_mm:.3} mm for ({bx}, {by})");
+        let herr_mm = (hyp.height_m - h).abs() * 1e3;
+        assert!(herr_mm < 3.0, "height error {herr_mm:.3} mm for h {h} (per camera {:?})", hyp.heights_m);
+        assert!(hyp.covariance_m2.iter().all(|v| v.is_finite()));
+    }
+}
+
+#[test]
+fn steiner_ellipse_of_equilateral_triangle_is_its_circumcircle() {
+    let r = 0.004;
+    let v: [Vector2<f64>; 3] = std::array::from_fn(|k| {
+        let a = 0.3 + f64::from(u8::try_from(k).unwrap()) * std::f64::consts::TAU / 3.0;
+        Vector2::new(0.5 + r * a.cos(), -0.1 + r * a.sin())
+    });
+    let m = steiner_matrix(&v);
+    let eig = m.symmetric_eigenvalues();
+    // Both semi-axes equal the circumradius: 2C = r^2 I.
+    for e in eig.iter() {
+        assert!((e.sqrt() - r).abs() < 1e-12, "semi-axis {} vs circumradius {r}", e.sqrt());
+    }
+    assert!(m[(0, 1)].abs() < 1e-15);
+    // The vertices lie on the ellipse (x - mu)^T (2C)^-1 (x - mu) = 1.
+    let mu = (v[0] + v[1] + v[2]) / 3.0;
+    let inv = m.try_inverse().unwrap();
+    for p in &v {
+        let d = p - mu;
+        assert!(((d.transpose() * inv * d)[(0, 0)] - 1.0).abs() < 1e-9);
+    }
+}
+
+#[test]
+fn steiner_ellipse_passes_through_vertices_of_any_triangle() {
+    let v = [Vector2::new(0.0, 0.0), Vector2::new(0.01, 0.001), Vector2::new(0.003, 0.006)];
+    let m = steiner_matrix(&v);
+    let mu = (v[0] + v[1] + v[2]) / 3.0;
+    let inv = m.try_inverse().unwrap();
+    for p in &v {
+        let d = p - mu;
+        assert!(((d.transpose() * inv * d)[(0, 0)] - 1.0).abs() < 1e-9);
+    }
+}
+
+#[test]
+fn height_formula_round_trip() {
+    for &z in &[0.6, 0.8, 1.2] {
+        for &d in &[0.2, 0.55, 0.9] {
+            for &h in &[0.01, 0.1, 0.22, 0.35] {
+                let l = toe_from_height(h, d, z).unwrap();
+                // Independent: similar triangles, tip ray from (0, z) through (d, h) meets z = 0 at d + l.
+                let ground_hit = d * z / (z - h);
+                assert!((ground_hit - d - l).abs() < 1e-12);
+                assert!((height_from_toe(l, d, z) - h).abs() < 1e-12);
+            }
+        }
+    }
+    assert!(toe_from_height(0.9, 0.5, 0.8).is_none());
+    assert_eq!(height_from_toe(0.1, -0.2, 0.8), 0.0);
+}
+
+#[test]
+fn parallel_lines_do_not_intersect() {
+    let p = Vector2::new(0.0, 0.0);
+    let d = Vector2::new(1.0, 0.0);
+    assert!(intersect_lines(&p, &d, &Vector2::new(0.0, 1.0), &d).is_none());
+    let x = intersect_lines(&p, &d, &Vector2::new(0.3, 1.0), &Vector2::new(0.0, 1.0)).unwrap();
+    assert!((x - Vector2::new(0.3, 0.0)).norm() < 1e-12);
+}

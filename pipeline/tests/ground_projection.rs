@@ -1,0 +1,71 @@
+//! Stage 2: the homography maps ground points where the camera projects them, and the
+//! precomputed warp map agrees with imageproc's homography warp.
+#![allow(clippy::unwrap_used, clippy::expect_used, missing_docs)]
+
+use image::{GrayImage, Luma};
+use nalgebra::Vector3;
+use pipeline::Calibration;
+use pipeline::config::GroundConfig;
+use pipeline::ground::{GroundGrid, GroundWarpMap, project_to_ground};
+
+#[test]
+fn homography_is_the_projection_of_ground_points() {
+    let calib = Calibration::nominal(2048, 1536).unwrap();
+    for cam in &calib.cameras {
+        let h = cam.ground_homography();
+        // p3 ~ vanishing point of z; H = [p1 p2 p4] must agree with the full projection.
+        for &(x, y) in &[(0.3, 0.0), (0.55, 0.2), (0.8, -0.4)] {
+            let q = h * Vector3::new(x, y, 1.0);
+            let p = cam.project_ground(x, y).unwrap();
+            assert!((q.x / q.z - p.x).abs() < 1e-9 && (q.y / q.z - p.y).abs() < 1e-9);
+        }
+    }
+    // All three optical axes hit the ground near (0.55, 0).
+    for cam in &calib.cameras {
+        let p = cam.project_ground(0.55, 0.0).unwrap();
+        assert!((p.x - 1024.0).abs() < 1e-6 && (p.y - 768.0).abs() < 1e-6, "{p:?}");
+    }
+}
+
+#[test]
+fn warp_map_agrees_with_imageproc_warp() {
+    let calib = Calibration::nominal(1024, 768).unwrap();
+    let grid = GroundGrid::new(&GroundConfig::default()).unwrap();
+    // A smooth test pattern (bilinear interpolation of both must agree closely).
+    let map = GrayImage::from_fn(1024, 768, |x, y| {
+        let v = 127.5 + 100.0 * ((f64::from(x) / 23.0).sin() * (f64::from(y) / 17.0).cos());
+        Luma([v.round() as u8])
+    });
+    for cam in &calib.cameras {
+        let reference = project_to_ground(&map, cam, &grid).unwrap();
+        let wm = GroundWarpMap::new(cam, &grid).unwrap();
+        let (x0, y0, w, h) = wm.crop;
+        let crop: Vec<u8> = (y0..y0 + h).flat_map(|y| (x0..x0 + w).map(move |x| (x, y))).map(|(x, y)| map.get_pixel(x, y).0[0]).collect();
+        let mut ours = vec![0u8; (grid.width_px * grid.height_px) as usize];
+        wm.warp_into(&crop, &mut ours).unwrap();
+        let mut worst = 0i32;
+        let mut compared = 0;
+        for (i, (a, b)) in ours.iter().zip(reference.as_raw()).enumerate() {
+            let (col, row) = (i as u32 % grid.width_px, i as u32 / grid.width_px);
+            if !wm.sees(col, row) || *b == 0 {
+                continue;
+            }
+            compared += 1;
+            worst = worst.max((i32::from(*a) - i32::from(*b)).abs());
+        }
+        assert!(compared > 500_000, "{compared}");
+        assert!(worst <= 3, "camera {}: largest difference {worst}", cam.name);
+    }
+}
+
+#[test]
+fn wrong_image_size_and_bad_region_are_errors() {
+    let calib = Calibration::nominal(1024, 768).unwrap();
+    let grid = GroundGrid::new(&GroundConfig::default()).unwrap();
+    assert!(project_to_ground(&GrayImage::new(640, 480), &calib.cameras[0], &grid).is_err());
+    let bad = GroundConfig { x_min_m: 0.9, ..GroundConfig::default() };
+    assert!(GroundGrid::new(&bad).is_err());
+    // A region far beside the bed is not in the cameras' view.
+    let far = GroundGrid::from_bounds(0.25, 0.85, 5.0, 6.0, 0.001).unwrap();
+    assert!(GroundWarpMap::new(&calib.cameras[1], &far).is_err());
+}
