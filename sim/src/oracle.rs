@@ -80,11 +80,8 @@ impl OracleTargets {
             })
             .collect();
         targets.sort_by(|a, b| a.available_s.total_cmp(&b.available_s).then(a.id.cmp(&b.id)));
-        let obstacles = bed
-            .spears
-            .iter()
-            .map(|s| Obstacle { id: s.id, base_m: s.base_m, radius_m: 0.5 * s.diameter_m, height_m: s.height_m })
-            .collect();
+        let obstacles =
+            bed.spears.iter().map(|s| Obstacle { id: s.id, base_m: s.base_m, tip_m: s.tip_m, radius_m: 0.5 * s.diameter_m }).collect();
         Self { targets, next: 0, obstacles }
     }
 

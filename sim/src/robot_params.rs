@@ -33,16 +33,17 @@ pub struct ToolParams {
     /// Distance from the platform centre down to the blade's plane, m. Default 0.15.
     pub length_m: f64,
     /// Blade half extents (x along travel, y along the swing, z thickness), m.
-    /// Default (0.012, 0.015, 0.003): a 2.4 cm wide blade, wide enough for the
-    /// thickest spear (22 mm) and narrow enough to pass between cluster neighbours.
+    /// Default (0.011, 0.015, 0.003): a 2.2 cm wide blade, as wide as the thickest
+    /// spear (22 mm, market grade "large") and narrow enough to pass between
+    /// cluster neighbours.
     pub blade_half_extents_m: [f64; 3],
-    /// Glove half extents (a palm standing on the blade), m. Default (0.012, 0.012, 0.06).
+    /// Glove half extents (a palm standing on the blade), m. Default (0.010, 0.012, 0.06).
     pub glove_half_extents_m: [f64; 3],
 }
 
 impl Default for ToolParams {
     fn default() -> Self {
-        Self { length_m: 0.15, blade_half_extents_m: [0.012, 0.015, 0.003], glove_half_extents_m: [0.02, 0.015, 0.06] }
+        Self { length_m: 0.15, blade_half_extents_m: [0.011, 0.015, 0.003], glove_half_extents_m: [0.02, 0.015, 0.06] }
     }
 }
 
@@ -54,9 +55,10 @@ pub struct SwingParams {
     pub cut_height_m: f64,
     /// Blade speed through the spear, relative to the ground, m/s. Default 2.5.
     pub cutting_speed_m_per_s: f64,
-    /// Straight blade travel at cutting speed before the spear, m. Default 0.02.
+    /// Straight blade travel at cutting speed before the spear, m. Default 0.015.
     pub approach_lead_m: f64,
-    /// Straight blade travel at cutting speed after the spear, m. Default 0.02.
+    /// Straight blade travel at cutting speed after the spear, m. Default 0.01 (the
+    /// blade reaches 15 mm beyond its centre already).
     pub follow_through_m: f64,
     /// Blade rise from the cut to the release, m. Default 0.14.
     pub lift_m: f64,
@@ -69,7 +71,8 @@ pub struct SwingParams {
     pub hover_y_m: f64,
     /// Largest swing angle of the blade pass away from the y axis, rad. The planner
     /// tries angles up to this one to keep the blade clear of known neighbours.
-    /// Default 1.2 (69°).
+    /// Default π/2 (90°: with both sides, every direction is available; the throw
+    /// turns the carried spear towards its tray).
     pub max_pass_angle_rad: f64,
 }
 
@@ -78,13 +81,13 @@ impl Default for SwingParams {
         Self {
             cut_height_m: 0.02,
             cutting_speed_m_per_s: 2.5,
-            approach_lead_m: 0.02,
-            follow_through_m: 0.02,
+            approach_lead_m: 0.015,
+            follow_through_m: 0.01,
             lift_m: 0.14,
             release_travel_m: 0.10,
             hover_height_m: 0.30,
             hover_y_m: 0.30,
-            max_pass_angle_rad: 1.2,
+            max_pass_angle_rad: std::f64::consts::FRAC_PI_2,
         }
     }
 }

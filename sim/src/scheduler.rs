@@ -23,6 +23,11 @@ const WINDOW_MARGIN_M: f64 = 0.06;
 /// planned again at a later decision (the robot waits at its hover pose meanwhile
 /// instead of creeping towards the bed).
 const MAX_APPROACH_S: f64 = 0.35;
+/// Step between the pass angles tried, rad (15°).
+const ANGLE_STEP_RAD: f64 = std::f64::consts::PI / 12.0;
+/// A swing that would touch a known neighbour is deferred while the target's deadline
+/// is more than this beyond the planning horizon, s.
+const DEFER_SLACK_S: f64 = 0.05;
 /// How many pending targets (by deadline) are tried per decision.
 const CANDIDATES: usize = 3;
 
@@ -130,8 +135,10 @@ impl Scheduler {
     pub fn decide(&mut self, now_s: f64, start: &MotionState, planner: &SwingPlanner<'_>, obstacles: &[Obstacle]) -> Option<SwingPlan> {
         let sw = &planner.robot.params.swing;
         self.expire(now_s, sw.approach_lead_m / sw.cutting_speed_m_per_s + 0.03);
-        let a = sw.max_pass_angle_rad;
-        let angles = [0.0, 0.25 * a, -0.25 * a, 0.5 * a, -0.5 * a, 0.75 * a, -0.75 * a, a, -a];
+        // Pass angles from straight across the bed out to the largest, in steps of
+        // 15 degrees, nearest to straight first.
+        let steps = (sw.max_pass_angle_rad / ANGLE_STEP_RAD + 1e-9).floor() as i32;
+        let angles: Vec<f64> = (0..=steps).flat_map(|k| [f64::from(k), -f64::from(k)]).skip(1).map(|k| k * ANGLE_STEP_RAD).collect();
         let sides = [self.next_side, -self.next_side];
         let horizon = now_s + MAX_APPROACH_S;
         for idx in 0..self.pending.len().min(CANDIDATES) {
@@ -157,6 +164,12 @@ impl Scheduler {
                         break 'search;
                     }
                 }
+            }
+            // A swing that would touch a neighbour waits while the target's deadline
+            // leaves room for a cleaner one (the rig's motion changes what is
+            // reachable from where).
+            if best.as_ref().is_some_and(|b| b.predicted_contacts > 0 && p.deadline_s > horizon + DEFER_SLACK_S) {
+                continue;
             }
             if let Some(plan) = best {
                 self.pending.remove(idx);

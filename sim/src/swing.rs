@@ -31,7 +31,7 @@ const FLIGHT_TIMES_S: [f64; 9] = [0.10, 0.13, 0.16, 0.19, 0.22, 0.26, 0.30, 0.35
 /// Height above the cut from which the approach dives onto the pass, m.
 const DIVE_HEIGHT_M: f64 = 0.08;
 /// Duration of the dive, s.
-const DIVE_S: f64 = 0.05;
+const DIVE_S: f64 = 0.08;
 /// Step of the cut-time search, s.
 pub const CUT_TIME_STEP_S: f64 = 0.005;
 /// Samples per segment for the joint-space (IK, rate, torque) check.
@@ -39,7 +39,7 @@ const JOINT_SAMPLES: usize = 12;
 /// Sample period of the swept-volume check against known neighbours, s.
 const SWEEP_SAMPLE_S: f64 = 0.002;
 /// Margin added to the tool's boxes in the swept-volume check, m.
-const SWEEP_MARGIN_M: f64 = 0.004;
+const SWEEP_MARGIN_M: f64 = 0.003;
 
 /// The rig's nominal motion along x as the planner assumes it (constant speed; the
 /// planner does not know the vibration).
@@ -80,6 +80,8 @@ pub struct SwingPlan {
     pub landing_m: DVec3,
     /// Known neighbours the planned tool path touches.
     pub predicted_contacts: usize,
+    /// Their ids.
+    pub predicted_contact_ids: Vec<u32>,
 }
 
 /// Plans swings for one robot.
@@ -235,19 +237,32 @@ impl<'a> SwingPlanner<'a> {
     }
 
     /// Counts known neighbours that the tool's boxes (blade and glove, inflated by a
-    /// small margin) sweep through between `from_s` and `to_s`.
-    fn predicted_contacts(&self, segments: &[QuinticSegment], obstacles: &[Obstacle], target: &Target) -> usize {
+    /// small margin and the neighbour's radius) sweep through. Each neighbour is its
+    /// base-to-tip segment, sampled every centimetre.
+    fn predicted_contacts(&self, segments: &[QuinticSegment], obstacles: &[Obstacle], target: &Target) -> Vec<u32> {
         let tool = &self.robot.params.tool;
         let b = DVec3::from_array(tool.blade_half_extents_m);
         let g = DVec3::from_array(tool.glove_half_extents_m);
         let glove_dz = b.z + g.z;
-        let (Some(first), Some(last)) = (segments.first(), segments.last()) else { return 0 };
+        let (Some(first), Some(last)) = (segments.first(), segments.last()) else { return Vec::new() };
         let (t0, t1) = (first.start_s, last.end_s());
-        let centre = target.cut_point_m.as_dvec3();
-        let near: Vec<&Obstacle> = obstacles.iter().filter(|o| (o.base_m.as_dvec3() - centre).truncate().length() < 0.6).collect();
         // The target itself is an obstacle to the approach (hitting it from above would
         // cut it off high), not to the dive and the pass.
         let approach_end = first.end_s();
+        let centre = target.cut_point_m.as_dvec3();
+        let near: Vec<(u32, f64, Vec<DVec3>)> = obstacles
+            .iter()
+            .filter(|o| {
+                let (a, c) = (o.base_m.as_dvec3(), o.tip_m.as_dvec3());
+                (a - centre).truncate().length().min((c - centre).truncate().length()) < 0.6
+            })
+            .map(|o| {
+                let (a, c) = (o.base_m.as_dvec3(), o.tip_m.as_dvec3());
+                let n = ((c - a).length() / 0.01).ceil().max(1.0) as usize;
+                let pts = (0..=n).map(|k| a + (c - a) * (k as f64 / n as f64)).collect();
+                (o.id, f64::from(o.radius_m) + SWEEP_MARGIN_M, pts)
+            })
+            .collect();
         let mut hit = vec![false; near.len()];
         let mut t = t0;
         let mut k = 0;
@@ -256,24 +271,23 @@ impl<'a> SwingPlanner<'a> {
                 k += 1;
             }
             let blade = self.robot.blade_from_platform(segments[k].state_at(t).position_m);
-            for (i, o) in near.iter().enumerate() {
-                if hit[i] || (o.id == target.id && t > approach_end) {
+            // Rig-frame offset of world points at this instant.
+            let shift = DVec3::X * (self.rig.start_x_m + self.rig.speed_m_per_s * t);
+            for (i, (id, r, pts)) in near.iter().enumerate() {
+                if hit[i] || (*id == target.id && t > approach_end) {
                     continue;
                 }
-                let base = self.rig.rig_from_world(o.base_m.as_dvec3(), t);
-                let r = f64::from(o.radius_m) + SWEEP_MARGIN_M;
-                let top = base.z + f64::from(o.height_m);
                 for (c, h) in [(blade, b), (blade + DVec3::Z * glove_dz, g)] {
-                    let dx = ((base.x - c.x).abs() - h.x).max(0.0);
-                    let dy = ((base.y - c.y).abs() - h.y).max(0.0);
-                    if dx * dx + dy * dy < r * r && c.z - h.z < top && c.z + h.z > base.z {
+                    // Exact sphere-box test for each sample point of the neighbour.
+                    if pts.iter().any(|p| ((*p - shift - c).abs() - h).max(DVec3::ZERO).length_squared() < r * r) {
                         hit[i] = true;
+                        break;
                     }
                 }
             }
             t += SWEEP_SAMPLE_S;
         }
-        hit.iter().filter(|h| **h).count()
+        near.iter().zip(&hit).filter(|(_, h)| **h).map(|(n, _)| n.0).collect()
     }
 
     /// Plans a swing for `target` with the platform in `start` at `start_s`: the
@@ -301,9 +315,13 @@ impl<'a> SwingPlanner<'a> {
             let s_in = self.pass_start(target, side, angle, cut_s);
             // The approach dives onto the pass from above, so that the blade is low only
             // over the last few centimetres before the spear.
+            // It drops almost vertically (at rest relative to the ground horizontally)
+            // and accelerates into the pass over the last few centimetres.
+            let ground_still = -DVec3::X * self.rig.speed_m_per_s;
+            let v_pass = s_in.velocity_m_per_s - ground_still;
             let dive = MotionState {
-                position_m: s_in.position_m + DVec3::Z * DIVE_HEIGHT_M - s_in.velocity_m_per_s * DIVE_S,
-                velocity_m_per_s: s_in.velocity_m_per_s - DVec3::Z * (2.0 * DIVE_HEIGHT_M / DIVE_S),
+                position_m: s_in.position_m + DVec3::Z * DIVE_HEIGHT_M - v_pass * (0.5 * DIVE_S) - ground_still * DIVE_S,
+                velocity_m_per_s: ground_still - DVec3::Z * (2.0 * DIVE_HEIGHT_M / DIVE_S),
                 acceleration_m_per_s2: DVec3::ZERO,
             };
             let approach = QuinticSegment::hermite(start_s, approach_s - DIVE_S, start, &dive);
@@ -314,7 +332,7 @@ impl<'a> SwingPlanner<'a> {
                 && let Some((_, [pass, throw, recover], release, landing)) = self.pass_throw_recover(target, side, angle, cut_s)
             {
                 let segments = vec![approach, dive_seg, pass, throw, recover];
-                let predicted_contacts = self.predicted_contacts(&segments[..4], obstacles, target);
+                let predicted_contact_ids = self.predicted_contacts(&segments[..4], obstacles, target);
                 return Some(SwingPlan {
                     target_id: target.id,
                     side,
@@ -324,7 +342,8 @@ impl<'a> SwingPlanner<'a> {
                     cut_s,
                     release_state: release,
                     landing_m: landing,
-                    predicted_contacts,
+                    predicted_contacts: predicted_contact_ids.len(),
+                    predicted_contact_ids,
                 });
             }
             cut_s += CUT_TIME_STEP_S;

@@ -26,8 +26,8 @@ pub struct Obstacle {
     pub id: u32,
     /// Base centre, world frame, m.
     pub base_m: Vec3,
+    /// Tip, world frame, m (a leaning or fallen spear reaches far from its base).
+    pub tip_m: Vec3,
     /// Radius, m.
     pub radius_m: f32,
-    /// Height above the base, m.
-    pub height_m: f32,
 }

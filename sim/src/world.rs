@@ -124,6 +124,7 @@ pub struct HarvesterWorld {
     /// Spears, in the bed's order.
     pub spears: Vec<SpearSim>,
     time_s: f64,
+    steps: u64,
     dt_s: f64,
     prev_blade_world: Vec3,
     blade_on_soil: bool,
@@ -266,6 +267,7 @@ impl HarvesterWorld {
             rig,
             spears,
             time_s: 0.0,
+            steps: 0,
             dt_s: 1.0 / rate,
             prev_blade_world,
             blade_on_soil: false,
@@ -312,7 +314,8 @@ impl HarvesterWorld {
     /// contacts are not collateral) and `carrying` whether the glove may pick up a cut
     /// spear (from the pass until the release).
     pub fn step(&mut self, next: &MotionState, target_index: Option<usize>, carrying: bool, release_now: bool) {
-        let t_next = self.time_s + self.dt_s;
+        // Time from the step count: no drift from summing the step.
+        let t_next = (self.steps + 1) as f64 * self.dt_s;
         let world_from_rig = self.world_from_rig(t_next);
         let platform_pose = Self::platform_pose(&world_from_rig, next.position_m);
         if let Some(b) = self.physics.bodies.get_mut(self.platform) {
@@ -333,6 +336,7 @@ impl HarvesterWorld {
             }
         }
         self.physics.step();
+        self.steps += 1;
         self.time_s = t_next;
         self.after_step(target_index, carrying);
     }
