@@ -191,6 +191,9 @@ pub struct GroundWarpMap {
     weights: Vec<[u8; 2]>,
     /// Share of cells the camera sees.
     pub visible_fraction: f64,
+    /// Per crop row: the half-open column span [start, end) the cells sample (empty
+    /// when start >= end). Pixels outside it need no probability.
+    pub row_spans: Vec<(u32, u32)>,
 }
 
 impl GroundWarpMap {
@@ -243,6 +246,7 @@ impl GroundWarpMap {
         let crop = if full_image { (0, 0, camera.width, camera.height) } else { (x0, y0, x1 - x0 + 1, y1 - y0 + 1) };
         let (x0, y0) = (crop.0, crop.1);
         let cw = crop.2;
+        let mut row_spans = vec![(u32::MAX, 0u32); crop.3 as usize];
         let mut index = vec![OUTSIDE; gw * gh];
         let mut weights = vec![[0u8; 2]; gw * gh];
         for (i, &(px, py)) in src.iter().enumerate() {
@@ -252,12 +256,18 @@ impl GroundWarpMap {
                 {
                     let (ix, iy) = (fx as u32 - x0, fy as u32 - y0);
                     index[i] = iy * cw + ix;
+                    for r in [iy as usize, iy as usize + 1] {
+                        if let Some(span) = row_spans.get_mut(r) {
+                            span.0 = span.0.min(ix);
+                            span.1 = span.1.max(ix + 2);
+                        }
+                    }
                     // Weights rounded to 1/256; 255 at most so that the 4 weights stay in u8 arithmetic.
                     weights[i] = [((px - fx) * 256.0).round().min(255.0) as u8, ((py - fy) * 256.0).round().min(255.0) as u8];
                 }
             }
         }
-        Ok(Self { grid: *grid, crop, index, weights, visible_fraction })
+        Ok(Self { grid: *grid, crop, index, weights, visible_fraction, row_spans })
     }
 
     /// Whether a cell is seen by the camera.
@@ -319,5 +329,61 @@ impl GroundWarpMap {
                 *d = ((top * (256 - wy) + bot * wy + (1 << 15)) >> 16).min(255) as u8;
             }
         }
+    }
+
+    /// Bilinearly interpolates an RGB8 image (row-major, 3 bytes a pixel, `crop.2` wide:
+    /// build the map with [`GroundWarpMap::new_full_image`]) at every cell and writes
+    /// `colour(rgb)` into `dst`; unseen cells get 0. Rows run in parallel.
+    ///
+    /// This fuses stages 1 and 2 for per-pixel maps: the probability of the interpolated
+    /// colour instead of the interpolation of probabilities (they differ only by the
+    /// gamma's curvature between neighbouring pixels).
+    ///
+    /// # Errors
+    /// [`GroundError::BadRegion`] when `raw` is smaller than the crop or `dst` is not the grid's size.
+    pub fn warp_rgb_with<F: Fn([u8; 3]) -> u8 + Sync>(&self, raw: &[u8], colour: F, dst: &mut [u8]) -> Result<(), GroundError> {
+        use rayon::prelude::*;
+        let cw = self.crop.2 as usize;
+        if raw.len() < 3 * cw * self.crop.3 as usize || dst.len() != self.index.len() {
+            return Err(GroundError::BadRegion(format!(
+                "rgb warp buffers: src {} (need {}), dst {} (need {})",
+                raw.len(),
+                3 * cw * self.crop.3 as usize,
+                dst.len(),
+                self.index.len()
+            )));
+        }
+        let gw = self.grid.width_px as usize;
+        let rows_per_chunk = 32;
+        dst.par_chunks_mut(gw * rows_per_chunk).enumerate().for_each(|(chunk, out)| {
+            let start = chunk * gw * rows_per_chunk;
+            let idx = &self.index[start..start + out.len()];
+            let wts = &self.weights[start..start + out.len()];
+            for ((d, &i), w) in out.iter_mut().zip(idx).zip(wts) {
+                if i == OUTSIDE {
+                    *d = 0;
+                    continue;
+                }
+                let i = 3 * i as usize;
+                let j = i + 3 * cw;
+                // Fixed-length windows: the compiler drops the per-channel bounds checks.
+                let (Some(p0), Some(p1)) = (raw.get(i..i + 6), raw.get(j..j + 6)) else {
+                    *d = 0;
+                    continue;
+                };
+                let (wx, wy) = (u32::from(w[0]), u32::from(w[1]));
+                let mut rgb = [0u8; 3];
+                for (c, v) in rgb.iter_mut().enumerate() {
+                    let top = u32::from(p0[c]) * (256 - wx) + u32::from(p0[3 + c]) * wx;
+                    let bot = u32::from(p1[c]) * (256 - wx) + u32::from(p1[3 + c]) * wx;
+                    #[allow(clippy::cast_possible_truncation)]
+                    {
+                        *v = ((top * (256 - wy) + bot * wy + (1 << 15)) >> 16).min(255) as u8;
+                    }
+                }
+                *d = colour(rgb);
+            }
+        });
+        Ok(())
     }
 }

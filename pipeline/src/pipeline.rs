@@ -54,6 +54,9 @@ pub enum PipelineError {
     /// Stage 4b.
     #[error(transparent)]
     Tracking(#[from] TrackingError),
+    /// A worker panicked while holding a buffer.
+    #[error("internal buffer poisoned by a panic")]
+    Poisoned,
     /// Time stamps must increase.
     #[error("time stamp {t_s} s is not after the previous {prev_s} s")]
     Time {
@@ -67,9 +70,9 @@ pub enum PipelineError {
 /// Wall-clock milliseconds of each stage of one step.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
 pub struct StageTimings {
-    /// Stage 1: colour model fit + map of the ROI crops.
+    /// Stage 1: colour model (PCA) fit on each camera's ROI crop, and the map of the pixels the warp samples.
     pub probability_ms: f64,
-    /// Stage 2: warps onto the ground grid (probability and flow luminance).
+    /// Stage 2: warps onto the ground grid (probability, and luminance for the flow).
     pub ground_projection_ms: f64,
     /// Stage 3: threshold, closing, labelling, blobs, hypotheses.
     pub hypotheses_ms: f64,
@@ -148,6 +151,8 @@ pub struct Pipeline {
     config: PipelineConfig,
     grid: GroundGrid,
     warp: Vec<GroundWarpMap>,
+    /// Reused per-camera probability buffers (crop size).
+    buffers: Vec<std::sync::Mutex<Vec<u8>>>,
     flow_grid: GroundGrid,
     flow_warp: Vec<GroundWarpMap>,
     tracker: Tracker,
@@ -155,6 +160,14 @@ pub struct Pipeline {
     last_motion_m: [f64; 2],
     prev_t_s: Option<f64>,
     frame: u64,
+}
+
+/// 8-bit luma (BT.601) of an sRGB pixel.
+fn luma_u8(c: [u8; 3]) -> u8 {
+    #[allow(clippy::cast_possible_truncation)]
+    {
+        ((77 * u32::from(c[0]) + 150 * u32::from(c[1]) + 29 * u32::from(c[2]) + 128) >> 8) as u8
+    }
 }
 
 fn ms(since: Instant) -> f64 {
@@ -174,6 +187,7 @@ impl Pipeline {
         let g = &config.ground;
         let flow_grid = GroundGrid::from_bounds(g.x_min_m, g.x_max_m, g.y_min_m, g.y_max_m, config.flow.m_per_px)?;
         let warp = calibration.cameras.par_iter().map(|c| GroundWarpMap::new(c, &grid)).collect::<Result<Vec<_>, _>>()?;
+        let buffers = (0..3).map(|_| std::sync::Mutex::new(Vec::new())).collect();
         let flow_warp =
             calibration.cameras.par_iter().map(|c| GroundWarpMap::new_full_image(c, &flow_grid)).collect::<Result<Vec<_>, _>>()?;
         let geometry = calibration.cameras.iter().map(|c| CameraGeometry { foot_m: c.foot_m(), height_m: c.centre_m().z }).collect();
@@ -183,6 +197,7 @@ impl Pipeline {
             config,
             grid,
             warp,
+            buffers,
             flow_grid,
             flow_warp,
             tracker: Tracker::new(),
@@ -255,25 +270,26 @@ impl Pipeline {
         }
         let mut timings = StageTimings::default();
 
-        // Stage 1: colour model + map of each camera's ROI crop.
+        // Stage 1: colour model (PCA) of each camera's ROI crop, and the map of the
+        // pixels the ground warp samples.
         let t = Instant::now();
         let pcfg = &self.config.probability;
         let stage1: Vec<(ColourModel, Vec<u8>)> = (0..3)
             .into_par_iter()
             .map(|i| {
-                let crop = self.warp[i].crop;
-                let model = ColourModel::fit(images[i], crop, pcfg)
-                    .map_err(|source| PipelineError::Probability { camera: self.cameras[i].name.clone(), source })?;
-                let mut buf = vec![0u8; crop.2 as usize * crop.3 as usize];
-                model
-                    .map_crop(images[i], crop, &mut buf)
-                    .map_err(|source| PipelineError::Probability { camera: self.cameras[i].name.clone(), source })?;
+                let wm = &self.warp[i];
+                let err = |source| PipelineError::Probability { camera: self.cameras[i].name.clone(), source };
+                let model = ColourModel::fit(images[i], wm.crop, pcfg).map_err(err)?;
+                let mut buf = std::mem::take(&mut *self.buffers[i].lock().map_err(|_| PipelineError::Poisoned)?);
+                buf.resize(wm.crop.2 as usize * wm.crop.3 as usize, 0);
+                model.map_crop_spans(images[i], wm.crop, &wm.row_spans, &mut buf).map_err(err)?;
                 Ok((model, buf))
             })
             .collect::<Result<Vec<_>, PipelineError>>()?;
         timings.probability_ms = ms(t);
 
-        // Stage 2: ground projection of the maps and of the luminance for the flow.
+        // Stage 2: ground projection of the maps (precomputed bilinear gathers) and of the
+        // luminance for the flow.
         let t = Instant::now();
         let (gw, gh) = (self.grid.width_px, self.grid.height_px);
         let fsize = self.flow_grid.width_px as usize * self.flow_grid.height_px as usize;
@@ -282,16 +298,18 @@ impl Pipeline {
             .map(|i| {
                 let mut g = GrayImage::new(gw, gh);
                 self.warp[i].warp_into(&stage1[i].1, &mut g)?;
-                let raw = images[i].as_raw();
-                let luma = |j: usize| {
-                    let p = &raw[3 * j..3 * j + 3];
-                    (77 * u32::from(p[0]) + 150 * u32::from(p[1]) + 29 * u32::from(p[2]) + 128) >> 8
-                };
                 let mut f = vec![0u8; fsize];
-                self.flow_warp[i].warp_with(luma, &mut f);
+                self.flow_warp[i].warp_rgb_with(images[i].as_raw(), luma_u8, &mut f)?;
                 Ok((g, f))
             })
             .collect::<Result<Vec<_>, GroundError>>()?;
+        let mut models = Vec::with_capacity(3);
+        for (i, (m, buf)) in stage1.into_iter().enumerate() {
+            models.push(m);
+            if let Ok(mut slot) = self.buffers[i].lock() {
+                *slot = buf;
+            }
+        }
         let mut ground = Vec::with_capacity(3);
         let mut flow_img = vec![0u16; fsize];
         for (g, f) in stage2 {
@@ -365,16 +383,6 @@ impl Pipeline {
             })
             .collect();
         timings.total_ms = ms(t_all);
-        Ok(StepOutput {
-            frame,
-            t_s,
-            hypotheses: hyp,
-            motion,
-            tracks,
-            new_targets,
-            timings,
-            ground,
-            colour_models: stage1.into_iter().map(|(m, _)| m).collect(),
-        })
+        Ok(StepOutput { frame, t_s, hypotheses: hyp, motion, tracks, new_targets, timings, ground, colour_models: models })
     }
 }

@@ -191,6 +191,37 @@ impl ColourModel {
         }
     }
 
+    /// Maps a run of RGB8 pixels (3 bytes each) into `dst` (one byte each): the same
+    /// values as [`ColourModel::probability_u8`], in blocks whose colour conversion the
+    /// compiler vectorises, followed by the table lookups.
+    pub fn map_row(&self, src: &[u8], dst: &mut [u8]) {
+        const BLOCK: usize = 64;
+        const HALF: i32 = 1 << 13;
+        let mut y = [0u8; BLOCK];
+        let mut cb = [0u8; BLOCK];
+        let mut cr = [0u8; BLOCK];
+        for (s, d) in src.chunks(3 * BLOCK).zip(dst.chunks_mut(BLOCK)) {
+            let n = d.len().min(s.len() / 3);
+            for (k, px) in s.chunks_exact(3).take(n).enumerate() {
+                let (r, g, b) = (i32::from(px[0]), i32::from(px[1]), i32::from(px[2]));
+                #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
+                {
+                    y[k] = ((4899 * r + 9617 * g + 1868 * b + HALF) >> 14).clamp(0, 255) as u8;
+                    cb[k] = (((-2765 * r - 5427 * g + 8192 * b + HALF) >> 14) + 128).clamp(0, 255) as u8;
+                    cr[k] = (((8192 * r - 6860 * g - 1332 * b + HALF) >> 14) + 128).clamp(0, 255) as u8;
+                }
+            }
+            let (l0, l1, l2) = (&self.lut[0], &self.lut[1], &self.lut[2]);
+            for (k, o) in d.iter_mut().take(n).enumerate() {
+                let acc = l0[y[k] as usize] + l1[cb[k] as usize] + l2[cr[k] as usize];
+                #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
+                {
+                    *o = ((acc + (1 << (LUT_SHIFT - 1))) >> LUT_SHIFT).clamp(0, 255) as u8;
+                }
+            }
+        }
+    }
+
     /// Probability in [0, 1] of one sRGB pixel, in floating point (the reference the
     /// lookup tables approximate to within 1/255).
     #[must_use]
@@ -222,6 +253,50 @@ impl ColourModel {
                 *o = self.probability_u8(px[0], px[1], px[2]);
             }
         }
+        Ok(())
+    }
+}
+
+impl ColourModel {
+    /// As [`ColourModel::map_crop`] but only inside per-row column spans `[start, end)`
+    /// (crop coordinates; other pixels are left untouched), rows in parallel: the pixels a
+    /// ground warp actually samples (see `GroundWarpMap::row_spans`).
+    ///
+    /// # Errors
+    /// [`ProbabilityError::BadConfig`] when the crop leaves the image, `dst` has the wrong
+    /// length or there is not one span per crop row.
+    pub fn map_crop_spans(
+        &self,
+        img: &RgbImage,
+        crop: (u32, u32, u32, u32),
+        spans: &[(u32, u32)],
+        dst: &mut [u8],
+    ) -> Result<(), ProbabilityError> {
+        use rayon::prelude::*;
+        let (x0, y0, w, h) = crop;
+        if x0.saturating_add(w) > img.width()
+            || y0.saturating_add(h) > img.height()
+            || dst.len() != (w as usize) * (h as usize)
+            || spans.len() != h as usize
+        {
+            return Err(ProbabilityError::BadConfig(format!(
+                "crop {crop:?} of a {}x{} image into {} px with {} spans",
+                img.width(),
+                img.height(),
+                dst.len(),
+                spans.len()
+            )));
+        }
+        let raw = img.as_raw();
+        let iw = img.width() as usize;
+        dst.par_chunks_mut(w as usize).zip(spans.par_iter()).enumerate().with_min_len(16).for_each(|(r, (out_row, &(s0, s1)))| {
+            let (s0, s1) = (s0.min(w) as usize, s1.min(w) as usize);
+            if s0 >= s1 {
+                return;
+            }
+            let start = ((y0 as usize + r) * iw + x0 as usize + s0) * 3;
+            self.map_row(&raw[start..start + 3 * (s1 - s0)], &mut out_row[s0..s1]);
+        });
         Ok(())
     }
 }
