@@ -20,6 +20,8 @@ use crate::world::{HarvesterWorld, PhysicsParams, SpearStatus};
 pub const SETTLE_S: f64 = 1.0;
 /// Period of the scheduler's decisions while the robot is free, s.
 const DECISION_PERIOD_S: f64 = 0.005;
+/// Period of the scheduler's retries after a decision that started nothing, s.
+const RETRY_PERIOD_S: f64 = 0.02;
 /// Radius within which a target is associated with a spear of the ground truth, m.
 const MATCH_RADIUS_M: f64 = 0.03;
 
@@ -149,7 +151,13 @@ pub fn run(config: &RunConfig<'_>, source: &mut dyn TargetSource, progress: &mut
             next_decision = t + DECISION_PERIOD_S;
             let obstacles: Vec<_> = source.obstacles().iter().filter(|o| !done_targets.contains(&o.id)).copied().collect();
             let state = traj.state_at(t);
-            if let Some(plan) = scheduler.decide(t, &state, &planner, &obstacles) {
+            let decided = scheduler.decide(t, &state, &planner, &obstacles);
+            if decided.is_none() {
+                // Nothing to start (or only swings worth waiting for): look again a
+                // little later rather than at every step.
+                next_decision = t + RETRY_PERIOD_S;
+            }
+            if let Some(plan) = decided {
                 traj.truncate_at(t);
                 for seg in &plan.segments {
                     traj.push(*seg);

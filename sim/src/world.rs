@@ -502,16 +502,25 @@ impl HarvesterWorld {
                 }
             }
             // Hard contacts (tray, walls, soil, other spears).
-            let mut hard: Option<u128> = None;
+            // Impact speed relative to what was hit: the rig (trays, walls) moves, the
+            // soil and standing spears do not, another part has its own velocity.
+            let mut hard: Option<(u128, f64)> = None;
             for pair in self.physics.narrow_phase.contact_pairs_with(collider) {
                 if pair.has_any_active_contact() {
                     let other = if pair.collider1 == collider { pair.collider2 } else { pair.collider1 };
-                    hard = self.physics.colliders.get(other).map(|c| untag(c.user_data).0);
+                    hard = self.physics.colliders.get(other).map(|c| {
+                        let kind = untag(c.user_data).0;
+                        let other_v = match kind {
+                            KIND_RIG => rig_v,
+                            KIND_PART => c.parent().and_then(|h| self.physics.bodies.get(h)).map_or(Vec3::ZERO, |b| b.linvel()),
+                            _ => Vec3::ZERO,
+                        };
+                        (kind, f64::from((v - other_v).length()))
+                    });
                     break;
                 }
             }
-            if let Some(kind) = hard {
-                let speed = if kind == KIND_RIG { rel_speed } else { f64::from(v.length()) };
+            if let Some((kind, speed)) = hard {
                 if !self.spears[i].in_contact {
                     self.spears[i].max_impact_m_per_s = self.spears[i].max_impact_m_per_s.max(speed);
                     self.events.push(Event::Impact { t_s: t, spear_id: self.spears[i].spear.id, speed_m_per_s: speed });
