@@ -242,7 +242,7 @@ impl RobotParams {
                 reason: "must not exceed robot.limits.max_speed_m_per_s",
             });
         }
-        if !(l.joint_min_rad < l.joint_max_rad) {
+        if l.joint_min_rad >= l.joint_max_rad || l.joint_min_rad.is_nan() || l.joint_max_rad.is_nan() {
             return Err(SimError::InvalidParameter {
                 name: "robot.limits.joint_min_rad",
                 value: l.joint_min_rad,

@@ -119,8 +119,8 @@ impl QuinticSegment {
         }
         // Per-axis vertices of the jerk parabola.
         let c = &self.coeffs;
-        for axis in 0..3 {
-            let (b, a) = (24.0 * c[4][axis], 60.0 * c[5][axis]);
+        for (c4, c5) in c[4].to_array().into_iter().zip(c[5].to_array()) {
+            let (b, a) = (24.0 * c4, 60.0 * c5);
             if a.abs() > 1e-12 {
                 let u = -b / (2.0 * a);
                 if (0.0..=self.duration_s).contains(&u) {

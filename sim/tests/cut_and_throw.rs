@@ -1,5 +1,6 @@
 //! One spear with a perfect target: cut 2 cm above the ground at cutting speed, carried
 //! on, released on the analytic ballistic arc, and confirmed by the physics in a tray.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
 mod common;
 
 use sim::event::Event;

@@ -1,5 +1,6 @@
 //! A logged run over a generated bed never exceeds a limit, and the same seed gives
 //! the same outcome.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
 mod common;
 
 use sim::robot_params::RobotParams;

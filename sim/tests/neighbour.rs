@@ -1,5 +1,6 @@
 //! A neighbour 30 mm from the target is either left untouched, or its contact is
 //! recorded (and counted as collateral damage).
+#![allow(clippy::unwrap_used, clippy::expect_used)]
 mod common;
 
 use sim::event::Event;
