@@ -133,6 +133,9 @@ fn make_soil(p: &BedParams, rng: &mut ChaCha8Rng) -> (Heightfield, Vec<Blob>, Ve
     let stones = blobs(s.stones_per_m2, 0.005, rng);
     // Clods and stones raise the soil as smooth bumps about half as high as wide.
     for (b, rise) in clods.iter().map(|b| (b, 0.5)).chain(stones.iter().map(|b| (b, 0.4))) {
+        if b.r < 1.5 * s.grid_m {
+            continue; // finer than the grid: drawn in the albedo texture only
+        }
         let reach = 1.5 * b.r;
         let i0 = (((b.c.x - reach - origin.x) / s.grid_m).floor().max(0.0)) as usize;
         let i1 = (((b.c.x + reach - origin.x) / s.grid_m).ceil() as usize).min(nx - 1);

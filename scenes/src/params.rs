@@ -41,8 +41,9 @@ impl Default for BedParams {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct SoilParams {
-    /// Heightfield grid spacing, metres. 10 mm resolves clods and ridges; finer relief
-    /// lives in the albedo/normal texture.
+    /// Heightfield grid spacing, metres. 40 mm resolves the ridge and the low-frequency
+    /// relief at a triangle count a software rasteriser draws quickly; clods smaller
+    /// than 1.5 grid steps live in the albedo texture only.
     pub grid_m: f32,
     /// Amplitude of the low-frequency fBm relief, metres (in-lab beds are raked flat).
     pub relief_amplitude_m: f32,
@@ -69,7 +70,7 @@ pub struct SoilParams {
 impl Default for SoilParams {
     fn default() -> Self {
         Self {
-            grid_m: 0.01,
+            grid_m: 0.04,
             relief_amplitude_m: 0.004,
             relief_scale_m: 0.15,
             ridge_drop_m: 0.01,
@@ -206,7 +207,7 @@ impl BedParams {
             self.margin_m.into(),
             "must be >= 0 and leave room for crowns",
         )?;
-        check(s.grid_m >= 0.002 && s.grid_m <= 0.05, "bed.soil.grid_m", s.grid_m.into(), "must be in [0.002, 0.05] m")?;
+        check(s.grid_m >= 0.002 && s.grid_m <= 0.1, "bed.soil.grid_m", s.grid_m.into(), "must be in [0.002, 0.1] m")?;
         check(
             s.relief_amplitude_m >= 0.0 && s.relief_amplitude_m < 0.05,
             "bed.soil.relief_amplitude_m",

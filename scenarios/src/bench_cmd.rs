@@ -1,0 +1,68 @@
+//! `harvest-twin bench render`: milliseconds per three-camera frame set at the
+//! standard resolutions, colour only and colour + depth + ids (readback included).
+
+use anyhow::Result;
+use glam::Affine3A;
+use render::{Outputs, Renderer};
+use serde::Serialize;
+
+use crate::scenario::Scenario;
+
+/// One benchmark row.
+#[derive(Debug, Serialize)]
+pub struct RenderBenchRow {
+    /// Image width, pixels.
+    pub width: u32,
+    /// Image height, pixels.
+    pub height: u32,
+    /// "rgb" or "rgb+depth+id".
+    pub outputs: &'static str,
+    /// Median milliseconds per three-camera frame set.
+    pub median_ms: f64,
+    /// Fastest frame set, milliseconds.
+    pub min_ms: f64,
+    /// Spears drawn in the bed.
+    pub spears: usize,
+}
+
+/// Renders `frames` frame sets of a moving rig per resolution and output set.
+///
+/// # Errors
+/// Bed generation or renderer failures.
+pub fn render_bench(base: &Scenario, resolutions: &[(u32, u32)], frames: usize) -> Result<(String, Vec<RenderBenchRow>)> {
+    let bed = scenes::generate(&base.bed, base.run.seed)?;
+    let mounts = &bed.enclosure.rig.cameras;
+    let rig_from_cameras: Vec<Affine3A> = mounts.iter().map(scenes::CameraMount::rig_from_camera).collect();
+    let names: Vec<String> = mounts.iter().map(|c| c.name.clone()).collect();
+    let mut rows = Vec::new();
+    let mut adapter = String::new();
+    for &(width, height) in resolutions {
+        let cams = render::CameraParams { width, height, ..base.cameras.clone() };
+        let mut r = Renderer::new(&cams, mounts.len())?;
+        adapter = r.adapter_name().to_owned();
+        r.load_bed(&bed);
+        for (outputs, label) in [(Outputs::RGB, "rgb"), (Outputs::ALL, "rgb+depth+id")] {
+            let mut ms = Vec::with_capacity(frames);
+            for i in 0..frames + 2 {
+                let t = 1.0 + i as f32 / base.run.camera_rate_hz;
+                let t0 = std::time::Instant::now();
+                let imgs = r.render(base.tractor.world_from_rig(t), &rig_from_cameras, &names, &base.lighting, outputs, i as u64)?;
+                let dt = t0.elapsed().as_secs_f64() * 1e3;
+                std::hint::black_box(imgs);
+                if i >= 2 {
+                    ms.push(dt); // the first two warm up the shader cache
+                }
+            }
+            ms.sort_by(f64::total_cmp);
+            rows.push(RenderBenchRow {
+                width,
+                height,
+                outputs: label,
+                median_ms: ms[ms.len() / 2],
+                min_ms: ms[0],
+                spears: bed.spears.len(),
+            });
+        }
+    }
+    Ok((adapter, rows))
+}

@@ -1,0 +1,13 @@
+//! Scenario files, and the commands of the `harvest-twin` binary that run them.
+//!
+//! A scenario (TOML, strict) deserialises straight into the parameter structs of the
+//! crates that own each section: `[bed]` into [`scenes::BedParams`], `[lighting]` and
+//! `[cameras]` into the renderer's, `[tractor]` into [`scenes::TractorParams`].
+
+pub mod bench_cmd;
+pub mod progress;
+pub mod render_cmd;
+pub mod run_cmd;
+pub mod scenario;
+
+pub use scenario::{RunParams, Scenario, ScenarioError};

@@ -1,0 +1,165 @@
+//! `harvest-twin`: the digital twin of a robotic green-asparagus harvester.
+
+use std::path::PathBuf;
+
+use anyhow::{Context, Result};
+use clap::{Parser, Subcommand};
+use scenarios::Scenario;
+
+#[derive(Parser)]
+#[command(
+    name = "harvest-twin",
+    version,
+    about = "Digital twin of a robotic green-asparagus harvester: procedural beds, three rendered cameras, the delta robot and the real perception in the loop"
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Render a pass of the rig along the bed: RGB, depth and id images per camera and
+    /// frame, ground_truth.json and the true calibration.toml.
+    Render(RenderArgs),
+    /// Run tractor, robot and physics over the bed with targets from a perception
+    /// source (no rendering): DIR/report.json, DIR/events.jsonl and a plot of success
+    /// along the bed.
+    Run(RunArgs),
+    /// Benchmarks (figures printed as a table and JSON).
+    #[command(subcommand)]
+    Bench(BenchCommand),
+}
+
+#[derive(Subcommand)]
+enum BenchCommand {
+    /// Milliseconds per three-camera frame set at 640x480, 1024x768 and 2048x1536,
+    /// colour only and colour + depth + ids, readback included.
+    Render {
+        /// Scenario whose bed and lighting are rendered.
+        #[arg(default_value = "scenarios/default.toml")]
+        scenario: PathBuf,
+        /// Frame sets timed per configuration.
+        #[arg(long, default_value_t = 20)]
+        frames: usize,
+        /// Only these resolutions, e.g. `--resolution 1024x768` (repeatable).
+        #[arg(long, value_parser = parse_resolution)]
+        resolution: Vec<(u32, u32)>,
+    },
+}
+
+fn parse_resolution(s: &str) -> Result<(u32, u32), String> {
+    let (w, h) = s.split_once('x').ok_or_else(|| format!("`{s}`: expected WIDTHxHEIGHT, e.g. 1024x768"))?;
+    Ok((w.parse().map_err(|_| format!("`{w}` is not a width"))?, h.parse().map_err(|_| format!("`{h}` is not a height"))?))
+}
+
+#[derive(clap::Args)]
+struct RenderArgs {
+    /// Scenario file (TOML), e.g. scenarios/default.toml.
+    scenario: PathBuf,
+    /// Output folder (created if missing).
+    #[arg(long)]
+    out: PathBuf,
+    /// Seed (overrides the scenario's run.seed).
+    #[arg(long)]
+    seed: Option<u64>,
+    /// Number of frames (default: the whole pass over the bed).
+    #[arg(long)]
+    frames: Option<usize>,
+    /// No progress bar.
+    #[arg(long)]
+    quiet: bool,
+}
+
+#[derive(clap::Args)]
+struct RunArgs {
+    /// Scenario file (TOML), e.g. scenarios/default.toml.
+    scenario: PathBuf,
+    /// Where the robot's targets come from.
+    #[arg(long, value_enum)]
+    perception: scenarios::run_cmd::Perception,
+    /// Output folder (created if missing).
+    #[arg(long)]
+    out: PathBuf,
+    /// Seed (overrides the scenario's run.seed).
+    #[arg(long)]
+    seed: Option<u64>,
+    /// No progress bar.
+    #[arg(long)]
+    quiet: bool,
+}
+
+fn main() -> std::process::ExitCode {
+    match run() {
+        Ok(()) => std::process::ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            std::process::ExitCode::FAILURE
+        }
+    }
+}
+
+fn run() -> Result<()> {
+    let cli = Cli::parse();
+    match cli.command {
+        Command::Render(a) => {
+            let mut sc = Scenario::load(&a.scenario)?;
+            if let Some(seed) = a.seed {
+                sc.run.seed = seed;
+            }
+            std::fs::create_dir_all(&a.out).with_context(|| format!("cannot create {}", a.out.display()))?;
+            let summary = scenarios::render_cmd::run(&scenarios::render_cmd::RenderPass {
+                scenario: &sc,
+                out: &a.out,
+                frames: a.frames,
+                progress: !a.quiet,
+            })?;
+            println!(
+                "rendered {} frames of `{}` on {} in {:.1} s (median {:.1} ms per three-camera frame set incl. readback) -> {}",
+                summary.frames,
+                sc.name,
+                summary.adapter,
+                summary.wall_s,
+                summary.render_ms_median,
+                a.out.display()
+            );
+        }
+        Command::Run(a) => {
+            let mut sc = Scenario::load(&a.scenario)?;
+            if let Some(seed) = a.seed {
+                sc.run.seed = seed;
+            }
+            let r = scenarios::run_cmd::run(&sc, a.perception, &a.out, !a.quiet)?;
+            println!(
+                "`{}` seed {}: success {:.1} % ({} of {}), collateral {:.1} %, harvested damage {:.1} %, {:.2} spears/s, real-time factor {:.2}, economic bar {} -> {}",
+                r.scenario,
+                r.seed,
+                100.0 * r.harvest.success_rate,
+                r.harvest.harvested,
+                r.spears.harvestable,
+                100.0 * r.harvest.collateral_damage_rate,
+                100.0 * r.harvest.harvested_damage_rate,
+                r.harvest.throughput_spears_per_s,
+                r.timing.real_time_factor,
+                if r.economic_bar_cleared { "cleared" } else { "not cleared" },
+                a.out.display()
+            );
+        }
+        Command::Bench(BenchCommand::Render { scenario, frames, resolution }) => {
+            let sc = Scenario::load(&scenario)?;
+            let res = if resolution.is_empty() { vec![(640, 480), (1024, 768), (2048, 1536)] } else { resolution };
+            let (adapter, rows) = scenarios::bench_cmd::render_bench(&sc, &res, frames.max(1))?;
+            println!(
+                "render benchmark on {adapter}, {} spears, {} frame sets each (ms per three-camera frame set, readback included)",
+                rows.first().map_or(0, |r| r.spears),
+                frames
+            );
+            println!("{:>11} {:>14} {:>10} {:>10}", "resolution", "outputs", "median_ms", "min_ms");
+            for r in &rows {
+                println!("{:>11} {:>14} {:>10.1} {:>10.1}", format!("{}x{}", r.width, r.height), r.outputs, r.median_ms, r.min_ms);
+            }
+            println!("{}", serde_json::to_string(&rows)?);
+        }
+    }
+    Ok(())
+}

@@ -1,0 +1,201 @@
+//! Scenario files (TOML, strict): every section deserialises straight into the
+//! parameter struct of the crate that owns it, and an unknown or malformed key is an
+//! error naming the file and the key's dotted path.
+
+use std::path::{Path, PathBuf};
+
+use render::{CameraParams, LightingParams};
+use scenes::{BedParams, TractorParams};
+use serde::{Deserialize, Serialize};
+
+/// Run settings (`[run]`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RunParams {
+    /// Seed of the bed, the sensor noise and every random draw of the run.
+    pub seed: u64,
+    /// Camera frame rate, hertz (the closed loop's period).
+    pub camera_rate_hz: f32,
+    /// Simulated duration, seconds; `None`: until the cameras have passed the whole bed.
+    pub duration_s: Option<f32>,
+}
+
+impl Default for RunParams {
+    fn default() -> Self {
+        Self { seed: 1, camera_rate_hz: 30.0, duration_s: None }
+    }
+}
+
+/// A scenario: the bed, the light, the cameras, the tractor and the run.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Scenario {
+    /// Short name used in reports (defaults to the file stem).
+    pub name: String,
+    /// One line saying what the scenario is for.
+    pub description: String,
+    /// The bed (`[bed]`, `[bed.soil]`, `[bed.spears]`, `[bed.weeds]`).
+    pub bed: BedParams,
+    /// Light (`[lighting]`).
+    pub lighting: LightingParams,
+    /// The three cameras' settings (`[cameras]`).
+    pub cameras: CameraParams,
+    /// Tractor motion and vibration (`[tractor]`, `[tractor.vibration]`).
+    pub tractor: TractorParams,
+    /// Run settings (`[run]`).
+    pub run: RunParams,
+    /// The robot (`[robot]`, `[robot.limits]`, `[robot.swing]`, ...).
+    pub robot: sim::robot_params::RobotParams,
+    /// Ground-truth targets for `--perception oracle` (`[oracle]`).
+    pub oracle: sim::oracle::OracleParams,
+    /// Physics settings (`[physics]`).
+    pub physics: sim::world::PhysicsParams,
+}
+
+impl Default for Scenario {
+    fn default() -> Self {
+        Self {
+            name: "default".into(),
+            description: String::new(),
+            bed: BedParams::default(),
+            lighting: LightingParams::default(),
+            cameras: CameraParams::default(),
+            tractor: TractorParams::default(),
+            run: RunParams::default(),
+            robot: sim::robot_params::RobotParams::default(),
+            oracle: sim::oracle::OracleParams::default(),
+            physics: sim::world::PhysicsParams::default(),
+        }
+    }
+}
+
+/// A scenario file that could not be used.
+#[derive(Debug, thiserror::Error)]
+pub enum ScenarioError {
+    /// The file could not be read.
+    #[error("cannot read scenario file {}", path.display())]
+    Read {
+        /// The file.
+        path: PathBuf,
+        /// Why.
+        #[source]
+        source: std::io::Error,
+    },
+    /// TOML syntax error or a key that does not fit the schema.
+    #[error("{}: key `{key}`: {message}", path.display())]
+    Key {
+        /// The file.
+        path: PathBuf,
+        /// Dotted key path.
+        key: String,
+        /// What is wrong.
+        message: String,
+    },
+    /// A value out of its range.
+    #[error("{}: {message}", path.display())]
+    Value {
+        /// The file.
+        path: PathBuf,
+        /// What is wrong, naming the key.
+        message: String,
+    },
+}
+
+impl Scenario {
+    /// Loads and validates a scenario file.
+    ///
+    /// # Errors
+    /// [`ScenarioError`] naming the file and, where it applies, the key.
+    pub fn load(path: &Path) -> Result<Self, ScenarioError> {
+        let text = std::fs::read_to_string(path).map_err(|source| ScenarioError::Read { path: path.to_owned(), source })?;
+        let mut s = Self::from_toml(&text, path)?;
+        if s.name == Scenario::default().name || s.name.is_empty() {
+            s.name = path.file_stem().map_or_else(|| "scenario".into(), |n| n.to_string_lossy().into_owned());
+        }
+        Ok(s)
+    }
+
+    /// Parses and validates scenario TOML; `path` only names the source in errors.
+    ///
+    /// # Errors
+    /// [`ScenarioError::Key`] for syntax errors and unknown keys, [`ScenarioError::Value`]
+    /// for values out of range.
+    pub fn from_toml(text: &str, path: &Path) -> Result<Self, ScenarioError> {
+        let de = toml::Deserializer::parse(text).map_err(|e| ScenarioError::Key {
+            path: path.to_owned(),
+            key: String::new(),
+            message: e.to_string(),
+        })?;
+        let s: Scenario = serde_path_to_error::deserialize(de).map_err(|e| {
+            let key = e.path().to_string();
+            ScenarioError::Key { path: path.to_owned(), key, message: e.into_inner().message().to_owned() }
+        })?;
+        s.validate().map_err(|message| ScenarioError::Value { path: path.to_owned(), message })?;
+        Ok(s)
+    }
+
+    /// Checks every section's values.
+    ///
+    /// # Errors
+    /// A message naming the first invalid key.
+    pub fn validate(&self) -> Result<(), String> {
+        self.bed.validate().map_err(|e| e.to_string())?;
+        self.cameras.validate().map_err(|e| e.to_string())?;
+        self.lighting.validate().map_err(|e| e.to_string())?;
+        let t = &self.tractor;
+        let v = &t.vibration;
+        let checks: [(&str, f32, bool, &str); 7] = [
+            ("tractor.speed_m_per_s", t.speed_m_per_s, t.speed_m_per_s > 0.0 && t.speed_m_per_s <= 10.0, "must be in (0, 10] m/s"),
+            ("tractor.start_x_m", t.start_x_m, t.start_x_m.is_finite(), "must be finite"),
+            (
+                "tractor.vibration.pitch_amplitude_rad",
+                v.pitch_amplitude_rad,
+                v.pitch_amplitude_rad >= 0.0 && v.pitch_amplitude_rad < 0.2,
+                "must be in [0, 0.2) rad",
+            ),
+            (
+                "tractor.vibration.roll_amplitude_rad",
+                v.roll_amplitude_rad,
+                v.roll_amplitude_rad >= 0.0 && v.roll_amplitude_rad < 0.2,
+                "must be in [0, 0.2) rad",
+            ),
+            (
+                "tractor.vibration.heave_amplitude_m",
+                v.heave_amplitude_m,
+                v.heave_amplitude_m >= 0.0 && v.heave_amplitude_m < 0.1,
+                "must be in [0, 0.1) m",
+            ),
+            ("tractor.vibration.frequency_hz", v.frequency_hz, v.frequency_hz > 0.0 && v.frequency_hz < 100.0, "must be in (0, 100) Hz"),
+            (
+                "run.camera_rate_hz",
+                self.run.camera_rate_hz,
+                self.run.camera_rate_hz > 0.0 && self.run.camera_rate_hz <= 1000.0,
+                "must be in (0, 1000] Hz",
+            ),
+        ];
+        for (key, value, ok, reason) in checks {
+            if !ok || !value.is_finite() {
+                return Err(format!("invalid value for `{key}`: {value} ({reason})"));
+            }
+        }
+        if let Some(d) = self.run.duration_s {
+            if !(d > 0.0 && d.is_finite()) {
+                return Err(format!("invalid value for `run.duration_s`: {d} (must be > 0 s)"));
+            }
+        }
+        Ok(())
+    }
+
+    /// Duration of a pass, seconds: `run.duration_s`, or the time until the cameras'
+    /// viewed region (up to 0.85 m ahead of the bar) has passed the end of the bed.
+    #[must_use]
+    pub fn duration_s(&self) -> f32 {
+        self.run.duration_s.unwrap_or_else(|| (self.bed.length_m + 0.25 - self.tractor.start_x_m) / self.tractor.speed_m_per_s)
+    }
+
+    /// Number of camera frames in a pass.
+    #[must_use]
+    pub fn frame_count(&self) -> usize {
+        (self.duration_s() * self.run.camera_rate_hz).floor() as usize + 1
+    }
+}

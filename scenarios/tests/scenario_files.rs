@@ -1,0 +1,67 @@
+//! Scenario files: every shipped one loads; bad input names the file and the key.
+#![allow(clippy::unwrap_used, clippy::expect_used, missing_docs)]
+
+use std::path::{Path, PathBuf};
+
+use scenarios::{Scenario, ScenarioError};
+
+fn parse(text: &str) -> Result<Scenario, ScenarioError> {
+    Scenario::from_toml(text, Path::new("test.toml"))
+}
+
+#[test]
+fn every_shipped_scenario_loads() {
+    let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
+    let mut n = 0;
+    for entry in std::fs::read_dir(&dir).unwrap() {
+        let p = entry.unwrap().path();
+        if p.extension().is_some_and(|e| e == "toml") && p.file_name().is_some_and(|f| f != "Cargo.toml") {
+            let s = Scenario::load(&p).unwrap_or_else(|e| panic!("{e}"));
+            assert!(s.frame_count() > 1, "{}", p.display());
+            n += 1;
+        }
+    }
+    assert!(n >= 1);
+}
+
+#[test]
+fn unknown_key_is_named_by_its_dotted_path() {
+    let e = parse("[bed.soil]\nclod_density = 3.0\n").unwrap_err();
+    let msg = e.to_string();
+    assert!(msg.contains("test.toml") && msg.contains("bed.soil") && msg.contains("clod_density"), "{msg}");
+    let e = parse("[camera]\nwidth = 3\n").unwrap_err().to_string();
+    assert!(e.contains("camera"), "{e}");
+}
+
+#[test]
+fn negative_size_is_named() {
+    let msg = parse("[bed]\nlength_m = -2.0\n").unwrap_err().to_string();
+    assert!(msg.contains("bed.length_m") && msg.contains("-2"), "{msg}");
+}
+
+#[test]
+fn zero_resolution_is_named() {
+    let msg = parse("[cameras]\nwidth = 0\n").unwrap_err().to_string();
+    assert!(msg.contains("cameras.width"), "{msg}");
+}
+
+#[test]
+fn wrong_type_is_named() {
+    let msg = parse("[tractor]\nspeed_m_per_s = \"fast\"\n").unwrap_err().to_string();
+    assert!(msg.contains("tractor.speed_m_per_s"), "{msg}");
+}
+
+#[test]
+fn missing_file_is_named() {
+    let msg = Scenario::load(Path::new("/nonexistent/none.toml")).unwrap_err().to_string();
+    assert!(msg.contains("/nonexistent/none.toml"), "{msg}");
+}
+
+#[test]
+fn default_pass_covers_the_bed() {
+    let s = Scenario::load(&PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("default.toml")).unwrap();
+    // The rig starts 1 m before the bed; the viewed region must pass its far end.
+    let end_x = s.tractor.start_x_m + s.tractor.speed_m_per_s * s.duration_s();
+    assert!(end_x + 0.25 >= s.bed.length_m, "pass ends at {end_x} m");
+    assert_eq!(s.frame_count(), (s.duration_s() * 30.0).floor() as usize + 1);
+}
