@@ -43,7 +43,7 @@ pub struct ToolParams {
 
 impl Default for ToolParams {
     fn default() -> Self {
-        Self { length_m: 0.15, blade_half_extents_m: [0.011, 0.015, 0.003], glove_half_extents_m: [0.02, 0.015, 0.06] }
+        Self { length_m: 0.15, blade_half_extents_m: [0.011, 0.015, 0.003], glove_half_extents_m: [0.010, 0.012, 0.06] }
     }
 }
 
@@ -74,6 +74,17 @@ pub struct SwingParams {
     /// Default π/2 (90°: with both sides, every direction is available; the throw
     /// turns the carried spear towards its tray).
     pub max_pass_angle_rad: f64,
+    /// Most known neighbours a swing may touch; a target that cannot be cut with
+    /// fewer is left standing (a miss). Default 0: with the thesis's bar at 5 %
+    /// collateral damage, one touched neighbour in a cluster costs about as much as
+    /// one missed spear, and a touched spear may be a future harvest.
+    pub max_predicted_contacts: usize,
+    /// Height above the cut from which the approach drops onto the pass, m.
+    /// Default 0.08 (above the short spears around a target).
+    pub dive_height_m: f64,
+    /// Duration of the drop, s. Default 0.08 (what the acceleration limit allows
+    /// for a near-vertical drop that turns into the pass at cutting speed).
+    pub dive_s: f64,
 }
 
 impl Default for SwingParams {
@@ -88,6 +99,9 @@ impl Default for SwingParams {
             hover_height_m: 0.30,
             hover_y_m: 0.30,
             max_pass_angle_rad: std::f64::consts::FRAC_PI_2,
+            max_predicted_contacts: 0,
+            dive_height_m: 0.08,
+            dive_s: 0.08,
         }
     }
 }
@@ -227,6 +241,8 @@ impl RobotParams {
             ("robot.swing.follow_through_m", s.follow_through_m),
             ("robot.swing.lift_m", s.lift_m),
             ("robot.swing.hover_height_m", s.hover_height_m),
+            ("robot.swing.dive_height_m", s.dive_height_m),
+            ("robot.swing.dive_s", s.dive_s),
             ("robot.cut.speed_threshold_m_per_s", self.cut.speed_threshold_m_per_s),
             ("robot.trays.water_damping_per_s", self.trays.water_damping_per_s),
         ];

@@ -171,6 +171,11 @@ impl Scheduler {
             if best.as_ref().is_some_and(|b| b.predicted_contacts > 0 && p.deadline_s > horizon + DEFER_SLACK_S) {
                 continue;
             }
+            // At the deadline: a swing that would touch more known neighbours than
+            // allowed is not made (the target is given up when its deadline passes).
+            if best.as_ref().is_some_and(|b| b.predicted_contacts > sw.max_predicted_contacts) {
+                continue;
+            }
             if let Some(plan) = best {
                 self.pending.remove(idx);
                 self.next_side = -plan.side;

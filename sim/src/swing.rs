@@ -28,10 +28,6 @@ pub const SPEAR_DENSITY_KG_PER_M3: f64 = 1050.0;
 const RIM_CLEARANCE_M: f64 = 0.03;
 /// Flight times tried for the throw, s.
 const FLIGHT_TIMES_S: [f64; 9] = [0.10, 0.13, 0.16, 0.19, 0.22, 0.26, 0.30, 0.35, 0.40];
-/// Height above the cut from which the approach dives onto the pass, m.
-const DIVE_HEIGHT_M: f64 = 0.08;
-/// Duration of the dive, s.
-const DIVE_S: f64 = 0.08;
 /// Step of the cut-time search, s.
 pub const CUT_TIME_STEP_S: f64 = 0.005;
 /// Samples per segment for the joint-space (IK, rate, torque) check.
@@ -313,6 +309,7 @@ impl<'a> SwingPlanner<'a> {
             let approach_s = cut_s - lead_s - start_s;
             // The approach first (cheap, and what usually fails), then the rest.
             let s_in = self.pass_start(target, side, angle, cut_s);
+            let (dive_h, dive_s) = (sw.dive_height_m, sw.dive_s);
             // The approach dives onto the pass from above, so that the blade is low only
             // over the last few centimetres before the spear.
             // It drops almost vertically (at rest relative to the ground horizontally)
@@ -320,13 +317,13 @@ impl<'a> SwingPlanner<'a> {
             let ground_still = -DVec3::X * self.rig.speed_m_per_s;
             let v_pass = s_in.velocity_m_per_s - ground_still;
             let dive = MotionState {
-                position_m: s_in.position_m + DVec3::Z * DIVE_HEIGHT_M - v_pass * (0.5 * DIVE_S) - ground_still * DIVE_S,
-                velocity_m_per_s: ground_still - DVec3::Z * (2.0 * DIVE_HEIGHT_M / DIVE_S),
+                position_m: s_in.position_m + DVec3::Z * dive_h - v_pass * (0.5 * dive_s) - ground_still * dive_s,
+                velocity_m_per_s: ground_still - DVec3::Z * (2.0 * dive_h / dive_s),
                 acceleration_m_per_s2: DVec3::ZERO,
             };
-            let approach = QuinticSegment::hermite(start_s, approach_s - DIVE_S, start, &dive);
-            let dive_seg = QuinticSegment::hermite(start_s + approach_s - DIVE_S, DIVE_S, &dive, &s_in);
-            if approach_s > DIVE_S + 0.02
+            let approach = QuinticSegment::hermite(start_s, approach_s - dive_s, start, &dive);
+            let dive_seg = QuinticSegment::hermite(start_s + approach_s - dive_s, dive_s, &dive, &s_in);
+            if approach_s > dive_s + 0.02
                 && self.segment_ok(&approach, 0.0)
                 && self.segment_ok(&dive_seg, 0.0)
                 && let Some((_, [pass, throw, recover], release, landing)) = self.pass_throw_recover(target, side, angle, cut_s)

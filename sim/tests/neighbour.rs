@@ -5,6 +5,7 @@ mod common;
 
 use sim::event::Event;
 use sim::outcome::Fate;
+use sim::robot_params::RobotParams;
 
 fn check(dx: f32, dy: f32, neighbour_height_m: f32) {
     let mut bed = common::empty_bed();
@@ -33,16 +34,23 @@ fn a_neighbour_30_mm_across_the_row_is_untouched() {
     check(0.0, 0.03, 0.15);
 }
 
-#[test]
-fn a_contact_is_recorded_when_the_neighbour_stands_in_the_blades_way() {
-    // Ring the target with neighbours 30 mm away: every swing direction touches one.
+fn ringed_bed() -> scenes::Bed {
+    // The target ringed by neighbours 30 mm away: every swing direction touches one.
     let mut bed = common::empty_bed();
     bed.spears.push(common::spear(&bed, 1, 1.5, 0.05, 0.22, true));
     for k in 0..8 {
         let a = k as f32 * std::f32::consts::FRAC_PI_4;
         bed.spears.push(common::spear(&bed, 2 + k, 1.5 + 0.03 * a.cos(), 0.05 + 0.03 * a.sin(), 0.15, false));
     }
-    let out = common::run_oracle(&bed, 1.0);
+    bed
+}
+
+#[test]
+fn a_contact_is_recorded_when_the_neighbour_stands_in_the_blades_way() {
+    // A robot told to cut whatever it touches.
+    let mut robot = RobotParams::default();
+    robot.swing.max_predicted_contacts = usize::MAX;
+    let out = common::run_oracle_with(&ringed_bed(), 1.0, &robot);
     let touched: Vec<u32> = out.spears.iter().filter(|s| s.collateral_contact).map(|s| s.id).collect();
     assert!(!touched.is_empty(), "{:?}", out.events);
     for s in out.spears.iter().skip(1) {
@@ -53,4 +61,13 @@ fn a_contact_is_recorded_when_the_neighbour_stands_in_the_blades_way() {
         }
     }
     assert!((out.scores.collateral_damage_rate - touched.len() as f64 / 8.0).abs() < 1e-12);
+}
+
+#[test]
+fn by_default_a_target_that_cannot_be_cut_cleanly_is_left_standing() {
+    let out = common::run_oracle(&ringed_bed(), 1.0);
+    assert!(out.spears.iter().all(|s| s.fate == Fate::Standing && !s.collateral_contact), "{:?}", out.events);
+    assert!(out.events.iter().any(|e| matches!(e, Event::Miss { target_id: 1, .. })), "{:?}", out.events);
+    assert_eq!(out.scores.collateral_damage_rate, 0.0);
+    assert_eq!(out.scores.success_rate, 0.0);
 }

@@ -37,10 +37,15 @@ pub fn empty_bed() -> scenes::Bed {
     bed
 }
 
-/// Runs the oracle over `bed` at `speed`.
+/// Runs the oracle over `bed` at `speed` with the default robot.
 pub fn run_oracle(bed: &scenes::Bed, speed: f32) -> RunOutcome {
+    run_oracle_with(bed, speed, &RobotParams::default())
+}
+
+/// Runs the oracle over `bed` at `speed` with `robot`.
+pub fn run_oracle_with(bed: &scenes::Bed, speed: f32, robot: &RobotParams) -> RunOutcome {
     let tractor = scenes::TractorParams { speed_m_per_s: speed, ..scenes::TractorParams::default() };
-    let robot = RobotParams::default();
+    let robot = *robot;
     let physics = PhysicsParams::default();
     let mut source = OracleTargets::new(bed, &tractor, &OracleParams::default(), 1);
     run(&RunConfig { bed, tractor: &tractor, robot: &robot, physics: &physics }, &mut source, &mut |_| {}).expect("run")
