@@ -1,0 +1,76 @@
+//! `harvest-twin run scenarios/default.toml --perception oracle`: the robot alone, with
+//! ground-truth targets, over the default bed at 1 m/s (issue #4).
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+use std::path::Path;
+
+use scenarios::Scenario;
+use scenarios::run_cmd::{Perception, Report, run, simulate};
+
+fn default_scenario() -> Scenario {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios/default.toml");
+    Scenario::load(&path).expect("scenarios/default.toml")
+}
+
+fn without_wall_time(mut r: Report) -> Report {
+    r.timing.wall_s = 0.0;
+    r.timing.real_time_factor = 0.0;
+    r
+}
+
+#[test]
+fn the_run_command_writes_the_report_the_events_and_the_plot() {
+    let sc = default_scenario();
+    assert_eq!(sc.tractor.speed_m_per_s, 1.0);
+    let out = std::env::temp_dir().join(format!("oracle_default_{}", std::process::id()));
+    let report = run(&sc, Perception::Oracle, &out, false).expect("run");
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).expect("report.json")).expect("json");
+    let keys = |v: &serde_json::Value| -> Vec<String> {
+        let mut k: Vec<String> = v.as_object().expect("object").keys().cloned().collect();
+        k.sort();
+        k
+    };
+    assert_eq!(keys(&json), ["economic_bar_cleared", "harvest", "perception", "scenario", "seed", "spears", "timing"]);
+    assert_eq!(keys(&json["spears"]), ["harvestable", "total"]);
+    assert_eq!(
+        keys(&json["harvest"]),
+        [
+            "collateral_damage_rate",
+            "cut_height_error_mm_rmse",
+            "harvested",
+            "harvested_damage_rate",
+            "mean_cycle_time_s",
+            "missed",
+            "success_rate",
+            "throughput_spears_per_s"
+        ]
+    );
+    assert_eq!(keys(&json["timing"]), ["real_time_factor", "sim_s", "wall_s"]);
+    assert_eq!(json["perception"], "oracle");
+    let events = std::fs::read_to_string(out.join("events.jsonl")).expect("events.jsonl");
+    let cuts = events.lines().filter(|l| l.contains(r#""event":"cut""#)).count();
+    assert!(cuts >= report.harvest.harvested, "{cuts} cut events for {} harvested", report.harvest.harvested);
+    for line in events.lines() {
+        serde_json::from_str::<serde_json::Value>(line).expect("one JSON object per line");
+    }
+    let svg = std::fs::read_to_string(out.join("success_along_bed.svg")).expect("plot");
+    assert!(svg.starts_with("<svg") && svg.contains("success"));
+    let _ = std::fs::remove_dir_all(&out);
+
+    // The harvest itself: success and collateral damage (issue #4), and the cut height
+    // against the planned 2 cm.
+    assert!(report.harvest.success_rate >= 0.9, "{report:?}");
+    assert!(report.harvest.collateral_damage_rate <= 0.05, "{report:?}");
+    assert!(report.harvest.cut_height_error_mm_rmse < 5.0, "{report:?}");
+    assert!(report.harvest.harvested_damage_rate <= 0.05, "{report:?}");
+}
+
+#[test]
+fn the_same_seed_gives_the_same_report() {
+    let sc = default_scenario();
+    let (a, oa) = simulate(&sc, Perception::Oracle, false).expect("run");
+    let (b, ob) = simulate(&sc, Perception::Oracle, false).expect("run");
+    assert_eq!(without_wall_time(a), without_wall_time(b));
+    assert_eq!(oa.events, ob.events);
+}
