@@ -85,8 +85,10 @@ impl Default for GroundConfig {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct HypothesisConfig {
-    /// Probability threshold in [0, 1] for a plant pixel; halfway between soil (0) and
-    /// the plant reference (1).
+    /// Probability threshold in [0, 1] for a plant pixel (soil maps to 0, the plant
+    /// reference to 1). 0.3 rather than halfway: bract heads (darker, purple-tinted)
+    /// score 0.3–0.5, and losing them shortens the toes; on the rendered default
+    /// scenario 0.5 cut heights by 15–30 mm, while soil and stones stay below 0.2.
     pub probability_threshold: f64,
     /// Length (px) of the line structuring element of the closing, oriented per camera
     /// along the toe direction at the region's centre. 9 px bridges the gaps left by
@@ -97,6 +99,11 @@ pub struct HypothesisConfig {
     /// Blobs below this eccentricity are not line-like (a toe of 6x more length than
     /// width has e ≈ 0.99; soil clods and weeds' leaves are rounder).
     pub min_eccentricity: f64,
+    /// Bin width (rad) of the bearing histogram that splits a blob into toes (bearings
+    /// of its pixels seen from the camera's ground foot: toes are rays from the foot, so
+    /// touching toes of neighbouring spears separate). 0.004 rad is ~2 mm at 0.5 m, twice
+    /// the grid pitch; 0 disables the split.
+    pub split_gap_rad: f64,
     /// Typical toe area mu_A (px) in the score S; a 13 mm spear of 0.22 m at mid-range.
     pub typical_blob_area_px: f64,
     /// Acceptance: mean blob score S below this (thesis: 0.6).
@@ -129,9 +136,13 @@ pub struct HypothesisConfig {
     pub reject_truncated_blobs: bool,
     /// Hypotheses whose means lie closer than this (m) are one spear: the best is kept.
     pub min_separation_m: f64,
-    /// Toe length from the blob's far end (extent along its line) instead of eq. 4.3's
-    /// twice the centroid distance; the toe widens towards its tip (a 0.22 m spear's
-    /// by ~1.4x), which moves the centroid tipwards and makes eq. 4.3 overestimate.
+    /// Toe length from the blob's far end (its extent along the line from mu_h) instead
+    /// of eq. 4.3's twice the centroid distance. Eq. 4.3 assumes the centroid is mid-toe;
+    /// real toes are not uniform (the stem tapers, the head closes to a point, the
+    /// projection widens with height), so the centroid moves and heights are biased by
+    /// 10–30 mm; the far end is the image of the tip itself. Default true (measured on
+    /// the rendered default scenario at threshold 0.3: recall 73 -> 91 %); false gives
+    /// the thesis's eq. 4.3.
     pub toe_length_from_extent: bool,
     /// Upper bound on blobs per camera considered for triples (largest first); bounds
     /// the cubic cost of triple enumeration on cluttered views.
@@ -141,10 +152,11 @@ pub struct HypothesisConfig {
 impl Default for HypothesisConfig {
     fn default() -> Self {
         Self {
-            probability_threshold: 0.5,
+            probability_threshold: 0.3,
             closing_length_px: 9,
             min_blob_area_px: 150,
             min_eccentricity: 0.9,
+            split_gap_rad: 0.004,
             typical_blob_area_px: 3000.0,
             max_mean_score: 0.6,
             typical_toe_length_m: 0.2,
@@ -158,7 +170,7 @@ impl Default for HypothesisConfig {
             max_triangle_side_m: 0.02,
             reject_truncated_blobs: false,
             min_separation_m: 0.01,
-            toe_length_from_extent: false,
+            toe_length_from_extent: true,
             max_blobs_per_camera: 64,
         }
     }

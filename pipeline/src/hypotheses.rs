@@ -10,13 +10,16 @@
 //!   circumellipse {x : (x - mu)^T (2C)^-1 (x - mu) = 1} as a covariance in m^2
 //!   (DESIGN.md §5.2 resolution of eq. 4.2, plus a floor for exact intersections);
 //! - blob score S = |1 - (e + A / mu_A) / 2|;
-//! - toe lengths l_i = 2 ||mu_h - c_i|| (eq. 4.3) and heights h_i = l_i z_i / (d_i + l_i)
+//! - toe lengths l_i = 2 ||mu_h - c_i|| (eq. 4.3; by default the distance from mu_h to
+//!   the toe's far end instead, see `toe_length_from_extent`) and heights
+//!   h_i = l_i z_i / (d_i + l_i)
 //!   (the geometry eq. 4.4 garbles; DESIGN.md §5.2), height = mean h_i;
 //! - accepted when mean S < max, t < max, mu_h on a blob pixel and ||Sigma_h||_F < max;
 //!   added here: at least `min_height_toes` untruncated toes whose heights agree within
 //!   `max_height_spread_m`.
 //!
-//! Deliberate differences from the thesis: blobs keep their camera (per-camera ground
+//! Deliberate differences from the thesis: blobs are split by their pixels' bearing
+//! from the camera's ground foot (toes are rays from it; see [`extract_blobs`]); blobs keep their camera (per-camera ground
 //! images, not only their sum), so triples are formed across cameras only; a toe must
 //! point away from its camera's ground foot point; blobs cut by the grid border are
 //! used for the position only (their length is wrong); overlapping accepted hypotheses are resolved
@@ -226,6 +229,11 @@ pub fn threshold_and_close(ground: &GrayImage, threshold: f64, mask: &Mask) -> G
 /// Labels a binary image (8-connectivity) and measures its blobs: area, centroid,
 /// eccentricity, TLS line, extent along the line. Blobs below `min_area_px` are dropped.
 ///
+/// A vertical spear's toe lies on a ray from the camera's ground foot point, so toes of
+/// neighbouring spears that touch in the image still differ in bearing from the foot:
+/// each component is split by the bearing histogram of its pixels (seen from the foot),
+/// and thinly spread bearings (a horizontal spear crossing the rays) are dropped.
+///
 /// # Errors
 /// [`HypothesisError::Labelling`] when labelling fails.
 pub fn extract_blobs(
@@ -246,18 +254,9 @@ pub fn extract_blobs(
     )
     .map_err(|e| HypothesisError::Labelling(e.to_string()))?;
     let n = usize::try_from(n.max(1)).unwrap_or(1);
-    // Moments per label in pixel coordinates (pixel centres), border flags.
-    #[derive(Clone, Copy, Default)]
-    struct M {
-        n: u64,
-        sx: f64,
-        sy: f64,
-        sxx: f64,
-        sxy: f64,
-        syy: f64,
-        border: bool,
-    }
-    let mut m = vec![M::default(); n];
+    // Pixel lists per label (pixel-centre coordinates), and border flags.
+    let mut pixels: Vec<Vec<(f64, f64)>> = vec![Vec::new(); n];
+    let mut border = vec![false; n];
     let lab = labels.as_slice();
     for (row, line) in lab.chunks_exact(w).enumerate() {
         let at_border_row = row == 0 || row + 1 == h;
@@ -265,90 +264,145 @@ pub fn extract_blobs(
             if l <= 0 {
                 continue;
             }
-            let Some(e) = m.get_mut(usize::try_from(l).unwrap_or(0)) else { continue };
-            #[allow(clippy::cast_precision_loss)]
-            let (x, y) = (col as f64 + 0.5, row as f64 + 0.5);
-            e.n += 1;
-            e.sx += x;
-            e.sy += y;
-            e.sxx += x * x;
-            e.sxy += x * y;
-            e.syy += y * y;
-            e.border |= at_border_row || col == 0 || col + 1 == w;
+            let li = usize::try_from(l).unwrap_or(0);
+            if let Some(list) = pixels.get_mut(li) {
+                #[allow(clippy::cast_precision_loss)]
+                list.push((col as f64 + 0.5, row as f64 + 0.5));
+                border[li] |= at_border_row || col == 0 || col + 1 == w;
+            }
         }
     }
-    let res = grid.m_per_px;
-    let mut out_idx = vec![usize::MAX; n];
+    let min_area = cfg.min_blob_area_px.max(3) as usize;
     let mut blobs = Vec::new();
-    for (label, e) in m.iter().enumerate().skip(1) {
-        if e.n < u64::from(cfg.min_blob_area_px.max(3)) {
+    for (label, px) in pixels.iter().enumerate().skip(1) {
+        if px.len() < min_area {
             continue;
         }
-        #[allow(clippy::cast_precision_loss)]
-        let cnt = e.n as f64;
-        let (cx, cy) = (e.sx / cnt, e.sy / cnt);
-        // Second central moments, plus 1/12 for the pixel's own extent.
-        let cov = Matrix2::new(
-            e.sxx / cnt - cx * cx + 1.0 / 12.0,
-            e.sxy / cnt - cx * cy,
-            e.sxy / cnt - cx * cy,
-            e.syy / cnt - cy * cy + 1.0 / 12.0,
-        );
-        let eig = SymmetricEigen::new(cov);
-        let (i_max, i_min) = if eig.eigenvalues[0] >= eig.eigenvalues[1] { (0, 1) } else { (1, 0) };
-        let (l1, l2) = (eig.eigenvalues[i_max].max(0.0), eig.eigenvalues[i_min].max(0.0));
-        if l1 <= 0.0 || !l1.is_finite() {
-            continue;
-        }
-        let ecc = (1.0 - l2 / l1).max(0.0).sqrt();
-        if ecc < cfg.min_eccentricity {
-            continue;
-        }
-        let v = eig.eigenvectors.column(i_max);
-        let centroid_m = grid.ground_from_pixel(cx, cy);
-        // Pixel (dcol, drow) -> ground (dx, dy) = (-drow, -dcol).
-        let mut direction = Vector2::new(-v[1], -v[0]);
-        if direction.norm() < 1e-12 {
-            continue;
-        }
-        direction = direction.normalize();
-        if direction.dot(&(centroid_m - geometry.foot_m)) < 0.0 {
-            direction = -direction;
-        }
-        #[allow(clippy::cast_precision_loss)]
-        let score = (1.0 - (ecc + cnt / cfg.typical_blob_area_px.max(1.0)) / 2.0).abs();
-        out_idx[label] = blobs.len();
-        blobs.push(Blob {
-            camera,
-            area_px: u32::try_from(e.n).unwrap_or(u32::MAX),
-            centroid_m,
-            eccentricity: ecc,
-            direction,
-            extent_m: (0.0, 0.0),
-            truncated: e.border,
-            score,
-        });
-    }
-    // Second pass: extent of each kept blob along its line.
-    for (row, line) in lab.chunks_exact(w).enumerate() {
-        for (col, &l) in line.iter().enumerate() {
-            if l <= 0 {
+        for part in split_by_bearing(px, geometry, grid, cfg.split_gap_rad) {
+            if part.len() < min_area {
                 continue;
             }
-            let Some(&bi) = out_idx.get(usize::try_from(l).unwrap_or(0)) else { continue };
-            let Some(b) = blobs.get_mut(bi) else { continue };
-            #[allow(clippy::cast_precision_loss)]
-            let p = grid.ground_from_pixel(col as f64 + 0.5, row as f64 + 0.5);
-            let s = (p - b.centroid_m).dot(&b.direction);
-            // Half a pixel for the pixel's own extent.
-            if s < 0.0 {
-                b.extent_m.0 = b.extent_m.0.max(-s + 0.5 * res);
-            } else {
-                b.extent_m.1 = b.extent_m.1.max(s + 0.5 * res);
+            if let Some(b) = measure_blob(&part, camera, geometry, grid, cfg, border[label]) {
+                blobs.push(b);
             }
         }
     }
     Ok(blobs)
+}
+
+/// Splits a component's pixels by their bearing from the camera foot: a histogram in
+/// bins of `bin_rad`; bins holding fewer than a fifth of the fullest bin's pixels (and
+/// at least [`MIN_TOE_BIN_PX`]) are not toe (a horizontal spear or a leaf crossing the
+/// rays spreads thinly over many bins) and their pixels are dropped; each run of the
+/// remaining bins is one toe.
+fn split_by_bearing(px: &[(f64, f64)], geometry: &CameraGeometry, grid: &GroundGrid, bin_rad: f64) -> Vec<Vec<(f64, f64)>> {
+    if bin_rad.is_nan() || bin_rad <= 0.0 || px.len() < 2 {
+        return vec![px.to_vec()];
+    }
+    let bearing = |p: &(f64, f64)| {
+        let g = grid.ground_from_pixel(p.0, p.1) - geometry.foot_m;
+        g.y.atan2(g.x)
+    };
+    let tagged: Vec<(f64, (f64, f64))> = px.iter().map(|p| (bearing(p), *p)).collect();
+    let lo = tagged.iter().map(|t| t.0).fold(f64::INFINITY, f64::min);
+    let hi = tagged.iter().map(|t| t.0).fold(f64::NEG_INFINITY, f64::max);
+    #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
+    let nbins = (((hi - lo) / bin_rad).floor() as usize + 1).min(100_000);
+    #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
+    let bin_of = |b: f64| (((b - lo) / bin_rad).floor() as usize).min(nbins - 1);
+    let mut counts = vec![0usize; nbins];
+    for t in &tagged {
+        counts[bin_of(t.0)] += 1;
+    }
+    let peak = counts.iter().copied().max().unwrap_or(0);
+    let keep_min = (peak / 5).max(MIN_TOE_BIN_PX);
+    // Run id per bin (usize::MAX: dropped).
+    let mut run_of = vec![usize::MAX; nbins];
+    let mut runs = 0usize;
+    let mut in_run = false;
+    for (i, &c) in counts.iter().enumerate() {
+        if c >= keep_min {
+            if !in_run {
+                runs += 1;
+                in_run = true;
+            }
+            run_of[i] = runs - 1;
+        } else {
+            in_run = false;
+        }
+    }
+    let mut parts = vec![Vec::new(); runs];
+    for (b, p) in tagged {
+        let r = run_of[bin_of(b)];
+        if let Some(part) = parts.get_mut(r) {
+            part.push(p);
+        }
+    }
+    parts
+}
+
+/// Fewest pixels a bearing bin of a toe holds (see `split_by_bearing`).
+const MIN_TOE_BIN_PX: usize = 8;
+
+/// Moments, eccentricity, TLS line, extent and score of one blob's pixels.
+fn measure_blob(
+    px: &[(f64, f64)],
+    camera: usize,
+    geometry: &CameraGeometry,
+    grid: &GroundGrid,
+    cfg: &HypothesisConfig,
+    truncated: bool,
+) -> Option<Blob> {
+    #[allow(clippy::cast_precision_loss)]
+    let cnt = px.len() as f64;
+    let (cx, cy) = px.iter().fold((0.0, 0.0), |a, p| (a.0 + p.0, a.1 + p.1));
+    let (cx, cy) = (cx / cnt, cy / cnt);
+    let (mut sxx, mut sxy, mut syy) = (0.0, 0.0, 0.0);
+    for p in px {
+        let (dx, dy) = (p.0 - cx, p.1 - cy);
+        sxx += dx * dx;
+        sxy += dx * dy;
+        syy += dy * dy;
+    }
+    // Second central moments, plus 1/12 for the pixel's own extent.
+    let cov = Matrix2::new(sxx / cnt + 1.0 / 12.0, sxy / cnt, sxy / cnt, syy / cnt + 1.0 / 12.0);
+    let eig = SymmetricEigen::new(cov);
+    let (i_max, i_min) = if eig.eigenvalues[0] >= eig.eigenvalues[1] { (0, 1) } else { (1, 0) };
+    let (l1, l2) = (eig.eigenvalues[i_max].max(0.0), eig.eigenvalues[i_min].max(0.0));
+    if l1 <= 0.0 || !l1.is_finite() {
+        return None;
+    }
+    let ecc = (1.0 - l2 / l1).max(0.0).sqrt();
+    if ecc < cfg.min_eccentricity {
+        return None;
+    }
+    let v = eig.eigenvectors.column(i_max);
+    let centroid_m = grid.ground_from_pixel(cx, cy);
+    // Pixel (dcol, drow) -> ground (dx, dy) = (-drow, -dcol).
+    let direction = Vector2::new(-v[1], -v[0]).try_normalize(1e-12)?;
+    let direction = if direction.dot(&(centroid_m - geometry.foot_m)) < 0.0 { -direction } else { direction };
+    let res = grid.m_per_px;
+    let mut extent_m = (0.0f64, 0.0f64);
+    for p in px {
+        let s = (grid.ground_from_pixel(p.0, p.1) - centroid_m).dot(&direction);
+        // Half a pixel for the pixel's own extent.
+        if s < 0.0 {
+            extent_m.0 = extent_m.0.max(-s + 0.5 * res);
+        } else {
+            extent_m.1 = extent_m.1.max(s + 0.5 * res);
+        }
+    }
+    let score = (1.0 - (ecc + cnt / cfg.typical_blob_area_px.max(1.0)) / 2.0).abs();
+    Some(Blob {
+        camera,
+        area_px: u32::try_from(px.len()).unwrap_or(u32::MAX),
+        centroid_m,
+        eccentricity: ecc,
+        direction,
+        extent_m,
+        truncated,
+        score,
+    })
 }
 
 /// Direction (image angle, rad) of the toes of a camera at the region's centre: the
@@ -468,6 +522,16 @@ fn evaluate(
         // A toe cut by the grid border still gives a line through the base, not a length.
         if !b.truncated {
             measured.push((toe_lengths_m[i], heights_m[i]));
+        }
+    }
+    // A toe whose height disagrees with the others (merged with a neighbour's, or its
+    // tip hidden) is dropped when the remaining ones agree.
+    if measured.len() == 3 {
+        let mean = measured.iter().map(|m| m.1).sum::<f64>() / 3.0;
+        if measured.iter().any(|m| (m.1 - mean).abs() > cfg.max_height_spread_m)
+            && let Some((worst, _)) = measured.iter().enumerate().max_by(|a, b| (a.1.1 - mean).abs().total_cmp(&(b.1.1 - mean).abs()))
+        {
+            measured.remove(worst);
         }
     }
     #[allow(clippy::cast_precision_loss)]

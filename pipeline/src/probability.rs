@@ -192,32 +192,30 @@ impl ColourModel {
     }
 
     /// Maps a run of RGB8 pixels (3 bytes each) into `dst` (one byte each): the same
-    /// values as [`ColourModel::probability_u8`], in blocks whose colour conversion the
-    /// compiler vectorises, followed by the table lookups.
-    pub fn map_row(&self, src: &[u8], dst: &mut [u8]) {
-        const BLOCK: usize = 64;
+    /// values as [`ColourModel::probability_u8`], as a conversion pass the compiler
+    /// vectorises into the scratch planes `ycc` (3 x the run length) and a lookup pass.
+    pub fn map_row(&self, src: &[u8], dst: &mut [u8], ycc: &mut [Vec<u8>; 3]) {
         const HALF: i32 = 1 << 13;
-        let mut y = [0u8; BLOCK];
-        let mut cb = [0u8; BLOCK];
-        let mut cr = [0u8; BLOCK];
-        for (s, d) in src.chunks(3 * BLOCK).zip(dst.chunks_mut(BLOCK)) {
-            let n = d.len().min(s.len() / 3);
-            for (k, px) in s.chunks_exact(3).take(n).enumerate() {
-                let (r, g, b) = (i32::from(px[0]), i32::from(px[1]), i32::from(px[2]));
-                #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
-                {
-                    y[k] = ((4899 * r + 9617 * g + 1868 * b + HALF) >> 14).clamp(0, 255) as u8;
-                    cb[k] = (((-2765 * r - 5427 * g + 8192 * b + HALF) >> 14) + 128).clamp(0, 255) as u8;
-                    cr[k] = (((8192 * r - 6860 * g - 1332 * b + HALF) >> 14) + 128).clamp(0, 255) as u8;
-                }
+        let n = dst.len().min(src.len() / 3);
+        for plane in ycc.iter_mut() {
+            plane.resize(n, 0);
+        }
+        let [yp, cbp, crp] = ycc;
+        for (((px, y), cb), cr) in src.chunks_exact(3).zip(yp.iter_mut()).zip(cbp.iter_mut()).zip(crp.iter_mut()) {
+            let (r, g, b) = (i32::from(px[0]), i32::from(px[1]), i32::from(px[2]));
+            #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
+            {
+                *y = ((4899 * r + 9617 * g + 1868 * b + HALF) >> 14).clamp(0, 255) as u8;
+                *cb = (((-2765 * r - 5427 * g + 8192 * b + HALF) >> 14) + 128).clamp(0, 255) as u8;
+                *cr = (((8192 * r - 6860 * g - 1332 * b + HALF) >> 14) + 128).clamp(0, 255) as u8;
             }
-            let (l0, l1, l2) = (&self.lut[0], &self.lut[1], &self.lut[2]);
-            for (k, o) in d.iter_mut().take(n).enumerate() {
-                let acc = l0[y[k] as usize] + l1[cb[k] as usize] + l2[cr[k] as usize];
-                #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
-                {
-                    *o = ((acc + (1 << (LUT_SHIFT - 1))) >> LUT_SHIFT).clamp(0, 255) as u8;
-                }
+        }
+        let (l0, l1, l2) = (&self.lut[0], &self.lut[1], &self.lut[2]);
+        for (((o, &y), &cb), &cr) in dst.iter_mut().zip(yp.iter()).zip(cbp.iter()).zip(crp.iter()) {
+            let acc = l0[y as usize] + l1[cb as usize] + l2[cr as usize];
+            #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
+            {
+                *o = ((acc + (1 << (LUT_SHIFT - 1))) >> LUT_SHIFT).clamp(0, 255) as u8;
             }
         }
     }
@@ -289,13 +287,17 @@ impl ColourModel {
         }
         let raw = img.as_raw();
         let iw = img.width() as usize;
-        dst.par_chunks_mut(w as usize).zip(spans.par_iter()).enumerate().with_min_len(16).for_each(|(r, (out_row, &(s0, s1)))| {
-            let (s0, s1) = (s0.min(w) as usize, s1.min(w) as usize);
-            if s0 >= s1 {
-                return;
+        const ROWS: usize = 32;
+        dst.par_chunks_mut(w as usize * ROWS).zip(spans.par_chunks(ROWS)).enumerate().for_each(|(chunk, (rows, spans))| {
+            let mut ycc: [Vec<u8>; 3] = Default::default();
+            for (k, (out_row, &(s0, s1))) in rows.chunks_mut(w as usize).zip(spans).enumerate() {
+                let (s0, s1) = (s0.min(w) as usize, s1.min(w) as usize);
+                if s0 >= s1 {
+                    continue;
+                }
+                let start = ((y0 as usize + chunk * ROWS + k) * iw + x0 as usize + s0) * 3;
+                self.map_row(&raw[start..start + 3 * (s1 - s0)], &mut out_row[s0..s1], &mut ycc);
             }
-            let start = ((y0 as usize + r) * iw + x0 as usize + s0) * 3;
-            self.map_row(&raw[start..start + 3 * (s1 - s0)], &mut out_row[s0..s1]);
         });
         Ok(())
     }

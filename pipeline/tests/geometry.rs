@@ -112,3 +112,33 @@ fn parallel_lines_do_not_intersect() {
     let x = intersect_lines(&p, &d, &Vector2::new(0.3, 1.0), &Vector2::new(0.0, 1.0)).unwrap();
     assert!((x - Vector2::new(0.3, 0.0)).norm() < 1e-12);
 }
+
+#[test]
+fn touching_toes_of_neighbouring_spears_split_by_bearing() {
+    use pipeline::hypotheses::extract_blobs;
+    let calib = Calibration::nominal(2048, 1536).unwrap();
+    let cam = CameraGeometry { foot_m: calib.cameras[1].foot_m(), height_m: calib.cameras[1].centre_m().z };
+    let grid = GroundGrid::new(&GroundConfig::default()).unwrap();
+    let cfg = HypothesisConfig::default();
+    let mut img = GrayImage::new(grid.width_px, grid.height_px);
+    // Two spears 13 mm apart across the bed: their 12 mm toes touch.
+    draw_toe(&mut img, &grid, &cam, Vector2::new(0.45, 0.0), 0.22, 0.012);
+    draw_toe(&mut img, &grid, &cam, Vector2::new(0.45, 0.013), 0.22, 0.012);
+    // A horizontal spear lying across both toes.
+    for row in 0..grid.height_px {
+        for col in 0..grid.width_px {
+            let p = grid.ground_from_pixel(f64::from(col) + 0.5, f64::from(row) + 0.5);
+            if (p.x - 0.55).abs() < 0.006 && (p.y - 0.006).abs() < 0.08 {
+                img.put_pixel(col, row, Luma([255]));
+            }
+        }
+    }
+    let blobs = extract_blobs(&img, 1, &cam, &grid, &cfg).unwrap();
+    assert_eq!(blobs.len(), 2, "{blobs:#?}");
+    for (b, y) in blobs.iter().zip([0.0, 0.013]) {
+        // The line of each toe passes within 1 mm of its own base.
+        let base = Vector2::new(0.45, y);
+        let off = (base - b.centroid_m).perp(&b.direction).abs();
+        assert!(off < 0.001, "toe line misses base ({:.4}, {y}) by {off:.4} m", 0.45);
+    }
+}
