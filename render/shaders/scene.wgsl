@@ -23,6 +23,14 @@ struct Frame {
     macro_map: vec4<f32>,    // origin x, origin y, 1/texel (1/m), layer width (texels)
     grain: vec4<f32>,        // 1/texel (1/m), grain strength, macro height (texels), unused
     lights: array<Light, 4>,
+    shadow_region: vec4<f32>,  // ground shadow map: world x0, y0, 1/width (1/m), 1/height (1/m)
+    shadow_misc: vec4<f32>,    // x: 1 when channel 0 holds the sun's shadow (cover off)
+};
+
+// One light's shadow pass: spears projected onto the ground plane from the light.
+struct ShadowPass {
+    light: vec4<f32>,          // point light position (w = 1) or direction to the sun (w = 0)
+    region: vec4<f32>,         // as Frame.shadow_region
 };
 
 @group(0) @binding(0) var<uniform> frame: Frame;
@@ -30,6 +38,8 @@ struct Frame {
 @group(0) @binding(2) var grain_tex: texture_2d<f32>;
 @group(0) @binding(3) var lin_clamp: sampler;
 @group(0) @binding(4) var lin_repeat: sampler;
+@group(0) @binding(5) var shadow_tex: texture_2d<f32>;
+@group(0) @binding(7) var<uniform> shadow_pass: ShadowPass;
 
 struct VsOut {
     @builtin(position) clip: vec4<f32>,
@@ -51,8 +61,21 @@ struct FsOutFull {
     @location(2) id: u32,
 };
 
+// Shadowed fraction of each light (channels: LEDs 0-3, or the sun in channel 0) at
+// ground point p: one bilinear lookup in the coarse ground shadow map, whose texel
+// size gives the soft edges of the large, diffuse LED patches.
+fn ground_shadow(p: vec3<f32>) -> vec4<f32> {
+    let uv = (p.xy - frame.shadow_region.xy) * frame.shadow_region.zw;
+    if (any(uv < vec2<f32>(0.0)) || any(uv > vec2<f32>(1.0))) { return vec4<f32>(0.0); }
+    return textureSampleLevel(shadow_tex, lin_clamp, uv, 0.0);
+}
+
 fn finish(v: VsOut, albedo: vec3<f32>, n: vec3<f32>, frag: vec4<f32>) -> vec4<f32> {
-    let e = irradiance(v.world, n);
+    return finish_s(v, albedo, n, frag, false);
+}
+
+fn finish_s(v: VsOut, albedo: vec3<f32>, n: vec3<f32>, frag: vec4<f32>, shadows: bool) -> vec4<f32> {
+    let e = irradiance_shadowed(v.world, n, shadows);
     var c = albedo * e * frame.camera.x;
     // Vignetting: cos^4 fall-off scaled by its strength.
     let d = vec2<f32>((frag.x - frame.intrinsics.z) / frame.intrinsics.x, (frag.y - frame.intrinsics.w) / frame.intrinsics.y);
@@ -88,10 +111,18 @@ fn gauss(px: vec2<u32>, seed: u32) -> vec3<f32> {
 }
 
 fn irradiance(p: vec3<f32>, n: vec3<f32>) -> vec3<f32> {
+    return irradiance_shadowed(p, n, false);
+}
+
+fn irradiance_shadowed(p: vec3<f32>, n: vec3<f32>, shadows: bool) -> vec3<f32> {
     // Multi-bounce interior light: brighter from above than from below.
     var e = frame.ambient.rgb * (0.6 + 0.4 * n.z);
     let count = u32(frame.ambient.w);
     var direct = 0.0;
+    var sh = vec4<f32>(0.0);
+    if (shadows) { sh = ground_shadow(p); }
+    let sun_shadow = sh.x * frame.shadow_misc.x;
+    sh = sh * (1.0 - frame.shadow_misc.x);
     for (var i = 0u; i < count; i = i + 1u) {
         let l = frame.lights[i];
         let d = l.pos_power.xyz - p;
@@ -100,11 +131,12 @@ fn irradiance(p: vec3<f32>, n: vec3<f32>) -> vec3<f32> {
         // A wall patch emits like a Lambertian area: cosine at both ends, 1/r^2.
         let ce = max(dot(l.normal.xyz, -dir), 0.0);
         let cr = max(dot(n, dir), 0.0);
-        direct = direct + l.pos_power.w * ce * cr / r2;
+        direct = direct + (1.0 - sh[i]) * l.pos_power.w * ce * cr / r2;
     }
     e = e + frame.light_rgb.rgb * direct;
     // Cover off: sun and sky.
-    e = e + frame.sky.rgb * (0.5 + 0.5 * n.z) + vec3<f32>(frame.sun.w * max(dot(n, frame.sun.xyz), 0.0));
+    let sun = (1.0 - sun_shadow) * frame.sun.w * max(dot(n, frame.sun.xyz), 0.0);
+    e = e + frame.sky.rgb * (0.5 + 0.5 * n.z) + vec3<f32>(sun);
     return e;
 }
 
@@ -144,14 +176,14 @@ fn soil_albedo(w: vec3<f32>) -> vec3<f32> {
 @fragment
 fn fs_soil(v: VsOut) -> FsOut {
     var o: FsOut;
-    o.colour = finish(v, soil_albedo(v.world), normalize(v.normal), v.clip);
+    o.colour = finish_s(v, soil_albedo(v.world), normalize(v.normal), v.clip, true);
     return o;
 }
 
 @fragment
 fn fs_soil_full(v: VsOut) -> FsOutFull {
     var o: FsOutFull;
-    o.colour = finish(v, soil_albedo(v.world), normalize(v.normal), v.clip);
+    o.colour = finish_s(v, soil_albedo(v.world), normalize(v.normal), v.clip, true);
     o.depth_bits = bitcast<u32>(v.view_z);
     o.id = 0u;
     return o;
@@ -184,10 +216,15 @@ fn radius_profile(r0: f32, taper: f32, s: f32) -> f32 {
     return stem * head;
 }
 
+struct SpearGeo {
+    world: vec3<f32>,
+    normal: vec3<f32>,
+    s: f32,
+};
+
 // Template vertex: x = s in [0, 1] along the spear (mapped into s_range; s < 0 rings
 // reach below the base into the soil), y = angle around the stem (radians).
-@vertex
-fn vs_spear(@location(0) tpl: vec2<f32>, inst: SpearInst) -> VsOut {
+fn spear_geometry(tpl: vec2<f32>, inst: SpearInst) -> SpearGeo {
     let len = inst.base_len.w;
     let base = inst.base_len.xyz;
     let axis = inst.axis_rad.xyz;
@@ -203,27 +240,57 @@ fn vs_spear(@location(0) tpl: vec2<f32>, inst: SpearInst) -> VsOut {
     let w = cross(t, u);
     let radial = u * cos(tpl.y) + w * sin(tpl.y);
     let r = radius_profile(inst.axis_rad.w, inst.bend_taper.w, s);
-    let local = c + radial * r;
     let m = mat4x4<f32>(inst.m0, inst.m1, inst.m2, inst.m3);
-    let world = (m * vec4<f32>(local, 1.0)).xyz;
     // Normal of the head leans towards the tip where the radius closes.
-    var n = radial;
     let u_head = max((s - (1.0 - HEAD_FRACTION)) / HEAD_FRACTION, 0.0);
-    n = normalize(n + t * (u_head * u_head * 1.5));
+    let n = normalize(radial + t * (u_head * u_head * 1.5));
+    var g: SpearGeo;
+    g.world = (m * vec4<f32>(c + radial * r, 1.0)).xyz;
+    g.normal = (m * vec4<f32>(n, 0.0)).xyz;
+    g.s = s;
+    return g;
+}
+
+@vertex
+fn vs_spear(@location(0) tpl: vec2<f32>, inst: SpearInst) -> VsOut {
+    let g = spear_geometry(tpl, inst);
+    let s = g.s;
     var o: VsOut;
-    o.clip = project(world);
-    o.world = world;
-    o.normal = (m * vec4<f32>(n, 0.0)).xyz;
+    o.clip = project(g.world);
+    o.world = g.world;
+    o.normal = g.normal;
     // Bract head darker, purple tint at tip and base.
     let headk = smoothstep(0.75, 0.9, s);
     let purple = inst.colour_purple.w * max(headk, 1.0 - smoothstep(0.0, 0.12, s));
     var col = inst.colour_purple.rgb * (1.0 - 0.35 * headk);
     col = mix(col, vec3<f32>(0.16, 0.05, 0.14), 0.7 * purple);
     o.albedo = col;
-    o.view_z = view_depth(world);
+    o.view_z = view_depth(g.world);
     o.id = inst.id;
-    o.s = s * len;
+    o.s = s * inst.base_len.w;
     return o;
+}
+
+// Shadow pass: the spear projected from the light onto the plane z = 0, drawn into
+// the ground shadow map (one channel per light, max-blended).
+@vertex
+fn vs_spear_shadow(@location(0) tpl: vec2<f32>, inst: SpearInst) -> @builtin(position) vec4<f32> {
+    let p = spear_geometry(tpl, inst).world;
+    let l = shadow_pass.light;
+    var q: vec2<f32>;
+    if (l.w > 0.5) {
+        let k = l.z / max(l.z - p.z, 1e-3);
+        q = l.xy + (p.xy - l.xy) * k;
+    } else {
+        q = p.xy - l.xy * (p.z / max(l.z, 1e-3));
+    }
+    let uv = (q - shadow_pass.region.xy) * shadow_pass.region.zw;
+    return vec4<f32>(2.0 * uv.x - 1.0, 1.0 - 2.0 * uv.y, 0.5, 1.0);
+}
+
+@fragment
+fn fs_shadow() -> @location(0) vec4<f32> {
+    return vec4<f32>(0.85);
 }
 
 fn spear_albedo(v: VsOut) -> vec3<f32> {

@@ -24,6 +24,13 @@ const LAYER_TEXELS: usize = 4096;
 /// Near and far clip distances, metres.
 const NEAR_M: f32 = 0.02;
 const FAR_M: f32 = 30.0;
+/// Ground shadow map: rig-relative region covered (x0, x1, half width), metres, and
+/// its texel, metres. Coarse on purpose: the LED patches are large and diffuse, and a
+/// bilinear lookup in 6 mm texels gives soft edges at one texture sample per pixel.
+const SHADOW_REGION_M: [f32; 3] = [-0.6, 1.6, 0.75];
+const SHADOW_TEXEL_M: f32 = 0.006;
+/// Shadow passes: the four LEDs (or the sun, in channel 0).
+const SHADOW_LIGHTS: usize = 4;
 /// How far beyond its base a spear can reach along x (fallen spears), metres.
 const SPEAR_REACH_M: f32 = 0.45;
 
@@ -182,6 +189,15 @@ struct FrameGpu {
     macro_map: [f32; 4],
     grain: [f32; 4],
     lights: [LightGpu; 4],
+    shadow_region: [f32; 4],
+    shadow_misc: [f32; 4],
+}
+
+#[repr(C)]
+#[derive(Clone, Copy, Pod, Zeroable)]
+struct ShadowPassGpu {
+    light: [f32; 4],
+    region: [f32; 4],
 }
 
 struct Targets {
@@ -240,6 +256,15 @@ pub struct Renderer {
     spear_capacity: usize,
     padded_row: u32,
     distortion_maps: Option<post::DistortionMap>,
+    shadows: Shadows,
+}
+
+struct Shadows {
+    /// One pipeline per light: each writes only its own channel.
+    pipelines: Vec<wgpu::RenderPipeline>,
+    view: wgpu::TextureView,
+    uniforms: Vec<wgpu::Buffer>,
+    bind_groups: Vec<wgpu::BindGroup>,
 }
 
 fn align256(n: u32) -> u32 {
@@ -267,6 +292,8 @@ impl Renderer {
             });
         }
         let device = &gpu.device;
+        // Validation errors (a bad shader, a bad pipeline) become errors, not panics.
+        let scope = device.push_error_scope(wgpu::ErrorFilter::Validation);
         let shader = device.create_shader_module(wgpu::ShaderModuleDescriptor {
             label: Some("scene.wgsl"),
             source: wgpu::ShaderSource::Wgsl(include_str!("../shaders/scene.wgsl").into()),
@@ -314,6 +341,16 @@ impl Renderer {
                     binding: 4,
                     visibility: wgpu::ShaderStages::FRAGMENT,
                     ty: wgpu::BindingType::Sampler(wgpu::SamplerBindingType::Filtering),
+                    count: None,
+                },
+                wgpu::BindGroupLayoutEntry {
+                    binding: 5,
+                    visibility: wgpu::ShaderStages::FRAGMENT,
+                    ty: wgpu::BindingType::Texture {
+                        sample_type: wgpu::TextureSampleType::Float { filterable: true },
+                        view_dimension: wgpu::TextureViewDimension::D2,
+                        multisampled: false,
+                    },
                     count: None,
                 },
             ],
@@ -385,10 +422,11 @@ impl Renderer {
         };
         let pipelines = Pipelines {
             soil: pair("vs_soil", "fs_soil", &[Some(vertex_layout.clone())], None),
-            spear: pair("vs_spear", "fs_spear", &[Some(tpl_layout.clone()), Some(spear_inst)], Some(wgpu::Face::Back)),
-            leaf: pair("vs_leaf", "fs_leaf", &[Some(tpl_layout), Some(leaf_inst)], None),
+            spear: pair("vs_spear", "fs_spear", &[Some(tpl_layout.clone()), Some(spear_inst.clone())], Some(wgpu::Face::Back)),
+            leaf: pair("vs_leaf", "fs_leaf", &[Some(tpl_layout.clone()), Some(leaf_inst)], None),
             wall: pair("vs_wall", "fs_wall", &[Some(vertex_layout)], None),
         };
+        let shadows = Self::make_shadows(device, &shader, &tpl_layout, &spear_inst);
         let sampler = |mode| {
             device.create_sampler(&wgpu::SamplerDescriptor {
                 address_mode_u: mode,
@@ -405,6 +443,9 @@ impl Renderer {
         let spear_tpl = Self::upload_template(device, &spear_template());
         let leaf_tpl = Self::upload_template(device, &leaf_template());
         let distortion_maps = params.has_distortion().then(|| post::DistortionMap::new(params));
+        if let Some(e) = pollster::block_on(scope.pop()) {
+            return Err(RenderError::Gpu(e.to_string()));
+        }
         Ok(Self {
             gpu,
             params: params.clone(),
@@ -420,7 +461,102 @@ impl Renderer {
             spear_capacity: 0,
             padded_row,
             distortion_maps,
+            shadows,
         })
+    }
+
+    fn make_shadows(
+        device: &wgpu::Device,
+        shader: &wgpu::ShaderModule,
+        tpl: &wgpu::VertexBufferLayout,
+        inst: &wgpu::VertexBufferLayout,
+    ) -> Shadows {
+        let bgl = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+            label: Some("shadow pass"),
+            entries: &[wgpu::BindGroupLayoutEntry {
+                binding: 7,
+                visibility: wgpu::ShaderStages::VERTEX,
+                ty: wgpu::BindingType::Buffer { ty: wgpu::BufferBindingType::Uniform, has_dynamic_offset: false, min_binding_size: None },
+                count: None,
+            }],
+        });
+        let layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+            label: Some("shadow"),
+            bind_group_layouts: &[Some(&bgl)],
+            immediate_size: 0,
+        });
+        let max = wgpu::BlendComponent {
+            src_factor: wgpu::BlendFactor::One,
+            dst_factor: wgpu::BlendFactor::One,
+            operation: wgpu::BlendOperation::Max,
+        };
+        let masks = [wgpu::ColorWrites::RED, wgpu::ColorWrites::GREEN, wgpu::ColorWrites::BLUE, wgpu::ColorWrites::ALPHA];
+        let pipelines = masks
+            .iter()
+            .map(|&write_mask| {
+                device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+                    label: Some("spear shadows"),
+                    layout: Some(&layout),
+                    vertex: wgpu::VertexState {
+                        module: shader,
+                        entry_point: Some("vs_spear_shadow"),
+                        compilation_options: Default::default(),
+                        buffers: &[Some(tpl.clone()), Some(inst.clone())],
+                    },
+                    primitive: wgpu::PrimitiveState::default(),
+                    depth_stencil: None,
+                    multisample: wgpu::MultisampleState::default(),
+                    fragment: Some(wgpu::FragmentState {
+                        module: shader,
+                        entry_point: Some("fs_shadow"),
+                        compilation_options: Default::default(),
+                        targets: &[Some(wgpu::ColorTargetState {
+                            format: wgpu::TextureFormat::Rgba8Unorm,
+                            blend: Some(wgpu::BlendState { color: max, alpha: max }),
+                            write_mask,
+                        })],
+                    }),
+                    multiview_mask: None,
+                    cache: None,
+                })
+            })
+            .collect();
+        let size = (
+            ((SHADOW_REGION_M[1] - SHADOW_REGION_M[0]) / SHADOW_TEXEL_M).ceil() as u32,
+            (2.0 * SHADOW_REGION_M[2] / SHADOW_TEXEL_M).ceil() as u32,
+        );
+        let tex = device.create_texture(&wgpu::TextureDescriptor {
+            label: Some("ground shadow map"),
+            size: wgpu::Extent3d { width: size.0, height: size.1, depth_or_array_layers: 1 },
+            mip_level_count: 1,
+            sample_count: 1,
+            dimension: wgpu::TextureDimension::D2,
+            format: wgpu::TextureFormat::Rgba8Unorm,
+            usage: wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::TEXTURE_BINDING,
+            view_formats: &[],
+        });
+        let view = tex.create_view(&Default::default());
+        let uniforms: Vec<wgpu::Buffer> = (0..SHADOW_LIGHTS)
+            .map(|_| {
+                device.create_buffer(&wgpu::BufferDescriptor {
+                    label: Some("shadow pass"),
+                    size: std::mem::size_of::<ShadowPassGpu>() as u64,
+                    usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
+                    mapped_at_creation: false,
+                })
+            })
+            .collect();
+        let bind_groups = uniforms
+            .iter()
+            .map(|u| {
+                device.create_bind_group(&wgpu::BindGroupDescriptor {
+                    label: Some("shadow pass"),
+                    layout: &bgl,
+                    entries: &[wgpu::BindGroupEntry { binding: 7, resource: u.as_entire_binding() }],
+                })
+            })
+            .collect();
+        Shadows { pipelines, view, uniforms, bind_groups }
     }
 
     /// The adapter in use, e.g. "llvmpipe (LLVM 15.0.6, 256 bits) (Vulkan)".
@@ -628,7 +764,7 @@ impl Renderer {
         });
         if let Some(scene) = &self.scene {
             for t in &mut self.targets {
-                t.bind_group = Some(make_bind_group(&self.gpu.device, scene, &t.uniform, &self.samplers));
+                t.bind_group = Some(make_bind_group(&self.gpu.device, scene, &t.uniform, &self.samplers, &self.shadows));
             }
         }
         let mut spears: Vec<SpearInstance> = bed.spears.iter().map(SpearInstance::standing).collect();
@@ -700,12 +836,44 @@ impl Renderer {
         let vi = usize::from(full);
         let walls_on = lighting.mode == LightingMode::Enclosure;
         let device = &self.gpu.device;
+        let scope = device.push_error_scope(wgpu::ErrorFilter::Validation);
         let mut encoder = device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("frame") });
+        // The ground shadow map first: shared by the three cameras.
+        let shadow = shadow_passes(&light_patches(&scene.enclosure, world_from_rig, lighting), world_from_rig, lighting);
+        {
+            let rig_x = world_from_rig.translation.x;
+            let (sa, sb) = index_range(&self.spear_x, rig_x + SHADOW_REGION_M[0] - 1.0, rig_x + SHADOW_REGION_M[1] + 1.0);
+            for (i, p) in shadow.passes.iter().enumerate() {
+                self.gpu.queue.write_buffer(&self.shadows.uniforms[i], 0, bytemuck::bytes_of(p));
+            }
+            let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
+                label: Some("ground shadows"),
+                color_attachments: &[Some(wgpu::RenderPassColorAttachment {
+                    view: &self.shadows.view,
+                    depth_slice: None,
+                    resolve_target: None,
+                    ops: wgpu::Operations { load: wgpu::LoadOp::Clear(wgpu::Color::TRANSPARENT), store: wgpu::StoreOp::Store },
+                })],
+                ..Default::default()
+            });
+            if let (Some(ib), true) = (&self.spear_ib, sb > sa) {
+                pass.set_vertex_buffer(0, self.spear_tpl.0.slice(..));
+                pass.set_vertex_buffer(1, ib.slice(..));
+                pass.set_index_buffer(self.spear_tpl.1.slice(..), wgpu::IndexFormat::Uint32);
+                for (i, on) in shadow.active.iter().enumerate() {
+                    if *on {
+                        pass.set_pipeline(&self.shadows.pipelines[i]);
+                        pass.set_bind_group(0, &self.shadows.bind_groups[i], &[]);
+                        pass.draw_indexed(0..self.spear_tpl.2, 0, sa..sb);
+                    }
+                }
+            }
+        }
         let mut poses = Vec::with_capacity(rig_from_cameras.len());
         for (ci, rig_from_camera) in rig_from_cameras.iter().enumerate() {
             let world_from_camera = world_from_rig * *rig_from_camera;
             poses.push(world_from_camera);
-            let uniform = self.frame_uniform(scene, world_from_rig, world_from_camera, &intr, lighting, frame_seed, ci);
+            let uniform = self.frame_uniform(scene, world_from_rig, world_from_camera, &intr, lighting, frame_seed, ci, &shadow);
             let t = &self.targets[ci];
             self.gpu.queue.write_buffer(&t.uniform, 0, bytemuck::bytes_of(&uniform));
             let (x_lo, x_hi) = visible_x_range(world_from_rig, world_from_camera, &intr, w, h, &scene.enclosure, walls_on);
@@ -795,6 +963,9 @@ impl Renderer {
             }
         }
         self.gpu.queue.submit(Some(encoder.finish()));
+        if let Some(e) = pollster::block_on(scope.pop()) {
+            return Err(RenderError::Gpu(e.to_string()));
+        }
         let n = rig_from_cameras.len();
         let wanted = |k: usize| k == 0 || (k == 1 && outputs.depth) || (k == 2 && outputs.id);
         let (tx, rx) = std::sync::mpsc::channel();
@@ -870,6 +1041,7 @@ impl Renderer {
         l: &LightingParams,
         frame_seed: u64,
         camera_index: usize,
+        shadow: &ShadowSetup,
     ) -> FrameGpu {
         let (w, h) = (self.params.width as f32, self.params.height as f32);
         let camera_from_world = Mat4::from(world_from_camera.inverse());
@@ -884,27 +1056,14 @@ impl Renderer {
         );
         let led = l.led_rgb();
         let enclosure_on = l.mode == LightingMode::Enclosure;
+        let patches = light_patches(&scene.enclosure, world_from_rig, l);
         let mut lights = [LightGpu::zeroed(); 4];
         let mut total_power = 0.0;
-        for (i, light) in scene.enclosure.lights.iter().take(4).enumerate() {
-            let failed = l.failed_lights.contains(&i);
-            let power = if failed { 0.0 } else { light.power * l.led_intensity };
-            total_power += power;
-            // The lit wall/roof patch: where the LED's beam meets the enclosure.
-            let e = &scene.enclosure;
-            let d = light.direction;
-            let p = light.position_m;
-            let t_wall = if d.x.abs() > 0.5 {
-                ((if d.x > 0.0 { e.x_range_m[1] } else { e.x_range_m[0] }) - p.x) / d.x
-            } else {
-                (d.y.signum() * e.half_width_m - p.y) / d.y
-            };
-            let patch = p + d * t_wall.max(0.0) - Vec3::Z * 0.3;
-            let world_patch = world_from_rig.transform_point3(patch);
-            let normal = world_from_rig.transform_vector3(-d);
+        for (i, p) in patches.iter().enumerate() {
+            total_power += p.power;
             lights[i] = LightGpu {
-                pos_power: [world_patch.x, world_patch.y, world_patch.z, POWER_SCALE * power],
-                normal: [normal.x, normal.y, normal.z, 0.0],
+                pos_power: [p.position.x, p.position.y, p.position.z, POWER_SCALE * p.power],
+                normal: [p.normal.x, p.normal.y, p.normal.z, 0.0],
             };
         }
         let ambient = AMBIENT_SCALE * total_power * 0.25 * scene.enclosure.interior_albedo;
@@ -932,13 +1091,78 @@ impl Renderer {
             macro_map: [scene.macro_origin[0], scene.macro_origin[1], scene.macro_inv_texel, scene.layer_texels as f32],
             grain: [1000.0, 0.6, scene.macro_height as f32, 0.0],
             lights,
+            shadow_region: shadow.passes[0].region,
+            shadow_misc: [if shadow.sun { 1.0 } else { 0.0 }, 0.0, 0.0, 0.0],
         }
     }
 }
 
+/// A lit wall patch: where an LED's beam meets the enclosure, re-emitting diffusely.
+struct LightPatch {
+    position: Vec3,
+    normal: Vec3,
+    power: f32,
+}
+
+fn light_patches(e: &scenes::Enclosure, world_from_rig: Affine3A, l: &LightingParams) -> Vec<LightPatch> {
+    e.lights
+        .iter()
+        .take(4)
+        .enumerate()
+        .map(|(i, light)| {
+            let power = if l.failed_lights.contains(&i) { 0.0 } else { light.power * l.led_intensity };
+            let d = light.direction;
+            let p = light.position_m;
+            let t_wall = if d.x.abs() > 0.5 {
+                ((if d.x > 0.0 { e.x_range_m[1] } else { e.x_range_m[0] }) - p.x) / d.x
+            } else {
+                (d.y.signum() * e.half_width_m - p.y) / d.y
+            };
+            let patch = p + d * t_wall.max(0.0) - Vec3::Z * 0.3;
+            LightPatch { position: world_from_rig.transform_point3(patch), normal: world_from_rig.transform_vector3(-d), power }
+        })
+        .collect()
+}
+
+/// What the ground shadow passes draw this frame.
+struct ShadowSetup {
+    passes: [ShadowPassGpu; SHADOW_LIGHTS],
+    active: [bool; SHADOW_LIGHTS],
+    /// Channel 0 holds the sun's shadow (cover off); the LEDs then cast none.
+    sun: bool,
+}
+
+/// The ground shadow passes: from each powered LED patch, or from the sun when the
+/// cover is off (the sun dominates there; the LEDs' faint shadows are left out).
+fn shadow_passes(patches: &[LightPatch], world_from_rig: Affine3A, l: &LightingParams) -> ShadowSetup {
+    let o = world_from_rig.translation;
+    let region = [
+        o.x + SHADOW_REGION_M[0],
+        o.y - SHADOW_REGION_M[2],
+        1.0 / (SHADOW_REGION_M[1] - SHADOW_REGION_M[0]),
+        1.0 / (2.0 * SHADOW_REGION_M[2]),
+    ];
+    let mut setup =
+        ShadowSetup { passes: [ShadowPassGpu { light: [0.0; 4], region }; SHADOW_LIGHTS], active: [false; SHADOW_LIGHTS], sun: false };
+    if l.mode == LightingMode::CoverOff && l.sun_intensity > 0.0 {
+        let d = l.sun_direction();
+        setup.passes[0].light = [d.x, d.y, d.z, 0.0];
+        setup.active[0] = true;
+        setup.sun = true;
+        return setup;
+    }
+    for (i, p) in patches.iter().enumerate().take(SHADOW_LIGHTS) {
+        if p.power > 0.0 {
+            setup.passes[i].light = [p.position.x, p.position.y, p.position.z, 1.0];
+            setup.active[i] = true;
+        }
+    }
+    setup
+}
+
 /// Irradiance scales (relative radiometry: nominal soil at about a quarter of full scale).
-const POWER_SCALE: f32 = 0.55;
-const AMBIENT_SCALE: f32 = 1.2;
+const POWER_SCALE: f32 = 0.38;
+const AMBIENT_SCALE: f32 = 0.8;
 const SUN_SCALE: f32 = 1.0;
 const SKY_SCALE: f32 = 0.6;
 
@@ -947,6 +1171,7 @@ fn make_bind_group(
     scene: &SceneGpu,
     uniform: &wgpu::Buffer,
     samplers: &(wgpu::Sampler, wgpu::Sampler),
+    shadows: &Shadows,
 ) -> wgpu::BindGroup {
     device.create_bind_group(&wgpu::BindGroupDescriptor {
         label: Some("frame"),
@@ -957,6 +1182,7 @@ fn make_bind_group(
             wgpu::BindGroupEntry { binding: 2, resource: wgpu::BindingResource::TextureView(&scene.grain_view) },
             wgpu::BindGroupEntry { binding: 3, resource: wgpu::BindingResource::Sampler(&samplers.0) },
             wgpu::BindGroupEntry { binding: 4, resource: wgpu::BindingResource::Sampler(&samplers.1) },
+            wgpu::BindGroupEntry { binding: 5, resource: wgpu::BindingResource::TextureView(&shadows.view) },
         ],
     })
 }

@@ -352,7 +352,7 @@ fn make_albedo(p: &BedParams, soil: &Heightfield, clods: &[Blob], stones: &[Blob
     }
     // Stones: light grey, a darker rim.
     for b in stones {
-        let grey = 0.25 + 0.25 * rng.random::<f32>();
+        let grey = 0.07 + 0.1 * rng.random::<f32>();
         let tint = [grey * 1.05, grey, grey * 0.92];
         let (ex, ey) = (0.7 + 0.6 * rng.random::<f32>(), 0.7 + 0.6 * rng.random::<f32>());
         stamp(b.c, 1.4 * b.r, &mut |px, _d, rel| {

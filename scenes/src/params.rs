@@ -78,7 +78,7 @@ impl Default for SoilParams {
             clod_radius_m: 0.012,
             stones_per_m2: 25.0,
             straw_per_m2: 0.0,
-            albedo_rgb: [0.16, 0.10, 0.06],
+            albedo_rgb: [0.13, 0.085, 0.055],
             albedo_variation: 0.35,
             moisture: 0.2,
         }
