@@ -8,7 +8,7 @@ time / OpenCV's time per stage.
 
 Stages compared (same images, same sizes, one camera unless noted):
   cvtColor RGB2YCrCb (full image)        vs ycbcr_full_image
-  cvtColor + LUT + weighted sum (crop)   vs probability_map_crop
+  cvtColor + LUT + transform (full image) vs probability_map_crop (the pixels the ROI warp samples)
   warpPerspective onto the 1000x600 ROI  vs warp_map_roi (precomputed map) and warp_imageproc_roi
   threshold + morphologyEx CLOSE line    vs threshold_close
   connectedComponentsWithStats           vs blobs (labels + moments + TLS lines)
@@ -88,13 +88,14 @@ def main():
         m = 12.0
         pts = np.array([[m + (fw - 2 * m) * (c + 0.5) / cols, m + (fh - 2 * m) * (r + 0.5) / rows]
                         for r in range(rows) for c in range(cols)], np.float32).reshape(-1, 1, 2)
-        gamma_lut = np.array([(v / 255.0) ** (1 / 1.5) for v in range(256)], np.float32)
-        weights = np.array([0.2, -0.7, 0.6], np.float32)
+        gamma_lut = np.array([round(255.0 * (v / 255.0) ** (1 / 1.5)) for v in range(256)], np.uint8)
+        # A 1x4 affine colour transform (axis weights and offset), saturated to u8 like ours.
+        axis = np.array([[0.2 * 4, -0.7 * 4, 0.6 * 4, -100.0]], np.float32)
 
         def probability():
             ycc = cv2.cvtColor(rgb, cv2.COLOR_RGB2YCrCb)
-            g = gamma_lut[ycc]
-            return np.clip(g @ weights * 255.0, 0, 255).astype(np.uint8)
+            g = cv2.LUT(ycc, gamma_lut)
+            return cv2.transform(g, axis)
 
         ocv = {
             "ycbcr_full_image": timeit(lambda: cv2.cvtColor(rgb, cv2.COLOR_RGB2YCrCb)),

@@ -6,6 +6,8 @@ use anyhow::{Context, Result};
 use clap::{Parser, Subcommand};
 use scenarios::Scenario;
 
+mod perceive_cmd;
+
 #[derive(Parser)]
 #[command(
     name = "harvest-twin",
@@ -26,6 +28,9 @@ enum Command {
     /// source (no rendering): DIR/report.json, DIR/events.jsonl and a plot of success
     /// along the bed.
     Run(RunArgs),
+    /// Run the perception pipeline over a folder of frames (e.g. OUT/frames of `render`):
+    /// OUT/tracks.json with harvest targets, tracks and stage timings, and overlays.
+    Perceive(perceive_cmd::PerceiveArgs),
     /// Benchmarks (figures printed as a table and JSON).
     #[command(subcommand)]
     Bench(BenchCommand),
@@ -145,6 +150,7 @@ fn run() -> Result<()> {
                 a.out.display()
             );
         }
+        Command::Perceive(a) => perceive_cmd::run(&a)?,
         Command::Bench(BenchCommand::Render { scenario, frames, resolution }) => {
             let sc = Scenario::load(&scenario)?;
             let res = if resolution.is_empty() { vec![(640, 480), (1024, 768), (2048, 1536)] } else { resolution };
