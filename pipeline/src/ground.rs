@@ -277,7 +277,7 @@ impl GroundWarpMap {
     }
 
     /// Gathers a single-channel crop (row-major, `crop.2` wide) into the grid with
-    /// bilinear interpolation; unseen cells get 0.
+    /// bilinear interpolation; unseen cells get 0. Rows run in parallel.
     ///
     /// # Errors
     /// [`GroundError::BadRegion`] when `src` is smaller than the crop or `dst` is not the grid's size.
@@ -292,22 +292,32 @@ impl GroundWarpMap {
                 self.index.len()
             )));
         }
-        for ((d, &i), w) in dst.iter_mut().zip(&self.index).zip(&self.weights) {
-            if i == OUTSIDE {
-                *d = 0;
-                continue;
+        use rayon::prelude::*;
+        let gw = self.grid.width_px as usize;
+        let rows_per_chunk = 64;
+        dst.par_chunks_mut(gw * rows_per_chunk).enumerate().for_each(|(chunk, out)| {
+            let start = chunk * gw * rows_per_chunk;
+            let idx = &self.index[start..start + out.len()];
+            let wts = &self.weights[start..start + out.len()];
+            for ((d, &i), w) in out.iter_mut().zip(idx).zip(wts) {
+                if i == OUTSIDE {
+                    *d = 0;
+                    continue;
+                }
+                let i = i as usize;
+                let (Some(top_row), Some(bot_row)) = (src.get(i..i + 2), src.get(i + cw..i + cw + 2)) else {
+                    *d = 0;
+                    continue;
+                };
+                let (wx, wy) = (u32::from(w[0]), u32::from(w[1]));
+                let top = u32::from(top_row[0]) * (256 - wx) + u32::from(top_row[1]) * wx;
+                let bot = u32::from(bot_row[0]) * (256 - wx) + u32::from(bot_row[1]) * wx;
+                #[allow(clippy::cast_possible_truncation)]
+                {
+                    *d = ((top * (256 - wy) + bot * wy + (1 << 15)) >> 16) as u8;
+                }
             }
-            let i = i as usize;
-            let (wx, wy) = (u32::from(w[0]), u32::from(w[1]));
-            let (p00, p01) = (u32::from(src[i]), u32::from(src[i + 1]));
-            let (p10, p11) = (u32::from(src[i + cw]), u32::from(src[i + cw + 1]));
-            let top = p00 * (256 - wx) + p01 * wx;
-            let bot = p10 * (256 - wx) + p11 * wx;
-            #[allow(clippy::cast_possible_truncation)]
-            {
-                *d = ((top * (256 - wy) + bot * wy + (1 << 15)) >> 16) as u8;
-            }
-        }
+        });
         Ok(())
     }
 
