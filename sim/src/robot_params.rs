@@ -69,6 +69,11 @@ pub struct SwingParams {
     pub hover_height_m: f64,
     /// |y| of the waiting pose on either side, m. Default 0.30.
     pub hover_y_m: f64,
+    /// How far ahead of the robot's axis (towards the cameras, +x) the waiting pose
+    /// is, m. Default 0.2: targets come from the front and move back with the rig's
+    /// speed, so a swing that starts ahead of them does not overshoot the front of the
+    /// workspace to match their motion.
+    pub hover_ahead_m: f64,
     /// Largest swing angle of the blade pass away from the y axis, rad. The planner
     /// tries angles up to this one to keep the blade clear of known neighbours.
     /// Default π/2 (90°: with both sides, every direction is available; the throw
@@ -85,6 +90,12 @@ pub struct SwingParams {
     /// Duration of the drop, s. Default 0.08 (what the acceleration limit allows
     /// for a near-vertical drop that turns into the pass at cutting speed).
     pub dive_s: f64,
+    /// Horizontal motion at the top of the drop, as a fraction of the ground's motion
+    /// in the rig frame: 1 drops vertically onto the spear, 0 starts the drop at rest
+    /// in the rig. Default 0.5 (measured over eight 5 m beds: as clean as 1 at
+    /// 1 m/s, and more reachable swings at 2 m/s, where matching the ground's motion
+    /// makes approaches overshoot the front of the workspace).
+    pub dive_ground_fraction: f64,
 }
 
 impl Default for SwingParams {
@@ -98,10 +109,12 @@ impl Default for SwingParams {
             release_travel_m: 0.10,
             hover_height_m: 0.30,
             hover_y_m: 0.30,
+            hover_ahead_m: 0.2,
             max_pass_angle_rad: std::f64::consts::FRAC_PI_2,
             max_predicted_contacts: 0,
             dive_height_m: 0.08,
             dive_s: 0.08,
+            dive_ground_fraction: 0.5,
         }
     }
 }
@@ -250,6 +263,13 @@ impl RobotParams {
             if !(value.is_finite() && value > 0.0) {
                 return Err(SimError::InvalidParameter { name, value, reason: "must be finite and > 0" });
             }
+        }
+        if !(0.0..=1.0).contains(&s.dive_ground_fraction) {
+            return Err(SimError::InvalidParameter {
+                name: "robot.swing.dive_ground_fraction",
+                value: s.dive_ground_fraction,
+                reason: "must be in [0, 1]",
+            });
         }
         if s.cutting_speed_m_per_s > l.max_speed_m_per_s {
             return Err(SimError::InvalidParameter {

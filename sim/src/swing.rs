@@ -133,7 +133,7 @@ impl<'a> SwingPlanner<'a> {
     pub fn hover_state(&self, side: f64) -> MotionState {
         let s = &self.robot.params.swing;
         let m = self.robot.mount_m();
-        MotionState::at_rest(self.robot.platform_from_blade(DVec3::new(m.x, side * s.hover_y_m, s.hover_height_m)))
+        MotionState::at_rest(self.robot.platform_from_blade(DVec3::new(m.x + s.hover_ahead_m, side * s.hover_y_m, s.hover_height_m)))
     }
 
     /// Shortest duration in `[lo, hi]` (step `step`) for which `make(duration)` is
@@ -314,11 +314,14 @@ impl<'a> SwingPlanner<'a> {
             // over the last few centimetres before the spear.
             // It drops almost vertically (at rest relative to the ground horizontally)
             // and accelerates into the pass over the last few centimetres.
-            let ground_still = -DVec3::X * self.rig.speed_m_per_s;
-            let v_pass = s_in.velocity_m_per_s - ground_still;
+            // Horizontal velocity at the top of the drop: a blend between at rest
+            // relative to the ground (a vertical drop onto the spear) and at rest in the
+            // rig (nothing to match from the approach).
+            let v_top = -DVec3::X * (self.rig.speed_m_per_s * sw.dive_ground_fraction);
+            let v_bottom = s_in.velocity_m_per_s;
             let dive = MotionState {
-                position_m: s_in.position_m + DVec3::Z * dive_h - v_pass * (0.5 * dive_s) - ground_still * dive_s,
-                velocity_m_per_s: ground_still - DVec3::Z * (2.0 * dive_h / dive_s),
+                position_m: s_in.position_m + DVec3::Z * dive_h - (v_top + v_bottom) * (0.5 * dive_s),
+                velocity_m_per_s: v_top - DVec3::Z * (2.0 * dive_h / dive_s),
                 acceleration_m_per_s2: DVec3::ZERO,
             };
             let approach = QuinticSegment::hermite(start_s, approach_s - dive_s, start, &dive);
