@@ -41,15 +41,51 @@ struct ShadowPass {
 @group(0) @binding(5) var shadow_tex: texture_2d<f32>;
 @group(0) @binding(7) var<uniform> shadow_pass: ShadowPass;
 
+// Lighting is evaluated per vertex (the LED patches are a metre away, so irradiance
+// varies slowly over a 40 mm soil cell or a spear's facet); the fragment only applies
+// albedo, the ground shadow lookup, vignetting and noise. That is what makes the
+// software rasteriser fast: a per-fragment light loop cost 60 % of the frame.
 struct VsOut {
     @builtin(position) clip: vec4<f32>,
     @location(0) world: vec3<f32>,
-    @location(1) normal: vec3<f32>,
+    @location(1) amb: vec3<f32>,
     @location(2) albedo: vec3<f32>,
     @location(3) view_z: f32,
     @location(4) @interpolate(flat) id: u32,
     @location(5) s: f32,
+    @location(6) direct: vec4<f32>,
 };
+
+struct LightTerms {
+    amb: vec3<f32>,
+    direct: vec4<f32>,
+};
+
+// Unshadowed light at p with normal n: ambient (+ sky, + LEDs in cover-off mode) and
+// the four shadowable terms (the LEDs, or the sun in channel 0 when the cover is off).
+fn light_terms(p: vec3<f32>, n: vec3<f32>) -> LightTerms {
+    var t: LightTerms;
+    t.amb = frame.ambient.rgb * (0.6 + 0.4 * n.z) + frame.sky.rgb * (0.5 + 0.5 * n.z);
+    let count = u32(frame.ambient.w);
+    var d = vec4<f32>(0.0);
+    for (var i = 0u; i < count; i = i + 1u) {
+        let l = frame.lights[i];
+        let v = l.pos_power.xyz - p;
+        let r2 = max(dot(v, v), 0.01);
+        let dir = v * inverseSqrt(r2);
+        // A wall patch emits like a Lambertian area: cosine at both ends, 1/r^2.
+        d[i] = l.pos_power.w * max(dot(l.normal.xyz, -dir), 0.0) * max(dot(n, dir), 0.0) / r2;
+    }
+    let sun = frame.sun.w * max(dot(n, frame.sun.xyz), 0.0);
+    if (frame.shadow_misc.x > 0.5) {
+        t.amb = t.amb + frame.light_rgb.rgb * (d.x + d.y + d.z + d.w);
+        t.direct = vec4<f32>(sun, 0.0, 0.0, 0.0);
+    } else {
+        t.amb = t.amb + vec3<f32>(sun);
+        t.direct = d;
+    }
+    return t;
+}
 
 struct FsOut {
     @location(0) colour: vec4<f32>,
@@ -70,12 +106,15 @@ fn ground_shadow(p: vec3<f32>) -> vec4<f32> {
     return textureSampleLevel(shadow_tex, lin_clamp, uv, 0.0);
 }
 
-fn finish(v: VsOut, albedo: vec3<f32>, n: vec3<f32>, frag: vec4<f32>) -> vec4<f32> {
-    return finish_s(v, albedo, n, frag, false);
+fn finish(v: VsOut, albedo: vec3<f32>, frag: vec4<f32>) -> vec4<f32> {
+    return finish_s(v, albedo, frag, false);
 }
 
-fn finish_s(v: VsOut, albedo: vec3<f32>, n: vec3<f32>, frag: vec4<f32>, shadows: bool) -> vec4<f32> {
-    let e = irradiance_shadowed(v.world, n, shadows);
+fn finish_s(v: VsOut, albedo: vec3<f32>, frag: vec4<f32>, shadows: bool) -> vec4<f32> {
+    var sh = vec4<f32>(0.0);
+    if (shadows) { sh = ground_shadow(v.world); }
+    let direct_rgb = mix(frame.light_rgb.rgb, vec3<f32>(1.0), frame.shadow_misc.x);
+    let e = v.amb + direct_rgb * dot(v.direct, vec4<f32>(1.0) - sh);
     var c = albedo * e * frame.camera.x;
     // Vignetting: cos^4 fall-off scaled by its strength.
     let d = vec2<f32>((frag.x - frame.intrinsics.z) / frame.intrinsics.x, (frag.y - frame.intrinsics.w) / frame.intrinsics.y);
@@ -83,11 +122,8 @@ fn finish_s(v: VsOut, albedo: vec3<f32>, n: vec3<f32>, frag: vec4<f32>, shadows:
     c = c * mix(1.0, cos2 * cos2, frame.camera.y);
     // Shot + read noise, seeded per frame and pixel (deterministic).
     if (frame.camera.z > 0.0 || frame.camera.w > 0.0) {
-        let seed = bitcast<u32>(frame.image.z);
-        let px = vec2<u32>(frag.xy);
-        let n1 = gauss(px, seed);
         let sigma = sqrt(max(c, vec3<f32>(0.0)) * frame.camera.z + vec3<f32>(frame.camera.w * frame.camera.w));
-        c = c + sigma * n1;
+        c = c + sigma * gauss(vec2<u32>(frag.xy), bitcast<u32>(frame.image.z));
     }
     return vec4<f32>(clamp(c, vec3<f32>(0.0), vec3<f32>(1.0)), 1.0);
 }
@@ -99,45 +135,13 @@ fn hash(x: u32) -> u32 {
 }
 
 fn gauss(px: vec2<u32>, seed: u32) -> vec3<f32> {
-    let h0 = hash(px.x ^ hash(px.y ^ hash(seed)));
+    // Two hashes give six 10-bit uniforms; the sum of two uniforms per channel is a
+    // triangular variate, scaled to unit variance (sd of U1+U2-1 is 1/sqrt 6).
+    let h0 = hash(px.x ^ hash(px.y ^ seed));
     let h1 = hash(h0);
-    let h2 = hash(h1);
-    let h3 = hash(h2);
-    // Irwin-Hall approximation (sum of four uniforms), per channel from shifted bits.
-    let u = vec3<f32>(f32(h0 & 0xffffu), f32(h0 >> 16u), f32(h1 & 0xffffu)) / 65535.0
-          + vec3<f32>(f32(h1 >> 16u), f32(h2 & 0xffffu), f32(h2 >> 16u)) / 65535.0
-          + vec3<f32>(f32(h3 & 0xffffu), f32(h3 >> 16u), f32(h0 & 0xffu) * 257.0) / 65535.0;
-    return (u - vec3<f32>(1.5)) * 2.0;
-}
-
-fn irradiance(p: vec3<f32>, n: vec3<f32>) -> vec3<f32> {
-    return irradiance_shadowed(p, n, false);
-}
-
-fn irradiance_shadowed(p: vec3<f32>, n: vec3<f32>, shadows: bool) -> vec3<f32> {
-    // Multi-bounce interior light: brighter from above than from below.
-    var e = frame.ambient.rgb * (0.6 + 0.4 * n.z);
-    let count = u32(frame.ambient.w);
-    var direct = 0.0;
-    var sh = vec4<f32>(0.0);
-    if (shadows) { sh = ground_shadow(p); }
-    let sun_shadow = sh.x * frame.shadow_misc.x;
-    sh = sh * (1.0 - frame.shadow_misc.x);
-    for (var i = 0u; i < count; i = i + 1u) {
-        let l = frame.lights[i];
-        let d = l.pos_power.xyz - p;
-        let r2 = max(dot(d, d), 0.01);
-        let dir = d * inverseSqrt(r2);
-        // A wall patch emits like a Lambertian area: cosine at both ends, 1/r^2.
-        let ce = max(dot(l.normal.xyz, -dir), 0.0);
-        let cr = max(dot(n, dir), 0.0);
-        direct = direct + (1.0 - sh[i]) * l.pos_power.w * ce * cr / r2;
-    }
-    e = e + frame.light_rgb.rgb * direct;
-    // Cover off: sun and sky.
-    let sun = (1.0 - sun_shadow) * frame.sun.w * max(dot(n, frame.sun.xyz), 0.0);
-    e = e + frame.sky.rgb * (0.5 + 0.5 * n.z) + vec3<f32>(sun);
-    return e;
+    let a = vec3<f32>(f32(h0 & 1023u), f32((h0 >> 10u) & 1023u), f32((h0 >> 20u) & 1023u));
+    let b = vec3<f32>(f32(h1 & 1023u), f32((h1 >> 10u) & 1023u), f32((h1 >> 20u) & 1023u));
+    return ((a + b) / 1023.0 - vec3<f32>(1.0)) * 2.449;
 }
 
 fn project(world: vec3<f32>) -> vec4<f32> {
@@ -155,7 +159,9 @@ fn vs_soil(@location(0) pos: vec3<f32>, @location(1) normal: vec3<f32>) -> VsOut
     var o: VsOut;
     o.clip = project(pos);
     o.world = pos;
-    o.normal = normal;
+    let lt = light_terms(pos, normal);
+    o.amb = lt.amb;
+    o.direct = lt.direct;
     o.albedo = vec3<f32>(0.0);
     o.view_z = view_depth(pos);
     o.id = 0u;
@@ -166,9 +172,10 @@ fn vs_soil(@location(0) pos: vec3<f32>, @location(1) normal: vec3<f32>) -> VsOut
 fn soil_albedo(w: vec3<f32>) -> vec3<f32> {
     let t = (w.xy - frame.macro_map.xy) * frame.macro_map.z;
     let layer_w = frame.macro_map.w;
-    let layer = clamp(floor(t.x / layer_w), 0.0, f32(textureNumLayers(macro_tex) - 1));
+    let layer = clamp(floor(t.x / layer_w), 0.0, frame.grain.w);
     let uv = vec2<f32>((t.x - layer * layer_w) / layer_w, t.y / frame.grain.z);
-    let m = textureSampleLevel(macro_tex, lin_clamp, uv, i32(layer), 0.0).rgb;
+    let q = textureSampleLevel(macro_tex, lin_clamp, uv, i32(layer), 0.0).rgb;
+    let m = q * q; // stored as sqrt(linear albedo)
     let g = textureSampleLevel(grain_tex, lin_repeat, w.xy * frame.grain.x / 512.0, 0.0).r * 2.0;
     return m * mix(1.0, g, frame.grain.y);
 }
@@ -176,14 +183,14 @@ fn soil_albedo(w: vec3<f32>) -> vec3<f32> {
 @fragment
 fn fs_soil(v: VsOut) -> FsOut {
     var o: FsOut;
-    o.colour = finish_s(v, soil_albedo(v.world), normalize(v.normal), v.clip, true);
+    o.colour = finish_s(v, soil_albedo(v.world), v.clip, true);
     return o;
 }
 
 @fragment
 fn fs_soil_full(v: VsOut) -> FsOutFull {
     var o: FsOutFull;
-    o.colour = finish_s(v, soil_albedo(v.world), normalize(v.normal), v.clip, true);
+    o.colour = finish_s(v, soil_albedo(v.world), v.clip, true);
     o.depth_bits = bitcast<u32>(v.view_z);
     o.id = 0u;
     return o;
@@ -258,7 +265,9 @@ fn vs_spear(@location(0) tpl: vec2<f32>, inst: SpearInst) -> VsOut {
     var o: VsOut;
     o.clip = project(g.world);
     o.world = g.world;
-    o.normal = g.normal;
+    let lt = light_terms(g.world, normalize(g.normal));
+    o.amb = lt.amb;
+    o.direct = lt.direct;
     // Bract head darker, purple tint at tip and base.
     let headk = smoothstep(0.75, 0.9, s);
     let purple = inst.colour_purple.w * max(headk, 1.0 - smoothstep(0.0, 0.12, s));
@@ -302,14 +311,14 @@ fn spear_albedo(v: VsOut) -> vec3<f32> {
 @fragment
 fn fs_spear(v: VsOut) -> FsOut {
     var o: FsOut;
-    o.colour = finish(v, spear_albedo(v), normalize(v.normal), v.clip);
+    o.colour = finish(v, spear_albedo(v), v.clip);
     return o;
 }
 
 @fragment
 fn fs_spear_full(v: VsOut) -> FsOutFull {
     var o: FsOutFull;
-    o.colour = finish(v, spear_albedo(v), normalize(v.normal), v.clip);
+    o.colour = finish(v, spear_albedo(v), v.clip);
     o.depth_bits = bitcast<u32>(v.view_z);
     o.id = v.id;
     return o;
@@ -338,7 +347,9 @@ fn vs_leaf(@location(0) tpl: vec2<f32>, inst: LeafInst) -> VsOut {
     var o: VsOut;
     o.clip = project(world);
     o.world = world;
-    o.normal = normalize(cross(dir, side) + vec3<f32>(0.0, 0.0, 0.3));
+    let lt = light_terms(world, normalize(cross(dir, side) + vec3<f32>(0.0, 0.0, 0.3)));
+    o.amb = lt.amb;
+    o.direct = lt.direct;
     o.albedo = inst.colour.rgb * (0.85 + 0.3 * abs(tpl.y));
     o.view_z = view_depth(world);
     o.id = inst.id;
@@ -349,14 +360,14 @@ fn vs_leaf(@location(0) tpl: vec2<f32>, inst: LeafInst) -> VsOut {
 @fragment
 fn fs_leaf(v: VsOut) -> FsOut {
     var o: FsOut;
-    o.colour = finish(v, v.albedo, normalize(v.normal), v.clip);
+    o.colour = finish(v, v.albedo, v.clip);
     return o;
 }
 
 @fragment
 fn fs_leaf_full(v: VsOut) -> FsOutFull {
     var o: FsOutFull;
-    o.colour = finish(v, v.albedo, normalize(v.normal), v.clip);
+    o.colour = finish(v, v.albedo, v.clip);
     o.depth_bits = bitcast<u32>(v.view_z);
     o.id = v.id;
     return o;
@@ -370,7 +381,9 @@ fn vs_wall(@location(0) pos: vec3<f32>, @location(1) normal: vec3<f32>) -> VsOut
     var o: VsOut;
     o.clip = project(world);
     o.world = world;
-    o.normal = (frame.world_from_rig * vec4<f32>(normal, 0.0)).xyz;
+    let lt = light_terms(world, (frame.world_from_rig * vec4<f32>(normal, 0.0)).xyz);
+    o.amb = lt.amb;
+    o.direct = lt.direct;
     o.albedo = vec3<f32>(0.05, 0.05, 0.055);
     o.view_z = view_depth(world);
     o.id = 0u;
@@ -381,14 +394,14 @@ fn vs_wall(@location(0) pos: vec3<f32>, @location(1) normal: vec3<f32>) -> VsOut
 @fragment
 fn fs_wall(v: VsOut) -> FsOut {
     var o: FsOut;
-    o.colour = finish(v, v.albedo, normalize(v.normal), v.clip);
+    o.colour = finish(v, v.albedo, v.clip);
     return o;
 }
 
 @fragment
 fn fs_wall_full(v: VsOut) -> FsOutFull {
     var o: FsOutFull;
-    o.colour = finish(v, v.albedo, normalize(v.normal), v.clip);
+    o.colour = finish(v, v.albedo, v.clip);
     o.depth_bits = bitcast<u32>(v.view_z);
     o.id = 0u;
     return o;

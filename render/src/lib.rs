@@ -21,4 +21,4 @@ pub use camera::{CameraParams, Intrinsics, SENSOR_HEIGHT_PX, SENSOR_WIDTH_PX, di
 pub use error::RenderError;
 pub use gpu::Gpu;
 pub use lighting::{LightingMode, LightingParams};
-pub use renderer::{CameraImage, Outputs, Renderer, SpearInstance, SpearShape};
+pub use renderer::{CameraImage, Outputs, RenderTiming, Renderer, SpearInstance, SpearShape};

@@ -88,7 +88,7 @@ impl LightingParams {
         for (k, v) in
             [("sun_intensity", self.sun_intensity), ("sky_intensity", self.sky_intensity), ("daylight_leakage", self.daylight_leakage)]
         {
-            if !(v >= 0.0 && v <= 100.0) {
+            if !(0.0..=100.0).contains(&v) {
                 return bad(k, v.to_string(), "must be in [0, 100]");
             }
         }

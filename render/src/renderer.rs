@@ -19,6 +19,47 @@ use crate::post;
 
 /// Soil mesh chunk length along x, grid cells.
 const CHUNK_CELLS: usize = 8;
+/// Macro albedo is stored as sqrt(linear) in plain Rgba8Unorm and squared in the
+/// shader: decoding sRGB textures per texel is a large part of llvmpipe's sampling cost.
+const SQRT_FROM_SRGB: [u8; 256] = {
+    let mut t = [0u8; 256];
+    let mut i = 0;
+    while i < 256 {
+        t[i] = sqrt_code(i as f64 / 255.0);
+        i += 1;
+    }
+    t
+};
+
+const fn sqrt_code(srgb: f64) -> u8 {
+    // sRGB decode, then sqrt, in const-evaluable arithmetic (Newton iterations).
+    let x = if srgb <= 0.04045 { srgb / 12.92 } else { pow24((srgb + 0.055) / 1.055) };
+    let mut r = 1.0;
+    let mut k = 0;
+    while k < 40 {
+        r = 0.5 * (r + x / r);
+        k += 1;
+    }
+    (r * 255.0 + 0.5) as u8
+}
+
+/// x^2.4 for x in [0, 1] (exp/ln are not const): x^2 · x^0.4 with x^0.4 by bisection.
+const fn pow24(x: f64) -> f64 {
+    let (mut lo, mut hi) = (0.0f64, 1.0f64);
+    let mut k = 0;
+    while k < 60 {
+        let m = 0.5 * (lo + hi);
+        // m^5 vs x^2  <=>  m vs x^0.4
+        if m * m * m * m * m < x * x {
+            lo = m
+        } else {
+            hi = m
+        }
+        k += 1;
+    }
+    x * x * 0.5 * (lo + hi)
+}
+
 /// Macro albedo texture layer width, texels (keeps every layer within GPU limits).
 const LAYER_TEXELS: usize = 4096;
 /// Near and far clip distances, metres.
@@ -237,6 +278,7 @@ struct SceneGpu {
     macro_inv_texel: f32,
     macro_height: u32,
     layer_texels: u32,
+    macro_layers: u32,
     enclosure: scenes::Enclosure,
 }
 
@@ -257,6 +299,18 @@ pub struct Renderer {
     padded_row: u32,
     distortion_maps: Option<post::DistortionMap>,
     shadows: Shadows,
+    last_timing: RenderTiming,
+}
+
+/// Time spent by one [`Renderer::render`] call, milliseconds.
+#[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize)]
+pub struct RenderTiming {
+    /// Recording and submitting the passes.
+    pub encode_ms: f64,
+    /// Waiting for the rasteriser to finish (the software GPU's work).
+    pub gpu_ms: f64,
+    /// Reading back and converting the images (and lens distortion, if any).
+    pub readback_ms: f64,
 }
 
 struct Shadows {
@@ -462,6 +516,7 @@ impl Renderer {
             padded_row,
             distortion_maps,
             shadows,
+            last_timing: RenderTiming::default(),
         })
     }
 
@@ -707,7 +762,9 @@ impl Renderer {
                     let src_i = (l * layer_w + i).min(a.width - 1);
                     let s = (j * a.width + src_i) * 4;
                     let d = ((l * a.height + j) * layer_w + i) * 4;
-                    data[d..d + 4].copy_from_slice(&a.macro_srgba8[s..s + 4]);
+                    for c in 0..4 {
+                        data[d + c] = SQRT_FROM_SRGB[usize::from(a.macro_srgba8[s + c])];
+                    }
                 }
             }
         }
@@ -720,7 +777,7 @@ impl Renderer {
                 mip_level_count: 1,
                 sample_count: 1,
                 dimension: wgpu::TextureDimension::D2,
-                format: wgpu::TextureFormat::Rgba8UnormSrgb,
+                format: wgpu::TextureFormat::Rgba8Unorm,
                 usage: wgpu::TextureUsages::TEXTURE_BINDING,
                 view_formats: &[],
             },
@@ -760,6 +817,7 @@ impl Renderer {
             macro_inv_texel: 1.0 / a.texel_m,
             macro_height: to_u32(a.height),
             layer_texels: to_u32(layer_w),
+            macro_layers: to_u32(layers),
             enclosure: bed.enclosure.clone(),
         });
         if let Some(scene) = &self.scene {
@@ -825,6 +883,7 @@ impl Renderer {
         outputs: Outputs,
         frame_seed: u64,
     ) -> Result<Vec<CameraImage>, RenderError> {
+        let t_start = std::time::Instant::now();
         let Some(scene) = &self.scene else { return Err(RenderError::Gpu("no bed loaded".into())) };
         if rig_from_cameras.len() > self.targets.len() {
             return Err(RenderError::Gpu(format!("{} cameras but {} render targets", rig_from_cameras.len(), self.targets.len())));
@@ -978,7 +1037,9 @@ impl Renderer {
             }
         }
         drop(tx);
+        let t_submit = std::time::Instant::now();
         self.gpu.device.poll(wgpu::PollType::wait_indefinitely()).map_err(|e| RenderError::Readback(e.to_string()))?;
+        let t_done = std::time::Instant::now();
         for (ci, k, r) in rx.iter() {
             r.map_err(|e| RenderError::Readback(format!("camera {ci} buffer {k}: {e}")))?;
         }
@@ -986,29 +1047,31 @@ impl Renderer {
         let row = (w * 4) as usize;
         let padded = self.padded_row as usize;
         for (ci, t) in self.targets.iter().take(n).enumerate() {
-            let read = |k: usize| -> Result<Vec<u8>, RenderError> {
+            // Rows in parallel straight from the mapped buffer (rows are padded to 256 bytes).
+            let read_u32 = |k: usize| -> Result<Vec<u32>, RenderError> {
+                use rayon::prelude::*;
                 let view = t.readback[k].slice(..).get_mapped_range().map_err(|e| RenderError::Readback(e.to_string()))?;
-                let mut out = Vec::with_capacity(row * h as usize);
-                for y in 0..h as usize {
-                    out.extend_from_slice(&view[y * padded..y * padded + row]);
-                }
+                let mut out = vec![0u32; (w * h) as usize];
+                out.par_chunks_mut(w as usize).enumerate().for_each(|(y, o)| {
+                    for (v, b) in o.iter_mut().zip(view[y * padded..y * padded + row].chunks_exact(4)) {
+                        *v = u32::from_le_bytes([b[0], b[1], b[2], b[3]]);
+                    }
+                });
                 Ok(out)
             };
-            let rgba = read(0)?;
-            let mut rgb = Vec::with_capacity((w * h * 3) as usize);
-            for px in rgba.chunks_exact(4) {
-                rgb.extend_from_slice(&px[..3]);
-            }
-            let depth_m = if outputs.depth {
-                Some(read(1)?.chunks_exact(4).map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]])).collect())
-            } else {
-                None
+            let rgb = {
+                use rayon::prelude::*;
+                let view = t.readback[0].slice(..).get_mapped_range().map_err(|e| RenderError::Readback(e.to_string()))?;
+                let mut rgb = vec![0u8; (w * h * 3) as usize];
+                rgb.par_chunks_mut((w * 3) as usize).enumerate().for_each(|(y, out)| {
+                    for (o, px) in out.chunks_exact_mut(3).zip(view[y * padded..y * padded + row].chunks_exact(4)) {
+                        o.copy_from_slice(&px[..3]);
+                    }
+                });
+                rgb
             };
-            let id = if outputs.id {
-                Some(read(2)?.chunks_exact(4).map(|b| u32::from_le_bytes([b[0], b[1], b[2], b[3]])).collect())
-            } else {
-                None
-            };
+            let depth_m = if outputs.depth { Some(read_u32(1)?.into_iter().map(f32::from_bits).collect()) } else { None };
+            let id = if outputs.id { Some(read_u32(2)?) } else { None };
             for k in (0..3).filter(|&k| wanted(k)) {
                 t.readback[k].unmap();
             }
@@ -1028,7 +1091,18 @@ impl Renderer {
             }
             images.push(img);
         }
+        self.last_timing = RenderTiming {
+            encode_ms: (t_submit - t_start).as_secs_f64() * 1e3,
+            gpu_ms: (t_done - t_submit).as_secs_f64() * 1e3,
+            readback_ms: t_done.elapsed().as_secs_f64() * 1e3,
+        };
         Ok(images)
+    }
+
+    /// Where the last [`Renderer::render`] call spent its time.
+    #[must_use]
+    pub fn last_timing(&self) -> RenderTiming {
+        self.last_timing
     }
 
     #[allow(clippy::too_many_arguments)]
@@ -1089,7 +1163,7 @@ impl Renderer {
             intrinsics: [fx, fy, cx, cy],
             image: [w, h, f32::from_bits(noise_seed), if enclosure_on { 1.0 } else { 0.0 }],
             macro_map: [scene.macro_origin[0], scene.macro_origin[1], scene.macro_inv_texel, scene.layer_texels as f32],
-            grain: [1000.0, 0.6, scene.macro_height as f32, 0.0],
+            grain: [1000.0, 0.6, scene.macro_height as f32, scene.macro_layers.saturating_sub(1) as f32],
             lights,
             shadow_region: shadow.passes[0].region,
             shadow_misc: [if shadow.sun { 1.0 } else { 0.0 }, 0.0, 0.0, 0.0],

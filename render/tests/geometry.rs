@@ -112,7 +112,7 @@ fn camera_poses_follow_the_rig_and_intrinsics_scale() {
     assert!((k.fx - 1014.49 * 640.0 / 2048.0).abs() < 0.01);
     for (img, m) in r.images.iter().zip(&r.bed.enclosure.rig.cameras) {
         let expected: DVec3 = (m.position_m + Vec3::new(0.5, 0.0, 0.0)).as_dvec3();
-        assert!((DVec3::from(img.world_from_camera.translation.as_dvec3()) - expected).length() < 1e-6);
+        assert!((img.world_from_camera.translation.as_dvec3() - expected).length() < 1e-6);
         // The optical axis (camera +z) points at the mount's look-at point.
         let axis = img.world_from_camera.transform_vector3(Vec3::Z);
         let to_target = (m.look_at_m - m.position_m).normalize();

@@ -160,9 +160,22 @@ fn run() -> Result<()> {
                 rows.first().map_or(0, |r| r.spears),
                 frames
             );
-            println!("{:>11} {:>14} {:>10} {:>10}", "resolution", "outputs", "median_ms", "min_ms");
+            println!(
+                "{:>11} {:>14} {:>10} {:>10} {:>10} {:>26}",
+                "resolution", "outputs", "median_ms", "min_ms", "cpu_ms", "encode/raster/readback_ms"
+            );
             for r in &rows {
-                println!("{:>11} {:>14} {:>10.1} {:>10.1}", format!("{}x{}", r.width, r.height), r.outputs, r.median_ms, r.min_ms);
+                let cpu = r.cpu_ms.map_or_else(|| "-".to_owned(), |c| format!("{c:.1}"));
+                let split = format!("{:.1}/{:.1}/{:.1}", r.split_ms[0], r.split_ms[1], r.split_ms[2]);
+                println!(
+                    "{:>11} {:>14} {:>10.1} {:>10.1} {:>10} {:>26}",
+                    format!("{}x{}", r.width, r.height),
+                    r.outputs,
+                    r.median_ms,
+                    r.min_ms,
+                    cpu,
+                    split
+                );
             }
             println!("{}", serde_json::to_string(&rows)?);
         }

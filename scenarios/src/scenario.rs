@@ -178,10 +178,10 @@ impl Scenario {
                 return Err(format!("invalid value for `{key}`: {value} ({reason})"));
             }
         }
-        if let Some(d) = self.run.duration_s {
-            if !(d > 0.0 && d.is_finite()) {
-                return Err(format!("invalid value for `run.duration_s`: {d} (must be > 0 s)"));
-            }
+        if let Some(d) = self.run.duration_s
+            && !(d > 0.0 && d.is_finite())
+        {
+            return Err(format!("invalid value for `run.duration_s`: {d} (must be > 0 s)"));
         }
         Ok(())
     }

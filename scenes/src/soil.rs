@@ -65,7 +65,7 @@ impl Heightfield {
     #[must_use]
     pub fn raycast(&self, origin: Vec3, dir: Vec3, max_t: f32) -> Option<f32> {
         let len = dir.length();
-        if !(len > 0.0) {
+        if len.is_nan() || len <= 0.0 {
             return None;
         }
         let step = 0.25 * self.spacing_m / len;

@@ -98,8 +98,7 @@ fn raycast_hits_the_interpolated_surface() {
 
 #[test]
 fn invalid_parameters_name_their_key() {
-    let mut p = BedParams::default();
-    p.length_m = -1.0;
+    let p = BedParams { length_m: -1.0, ..BedParams::default() };
     let e = generate(&p, 0).unwrap_err();
     assert!(matches!(&e, SceneError::OutOfRange { key, .. } if key == "bed.length_m"), "{e}");
     let mut p = BedParams::default();
