@@ -144,6 +144,12 @@ pub struct HypothesisConfig {
     /// the rendered default scenario at threshold 0.3: recall 73 -> 91 %); false gives
     /// the thesis's eq. 4.3.
     pub toe_length_from_extent: bool,
+    /// Height from the tip triangulated from the toes' far ends (rays from each camera
+    /// centre through its toe's far end) instead of the mean of h_i = l_i z_i / (d_i + l_i),
+    /// which assumes a vertical spear: a 7-degree lean moves the tip 3 cm sideways and
+    /// biases h_i by up to ~2 cm. The agreement test then bounds the rays' largest
+    /// distance from the tip by `max_height_spread_m`.
+    pub triangulate_tip: bool,
     /// Upper bound on blobs per camera considered for triples (largest first); bounds
     /// the cubic cost of triple enumeration on cluttered views.
     pub max_blobs_per_camera: usize,
@@ -171,6 +177,7 @@ impl Default for HypothesisConfig {
             reject_truncated_blobs: false,
             min_separation_m: 0.01,
             toe_length_from_extent: true,
+            triangulate_tip: true,
             max_blobs_per_camera: 64,
         }
     }

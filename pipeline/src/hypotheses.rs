@@ -30,7 +30,7 @@ use crate::ground::GroundGrid;
 use image::{GrayImage, Luma};
 use imageproc::morphology::{Mask, grayscale_close};
 use kornia_image::{Image, ImageSize};
-use nalgebra::{Matrix2, SymmetricEigen, Vector2};
+use nalgebra::{Matrix2, Matrix3, SymmetricEigen, Vector2, Vector3};
 
 /// Hypothesis-stage errors.
 #[derive(Debug, thiserror::Error)]
@@ -508,7 +508,7 @@ fn evaluate(
     let mut toe_lengths_m = [0.0; 3];
     let mut heights_m = [0.0; 3];
     let mut oriented = true;
-    let mut measured: Vec<(f64, f64)> = Vec::new();
+    let mut measured: Vec<(f64, f64, usize)> = Vec::new();
     for (i, b) in blobs.iter().enumerate() {
         let geo = &cameras[b.camera];
         let from_base = b.centroid_m - mean_m;
@@ -521,7 +521,7 @@ fn evaluate(
         heights_m[i] = height_from_toe(toe_lengths_m[i], (mean_m - geo.foot_m).norm(), geo.height_m);
         // A toe cut by the grid border still gives a line through the base, not a length.
         if !b.truncated {
-            measured.push((toe_lengths_m[i], heights_m[i]));
+            measured.push((toe_lengths_m[i], heights_m[i], i));
         }
     }
     // A toe whose height disagrees with the others (merged with a neighbour's, or its
@@ -537,7 +537,23 @@ fn evaluate(
     #[allow(clippy::cast_precision_loss)]
     let nm = measured.len().max(1) as f64;
     let l_bar = measured.iter().map(|m| m.0).sum::<f64>() / nm;
-    let height_m = measured.iter().map(|m| m.1).sum::<f64>() / nm;
+    let mean_h = measured.iter().map(|m| m.1).sum::<f64>() / nm;
+    // The tip triangulated from the toes' far ends (see `triangulate_tip`), or the mean h_i.
+    let tip = if cfg.triangulate_tip && measured.len() >= 2 {
+        let rays: Vec<(Vector3<f64>, Vector3<f64>)> = measured
+            .iter()
+            .map(|m| {
+                let b = blobs[m.2];
+                let geo = &cameras[b.camera];
+                let end = b.centroid_m + b.direction * b.extent_m.1;
+                (Vector3::new(geo.foot_m.x, geo.foot_m.y, geo.height_m), Vector3::new(end.x, end.y, 0.0))
+            })
+            .collect();
+        triangulate_tip(&rays)
+    } else {
+        None
+    };
+    let height_m = tip.map_or(mean_h, |(t, _)| t.z.max(0.0));
     // Sample variance of the h_i (with few toes, a spread of at least the floor), over n.
     let var_h = if measured.len() > 1 { measured.iter().map(|m| (m.1 - height_m).powi(2)).sum::<f64>() / (nm - 1.0) } else { 0.0 };
     let height_variance_m2 = var_h / nm + cfg.min_height_variance_m2.max(0.0) * 3.0 / nm;
@@ -547,7 +563,10 @@ fn evaluate(
         Some(Rejection::Orientation)
     } else if measured.len() < cfg.min_height_toes.clamp(1, 3) {
         Some(Rejection::Truncated)
-    } else if measured.iter().any(|m| (m.1 - height_m).abs() > cfg.max_height_spread_m) {
+    } else if tip.map_or_else(
+        || measured.iter().any(|m| (m.1 - height_m).abs() > cfg.max_height_spread_m),
+        |(_, residual)| residual > cfg.max_height_spread_m,
+    ) {
         Some(Rejection::HeightSpread)
     } else if mean_score >= cfg.max_mean_score {
         Some(Rejection::Score)
@@ -573,6 +592,37 @@ fn evaluate(
         t,
         rejection,
     }
+}
+
+/// The point closest (least squares) to rays from each camera centre through its toe's
+/// far end on the ground: the spear tip, wherever it leans. A vertical spear's toes give
+/// back h_i = l_i z_i / (d_i + l_i); a leaning one's do not (its tip is off the base's
+/// vertical), which biases the per-camera formula by up to ~2 cm at 7 degrees.
+/// Returns (tip, largest distance of the tip from a ray), `None` when the rays are
+/// (nearly) parallel or fewer than two.
+#[must_use]
+pub fn triangulate_tip(rays: &[(Vector3<f64>, Vector3<f64>)]) -> Option<(Vector3<f64>, f64)> {
+    if rays.len() < 2 {
+        return None;
+    }
+    let mut a = Matrix3::zeros();
+    let mut rhs = Vector3::zeros();
+    let mut projectors = Vec::with_capacity(rays.len());
+    for (origin, through) in rays {
+        let u = (through - origin).try_normalize(1e-12)?;
+        let p = Matrix3::identity() - u * u.transpose();
+        a += p;
+        rhs += p * origin;
+        projectors.push((p, *origin));
+    }
+    // Parallel rays make A singular in one direction: refuse ill-conditioned systems.
+    let eig = a.symmetric_eigenvalues();
+    if eig.min() < 1e-3 * eig.max() {
+        return None;
+    }
+    let tip = a.try_inverse()? * rhs;
+    let residual = projectors.iter().map(|(p, o)| (p * (tip - o)).norm()).fold(0.0, f64::max);
+    (tip.iter().all(|v| v.is_finite()) && residual.is_finite()).then_some((tip, residual))
 }
 
 /// mu_h ∈ I_b: the cell under the point, or one of its 8 neighbours (the base lies on

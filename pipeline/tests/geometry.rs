@@ -142,3 +142,38 @@ fn touching_toes_of_neighbouring_spears_split_by_bearing() {
         assert!(off < 0.001, "toe line misses base ({:.4}, {y}) by {off:.4} m", 0.45);
     }
 }
+
+#[test]
+fn triangulated_tip_of_a_leaning_spear_is_exact() {
+    use nalgebra::Vector3;
+    use pipeline::hypotheses::triangulate_tip;
+    let calib = Calibration::nominal(2048, 1536).unwrap();
+    // A 0.24 m spear leaning 7 degrees towards the cameras and sideways.
+    let tip = Vector3::new(0.5 - 0.024, 0.08 + 0.014, 0.24);
+    let rays: Vec<(Vector3<f64>, Vector3<f64>)> = calib
+        .cameras
+        .iter()
+        .map(|c| {
+            let o = c.centre_m();
+            // Where the ray from the camera centre through the tip meets the ground.
+            let s = o.z / (o.z - tip.z);
+            (o, o + (tip - o) * s)
+        })
+        .collect();
+    let (t, residual) = triangulate_tip(&rays).unwrap();
+    assert!((t - tip).norm() < 1e-9 && residual < 1e-9, "{t:?} residual {residual}");
+    // The vertical-spear formula on the same toes is biased.
+    let base = Vector2::new(0.5, 0.08);
+    let mean_h: f64 = rays
+        .iter()
+        .map(|(o, e)| {
+            let foot = Vector2::new(o.x, o.y);
+            height_from_toe((Vector2::new(e.x, e.y) - base).norm(), (base - foot).norm(), o.z)
+        })
+        .sum::<f64>()
+        / 3.0;
+    assert!((mean_h - tip.z).abs() > 0.005, "mean h_i {mean_h}");
+    // Parallel rays have no tip.
+    let o = Vector3::new(0.0, 0.0, 0.8);
+    assert!(triangulate_tip(&[(o, Vector3::new(0.5, 0.0, 0.0)), (o + Vector3::new(0.0, 0.1, 0.0), Vector3::new(0.5, 0.1, 0.0))]).is_none());
+}

@@ -13,10 +13,10 @@ use std::path::{Path, PathBuf};
 const MATCH_RADIUS_M: f64 = 0.015;
 
 // Regression guard: set a margin below what the pipeline measured on this scenario.
-const REGRESSION_RECALL: f64 = 0.80;
-const REGRESSION_PRECISION: f64 = 0.80;
+const REGRESSION_RECALL: f64 = 0.85;
+const REGRESSION_PRECISION: f64 = 0.90;
 const REGRESSION_LOC_RMSE_MM: f64 = 6.0;
-const REGRESSION_HEIGHT_RMSE_MM: f64 = 12.0;
+const REGRESSION_HEIGHT_RMSE_MM: f64 = 10.0;
 
 struct Truth {
     base: [f64; 2],
@@ -139,8 +139,8 @@ fn render_perceive_score() -> Score {
 }
 
 /// What the pipeline reaches now, as a regression guard a little below the figures
-/// measured when it was written (recall 90.9 %, precision 90.9 %, localisation RMSE
-/// 4.8 mm, height RMSE 9.6 mm on 11 harvestable spears). The issue's bars are the
+/// measured when it was written (recall 90.9 %, precision 100 %, localisation RMSE
+/// 4.8 mm, height RMSE 7.3 mm on 11 harvestable spears). The issue's bars are the
 /// ignored test below.
 #[test]
 fn default_scenario_regression_bars() {
@@ -155,7 +155,7 @@ fn default_scenario_regression_bars() {
 /// The first bars of issue #3. Not yet met on every figure (see the closing note of the
 /// issue); run with `cargo test -p e2e-tests --test perception_rendered -- --ignored --nocapture`.
 #[test]
-#[ignore = "issue #3 bars (precision >= 95 %, localisation RMSE <= 3 mm) not reached yet"]
+#[ignore = "issue #3 bar localisation RMSE <= 3 mm not reached yet (4.8 mm: one clustered spear)"]
 fn default_scenario_meets_the_first_bars() {
     let s = render_perceive_score();
     assert!(s.harvestable > 0);
