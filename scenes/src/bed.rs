@@ -374,7 +374,7 @@ fn make_albedo(p: &BedParams, soil: &Heightfield, clods: &[Blob], stones: &[Blob
         let half_len = 0.015 + 0.03 * rng.random::<f32>();
         let dir = Vec2::new(a.cos(), a.sin());
         let half_w = 0.0008 + 0.0008 * rng.random::<f32>();
-        let col = [0.45 + 0.1 * rng.random::<f32>(), 0.36, 0.14];
+        let col = [0.22 + 0.06 * rng.random::<f32>(), 0.17, 0.07];
         stamp(c, half_len, &mut |px, _d, rel| {
             let q = rel * half_len;
             let along = q.dot(dir);
