@@ -626,6 +626,30 @@ impl Renderer {
         &self.params
     }
 
+    /// Changes the sensor settings (exposure, gain, noise, vignetting, lens) between
+    /// frames, e.g. for domain randomisation. The resolution is fixed at creation.
+    ///
+    /// # Errors
+    /// Invalid parameters, or a resolution other than the renderer's.
+    pub fn set_camera_params(&mut self, params: &CameraParams) -> Result<(), RenderError> {
+        params.validate()?;
+        if (params.width, params.height) != (self.params.width, self.params.height) {
+            return Err(RenderError::InvalidParameter {
+                key: "cameras.width".into(),
+                value: format!("{}x{}", params.width, params.height),
+                reason: format!("this renderer was created for {}x{}", self.params.width, self.params.height),
+            });
+        }
+        if params.distortion != self.params.distortion
+            || params.focal_length_m != self.params.focal_length_m
+            || params.pixel_pitch_m != self.params.pixel_pitch_m
+        {
+            self.distortion_maps = params.has_distortion().then(|| post::DistortionMap::new(params));
+        }
+        self.params = params.clone();
+        Ok(())
+    }
+
     fn make_targets(device: &wgpu::Device, p: &CameraParams, padded_row: u32) -> Targets {
         let size = wgpu::Extent3d { width: p.width, height: p.height, depth_or_array_layers: 1 };
         let tex = |format, label| {

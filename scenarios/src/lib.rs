@@ -5,6 +5,7 @@
 //! `[cameras]` into the renderer's, `[tractor]` into [`scenes::TractorParams`].
 
 pub mod bench_cmd;
+pub mod dataset;
 pub mod progress;
 pub mod render_cmd;
 pub mod run_cmd;

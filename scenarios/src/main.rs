@@ -31,9 +31,43 @@ enum Command {
     /// Run the perception pipeline over a folder of frames (e.g. OUT/frames of `render`):
     /// OUT/tracks.json with harvest targets, tracks and stage timings, and overlays.
     Perceive(perceive_cmd::PerceiveArgs),
+    /// Generate a domain-randomised synthetic dataset: COCO instance masks and
+    /// keypoints, RGB/depth pairs, and a manifest of every drawn parameter.
+    Dataset(DatasetArgs),
     /// Benchmarks (figures printed as a table and JSON).
     #[command(subcommand)]
     Bench(BenchCommand),
+}
+
+#[derive(clap::Args)]
+struct DatasetArgs {
+    /// Dataset configuration (TOML), e.g. scenarios/dataset.toml.
+    config: PathBuf,
+    /// Output folder (created if missing; a re-run resumes, skipping finished samples).
+    #[arg(long)]
+    out: PathBuf,
+    /// Number of samples (overrides the config's `samples`).
+    #[arg(long)]
+    samples: Option<usize>,
+    /// Dataset seed (overrides the config's `seed`).
+    #[arg(long)]
+    seed: Option<u64>,
+    /// Only this deterministic slice K/N of the samples (K in 0..N), for job arrays.
+    #[arg(long, value_parser = parse_shard, default_value = "0/1")]
+    shard: (usize, usize),
+    /// No progress bar.
+    #[arg(long)]
+    quiet: bool,
+}
+
+fn parse_shard(s: &str) -> Result<(usize, usize), String> {
+    let (k, n) = s.split_once('/').ok_or_else(|| format!("`{s}`: expected K/N, e.g. 0/4"))?;
+    let k: usize = k.parse().map_err(|_| format!("`{k}` is not a shard index"))?;
+    let n: usize = n.parse().map_err(|_| format!("`{n}` is not a shard count"))?;
+    if n == 0 || k >= n {
+        return Err(format!("shard {k}/{n}: K must be in 0..N"));
+    }
+    Ok((k, n))
 }
 
 #[derive(Subcommand)]
@@ -151,6 +185,32 @@ fn run() -> Result<()> {
             );
         }
         Command::Perceive(a) => perceive_cmd::run(&a)?,
+        Command::Dataset(a) => {
+            let mut cfg = scenarios::dataset::DatasetConfig::load(&a.config)?;
+            if let Some(n) = a.samples {
+                cfg.samples = n;
+            }
+            if let Some(seed) = a.seed {
+                cfg.seed = seed;
+            }
+            cfg.validate().map_err(|m| anyhow::anyhow!("{}: {m}", a.config.display()))?;
+            std::fs::create_dir_all(&a.out).with_context(|| format!("cannot create {}", a.out.display()))?;
+            let s = scenarios::dataset::run(&scenarios::dataset::DatasetRun {
+                config: &cfg,
+                out: &a.out,
+                shard: a.shard,
+                progress: !a.quiet,
+                limit: None,
+            })?;
+            println!(
+                "dataset: {} samples written, {} already there, {:.1} s ({:.2} samples/s) -> {}",
+                s.written,
+                s.skipped,
+                s.wall_s,
+                s.samples_per_s,
+                a.out.display()
+            );
+        }
         Command::Bench(BenchCommand::Render { scenario, frames, resolution }) => {
             let sc = Scenario::load(&scenario)?;
             let res = if resolution.is_empty() { vec![(640, 480), (1024, 768), (2048, 1536)] } else { resolution };

@@ -14,7 +14,7 @@ use serde::Serialize;
 use crate::scenario::Scenario;
 
 /// Ground truth of one spear as written to `ground_truth.json`.
-#[derive(Debug, Serialize)]
+#[derive(Debug, Serialize, serde::Deserialize)]
 pub struct SpearTruth {
     /// Instance id (as in the id images).
     pub id: u32,
@@ -30,8 +30,13 @@ pub struct SpearTruth {
     pub tilt_rad: f32,
     /// In the harvest window and upright.
     pub harvestable: bool,
-    /// Centreline length, metres.
+    /// Centreline length L, metres.
     pub length_m: f32,
+    /// Unit stem direction at the base.
+    pub axis: [f32; 3],
+    /// Curvature vector c (perpendicular to `axis`), 1/m: the centreline is
+    /// base + axis·(L s) + c·(L s)²/2 for s in [0, 1].
+    pub bend_per_m: [f32; 3],
 }
 
 #[derive(Debug, Serialize)]
@@ -91,6 +96,8 @@ pub fn spear_truth(bed: &Bed) -> Vec<SpearTruth> {
             tilt_rad: s.tilt_rad,
             harvestable: s.harvestable,
             length_m: s.length_m,
+            axis: s.axis.to_array(),
+            bend_per_m: s.bend_per_m.to_array(),
         })
         .collect()
 }
@@ -140,16 +147,18 @@ pub fn write_png(path: &Path, w: u32, h: u32, data: &[u8], colour: image::Extend
     Ok(())
 }
 
-/// Depth (metres) as 16-bit millimetres, 0 = no hit; big-endian bytes for PNG.
+/// Depth (metres) as 16-bit millimetres, 0 = no hit, in the native-endian byte
+/// layout the PNG encoder takes for 16-bit samples (it writes them big-endian).
 #[must_use]
-pub fn depth_mm_be(depth_m: &[f32]) -> Vec<u8> {
-    depth_m.iter().flat_map(|&d| ((d * 1000.0).round().clamp(0.0, 65535.0) as u16).to_be_bytes()).collect()
+pub fn depth_mm_png(depth_m: &[f32]) -> Vec<u8> {
+    depth_m.iter().flat_map(|&d| ((d * 1000.0).round().clamp(0.0, 65535.0) as u16).to_ne_bytes()).collect()
 }
 
-/// Ids as 16-bit, big-endian bytes for PNG (ids are below 65536 by construction).
+/// Ids as 16-bit samples for the PNG encoder (native-endian bytes; ids are below
+/// 65536 by construction).
 #[must_use]
-pub fn id16_be(ids: &[u32]) -> Vec<u8> {
-    ids.iter().flat_map(|&i| (i.min(65535) as u16).to_be_bytes()).collect()
+pub fn id16_png(ids: &[u32]) -> Vec<u8> {
+    ids.iter().flat_map(|&i| (i.min(65535) as u16).to_ne_bytes()).collect()
 }
 
 /// Writes one camera's images into `dir` (cam0.png, cam0_depth.png, cam0_id.png).
@@ -160,8 +169,8 @@ pub fn write_camera_images(dir: &Path, img: &CameraImage) -> Result<()> {
     use rayon::prelude::*;
     let jobs: Vec<(PathBuf, Vec<u8>, image::ExtendedColorType)> = [
         Some((dir.join(format!("{}.png", img.name)), img.rgb.clone(), image::ExtendedColorType::Rgb8)),
-        img.depth_m.as_ref().map(|d| (dir.join(format!("{}_depth.png", img.name)), depth_mm_be(d), image::ExtendedColorType::L16)),
-        img.id.as_ref().map(|d| (dir.join(format!("{}_id.png", img.name)), id16_be(d), image::ExtendedColorType::L16)),
+        img.depth_m.as_ref().map(|d| (dir.join(format!("{}_depth.png", img.name)), depth_mm_png(d), image::ExtendedColorType::L16)),
+        img.id.as_ref().map(|d| (dir.join(format!("{}_id.png", img.name)), id16_png(d), image::ExtendedColorType::L16)),
     ]
     .into_iter()
     .flatten()

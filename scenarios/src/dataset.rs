@@ -1,0 +1,863 @@
+//! `harvest-twin dataset`: domain-randomised synthetic training data (DESIGN §7).
+//!
+//! Every sample is a short bed drawn with its own seed, seen by the three cameras at a
+//! randomised rig pose, under randomised light, soil, spears and sensor. Each drawn
+//! value is recorded in `manifest.jsonl`, so a model's failure can be traced to the
+//! conditions that caused it. Outputs:
+//! - COCO instance segmentation with keypoints: `coco/images/*.png`,
+//!   `coco/annotations.json` (categories `asparagus_spear` with keypoints base and
+//!   tip, and `weed`; uncompressed RLE masks from the id images; bboxes; areas; every
+//!   image's intrinsics and extrinsics in a `camera` field), plus the 16-bit instance
+//!   id images the masks come from (`coco/ids/*.png`);
+//! - depth pairs in the NYU-style layout: `depth/rgb/*.png`, `depth/depth/*.png`
+//!   (16-bit millimetres along the optical axis), `depth/intrinsics.json`;
+//! - `manifest.jsonl`: one line per finished sample (id, seed, split, drawn
+//!   parameters, files, per-spear ground truth). It is the resume log: a re-run skips
+//!   the samples it lists, so an interruption loses at most the sample in flight.
+
+use std::collections::BTreeSet;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result, bail};
+use glam::{Affine3A, Quat, Vec3};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use render::{CameraImage, LightingMode, Outputs, Renderer};
+use serde::{Deserialize, Serialize};
+
+use crate::render_cmd::{depth_mm_png, rows4, write_png};
+use crate::scenario::Scenario;
+
+/// A closed range `[min, max]` to draw uniformly from.
+pub type Range = [f32; 2];
+
+/// What is randomised, and over which range. A missing range leaves the base
+/// scenario's value as it is.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Randomise {
+    /// Relative LED power.
+    pub led_intensity: Option<Range>,
+    /// LED colour temperature, kelvin.
+    pub colour_temperature_k: Option<Range>,
+    /// Probability that one LED (drawn at random) has failed.
+    pub one_light_failed_probability: f32,
+    /// Probability of a cover-off daylight sample.
+    pub cover_off_probability: f32,
+    /// Sun elevation for cover-off samples, radians.
+    pub sun_elevation_rad: Option<Range>,
+    /// Scale of the soil albedo.
+    pub soil_albedo_scale: Option<Range>,
+    /// Soil texture contrast (`bed.soil.albedo_variation`).
+    pub soil_texture_variation: Option<Range>,
+    /// Soil moisture in [0, 1].
+    pub soil_moisture: Option<Range>,
+    /// Clods per square metre.
+    pub clods_per_m2: Option<Range>,
+    /// Straw pieces per square metre.
+    pub straw_per_m2: Option<Range>,
+    /// Weeds per square metre.
+    pub weeds_per_m2: Option<Range>,
+    /// Scale of the spear colour.
+    pub spear_colour_scale: Option<Range>,
+    /// Mean spear base diameter, metres.
+    pub diameter_mean_m: Option<Range>,
+    /// Shortest spear, metres.
+    pub height_min_m: Option<Range>,
+    /// Tallest spear, metres.
+    pub height_max_m: Option<Range>,
+    /// Tilt spread of upright spears, radians.
+    pub tilt_sd_rad: Option<Range>,
+    /// Largest centreline curvature, 1/m.
+    pub curvature_max_per_m: Option<Range>,
+    /// Relative camera exposure.
+    pub exposure: Option<Range>,
+    /// Sensor gain, decibels.
+    pub gain_db: Option<Range>,
+    /// Shot-noise variance per unit signal.
+    pub shot_noise: Option<Range>,
+    /// Read-noise standard deviation.
+    pub read_noise: Option<Range>,
+    /// Gaussian blur standard deviation (defocus, motion), pixels.
+    pub blur_px: Option<Range>,
+    /// Vignetting strength.
+    pub vignetting: Option<Range>,
+    /// Rig pitch and roll (vibration), radians, symmetric about 0: draws in [-a, a].
+    pub rig_tilt_rad: Option<f32>,
+    /// Rig heave, metres, symmetric about 0.
+    pub rig_heave_m: Option<f32>,
+    /// Calibration drift: each camera rotated by up to this angle about a random
+    /// axis, radians (the true, drifted pose is what the labels use).
+    pub camera_drift_rad: Option<f32>,
+}
+
+impl Default for Randomise {
+    fn default() -> Self {
+        Self {
+            led_intensity: Some([0.5, 1.5]),
+            colour_temperature_k: Some([4500.0, 6500.0]),
+            one_light_failed_probability: 0.1,
+            cover_off_probability: 0.1,
+            sun_elevation_rad: Some([0.5, 1.3]),
+            soil_albedo_scale: Some([0.7, 1.3]),
+            soil_texture_variation: Some([0.2, 0.5]),
+            soil_moisture: Some([0.0, 0.8]),
+            clods_per_m2: Some([20.0, 120.0]),
+            straw_per_m2: Some([0.0, 200.0]),
+            weeds_per_m2: Some([0.0, 8.0]),
+            spear_colour_scale: Some([0.75, 1.25]),
+            diameter_mean_m: Some([0.009, 0.016]),
+            height_min_m: Some([0.02, 0.08]),
+            height_max_m: Some([0.28, 0.4]),
+            tilt_sd_rad: Some([0.02, 0.12]),
+            curvature_max_per_m: Some([0.0, 1.5]),
+            exposure: Some([0.7, 1.4]),
+            gain_db: Some([0.0, 9.0]),
+            shot_noise: Some([0.0002, 0.002]),
+            read_noise: Some([0.001, 0.008]),
+            blur_px: Some([0.0, 1.2]),
+            vignetting: Some([0.0, 0.6]),
+            rig_tilt_rad: Some(0.03),
+            rig_heave_m: Some(0.02),
+            camera_drift_rad: Some(0.005),
+        }
+    }
+}
+
+/// Train / validation / test fractions (they must sum to 1).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Split {
+    /// Training fraction.
+    pub train: f32,
+    /// Validation fraction.
+    pub val: f32,
+    /// Test fraction.
+    pub test: f32,
+}
+
+impl Default for Split {
+    fn default() -> Self {
+        Self { train: 0.8, val: 0.1, test: 0.1 }
+    }
+}
+
+/// Which formats to write.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Formats {
+    /// COCO instance segmentation and keypoints.
+    pub coco: bool,
+    /// RGB / depth pairs.
+    pub depth: bool,
+}
+
+impl Default for Formats {
+    fn default() -> Self {
+        Self { coco: true, depth: true }
+    }
+}
+
+/// A dataset configuration file (`scenarios/dataset.toml`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct DatasetConfig {
+    /// Number of samples (three-camera frame sets).
+    pub samples: usize,
+    /// Dataset seed: sample i's seed is derived from it and i.
+    pub seed: u64,
+    /// Length of each sample's bed, metres.
+    pub bed_length_m: f32,
+    /// The base scene: every section of a scenario file (bed, lighting, cameras, ...).
+    pub scene: Scenario,
+    /// Ranges of the randomised parameters.
+    pub randomise: Randomise,
+    /// Train / val / test split.
+    pub split: Split,
+    /// Output formats.
+    pub formats: Formats,
+}
+
+impl Default for DatasetConfig {
+    fn default() -> Self {
+        let mut scene = Scenario::default();
+        scene.cameras.width = 1024;
+        scene.cameras.height = 768;
+        Self {
+            samples: 20,
+            seed: 1,
+            bed_length_m: 2.0,
+            scene,
+            randomise: Randomise::default(),
+            split: Split::default(),
+            formats: Formats::default(),
+        }
+    }
+}
+
+impl DatasetConfig {
+    /// Loads and validates a dataset configuration.
+    ///
+    /// # Errors
+    /// Unreadable file, unknown keys (named by their dotted path), invalid ranges.
+    pub fn load(path: &Path) -> Result<Self> {
+        let text = std::fs::read_to_string(path).with_context(|| format!("cannot read dataset config {}", path.display()))?;
+        let de = toml::Deserializer::parse(&text).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+        let cfg: Self = serde_path_to_error::deserialize(de).map_err(|e| {
+            let key = e.path().to_string();
+            anyhow::anyhow!("{}: key `{key}`: {}", path.display(), e.into_inner().message())
+        })?;
+        cfg.validate().map_err(|m| anyhow::anyhow!("{}: {m}", path.display()))?;
+        Ok(cfg)
+    }
+
+    /// Checks ranges, probabilities and the split; errors name the key.
+    ///
+    /// # Errors
+    /// A message naming the first invalid key.
+    pub fn validate(&self) -> Result<(), String> {
+        let r = &self.randomise;
+        let ranges: [(&str, Option<Range>, f32, f32); 23] = [
+            ("led_intensity", r.led_intensity, 0.0, 100.0),
+            ("colour_temperature_k", r.colour_temperature_k, 1000.0, 20000.0),
+            ("sun_elevation_rad", r.sun_elevation_rad, 0.0, std::f32::consts::FRAC_PI_2),
+            ("soil_albedo_scale", r.soil_albedo_scale, 0.0, 5.0),
+            ("soil_texture_variation", r.soil_texture_variation, 0.0, 1.0),
+            ("soil_moisture", r.soil_moisture, 0.0, 1.0),
+            ("clods_per_m2", r.clods_per_m2, 0.0, 1e4),
+            ("straw_per_m2", r.straw_per_m2, 0.0, 1e4),
+            ("weeds_per_m2", r.weeds_per_m2, 0.0, 1e3),
+            ("spear_colour_scale", r.spear_colour_scale, 0.0, 3.0),
+            ("diameter_mean_m", r.diameter_mean_m, 0.002, 0.05),
+            ("height_min_m", r.height_min_m, 0.005, 1.0),
+            ("height_max_m", r.height_max_m, 0.005, 1.0),
+            ("tilt_sd_rad", r.tilt_sd_rad, 0.0, 1.0),
+            ("curvature_max_per_m", r.curvature_max_per_m, 0.0, 5.0),
+            ("exposure", r.exposure, 0.01, 100.0),
+            ("gain_db", r.gain_db, 0.0, 48.0),
+            ("shot_noise", r.shot_noise, 0.0, 1.0),
+            ("read_noise", r.read_noise, 0.0, 1.0),
+            ("blur_px", r.blur_px, 0.0, 10.0),
+            ("vignetting", r.vignetting, 0.0, 1.0),
+            ("rig_tilt_rad", r.rig_tilt_rad.map(|a| [0.0, a]), 0.0, 0.2),
+            ("rig_heave_m", r.rig_heave_m.map(|a| [0.0, a]), 0.0, 0.1),
+        ];
+        for (key, range, lo, hi) in ranges {
+            if let Some([a, b]) = range {
+                if !(a.is_finite() && b.is_finite()) || a > b {
+                    return Err(format!("invalid range for `randomise.{key}`: [{a}, {b}] (min must be <= max)"));
+                }
+                if a < lo || b > hi {
+                    return Err(format!("invalid range for `randomise.{key}`: [{a}, {b}] (must lie within [{lo}, {hi}])"));
+                }
+            }
+        }
+        if let Some(d) = r.camera_drift_rad
+            && !(0.0..=0.1).contains(&d)
+        {
+            return Err(format!("invalid value for `randomise.camera_drift_rad`: {d} (must be in [0, 0.1] rad)"));
+        }
+        for (key, p) in
+            [("one_light_failed_probability", r.one_light_failed_probability), ("cover_off_probability", r.cover_off_probability)]
+        {
+            if !(0.0..=1.0).contains(&p) {
+                return Err(format!("invalid value for `randomise.{key}`: {p} (a probability in [0, 1])"));
+            }
+        }
+        let s = &self.split;
+        if [s.train, s.val, s.test].iter().any(|f| !(0.0..=1.0).contains(f)) || (s.train + s.val + s.test - 1.0).abs() > 1e-4 {
+            return Err(format!("invalid `split`: train {} + val {} + test {} must be fractions summing to 1", s.train, s.val, s.test));
+        }
+        if !(self.bed_length_m >= 1.5 && self.bed_length_m <= 100.0) {
+            return Err(format!("invalid value for `bed_length_m`: {} (must be in [1.5, 100] m)", self.bed_length_m));
+        }
+        if self.samples == 0 {
+            return Err("invalid value for `samples`: 0 (must be >= 1)".into());
+        }
+        self.scene.validate()
+    }
+}
+
+/// Every value drawn for one sample (written to the manifest).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SampleParams {
+    /// Lighting mode drawn ("enclosure" or "cover_off").
+    pub lighting_mode: LightingMode,
+    /// Relative LED power.
+    pub led_intensity: f32,
+    /// LED colour temperature, kelvin.
+    pub colour_temperature_k: f32,
+    /// Failed LED, if any (0-3).
+    pub failed_light: Option<usize>,
+    /// Sun elevation (cover-off samples), radians.
+    pub sun_elevation_rad: f32,
+    /// Soil albedo scale.
+    pub soil_albedo_scale: f32,
+    /// Soil texture contrast.
+    pub soil_texture_variation: f32,
+    /// Soil moisture.
+    pub soil_moisture: f32,
+    /// Clods per square metre.
+    pub clods_per_m2: f32,
+    /// Straw per square metre.
+    pub straw_per_m2: f32,
+    /// Weeds per square metre.
+    pub weeds_per_m2: f32,
+    /// Spear colour scale.
+    pub spear_colour_scale: f32,
+    /// Mean spear diameter, metres.
+    pub diameter_mean_m: f32,
+    /// Shortest spear, metres.
+    pub height_min_m: f32,
+    /// Tallest spear, metres.
+    pub height_max_m: f32,
+    /// Tilt spread, radians.
+    pub tilt_sd_rad: f32,
+    /// Largest curvature, 1/m.
+    pub curvature_max_per_m: f32,
+    /// Exposure.
+    pub exposure: f32,
+    /// Gain, dB.
+    pub gain_db: f32,
+    /// Shot noise.
+    pub shot_noise: f32,
+    /// Read noise.
+    pub read_noise: f32,
+    /// Blur, pixels.
+    pub blur_px: f32,
+    /// Vignetting.
+    pub vignetting: f32,
+    /// Rig position along the bed, metres.
+    pub rig_x_m: f32,
+    /// Rig pitch, radians.
+    pub rig_pitch_rad: f32,
+    /// Rig roll, radians.
+    pub rig_roll_rad: f32,
+    /// Rig heave, metres.
+    pub rig_heave_m: f32,
+    /// Per-camera drift rotation (axis-angle vector), radians.
+    pub camera_drift_rad: Vec<[f32; 3]>,
+}
+
+/// The seed of sample `index`.
+#[must_use]
+pub fn sample_seed(dataset_seed: u64, index: usize) -> u64 {
+    let mut z = dataset_seed ^ (index as u64).wrapping_mul(0x9e37_79b9_7f4a_7c15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+    z ^ (z >> 31)
+}
+
+/// The split a sample belongs to, from its seed (stable when samples are added).
+#[must_use]
+pub fn split_of(split: &Split, seed: u64) -> &'static str {
+    let u = (seed >> 11) as f64 / (1u64 << 53) as f64;
+    if u < f64::from(split.train) {
+        "train"
+    } else if u < f64::from(split.train + split.val) {
+        "val"
+    } else {
+        "test"
+    }
+}
+
+/// Draws every randomised value of one sample; unrandomised values keep the base's.
+#[must_use]
+pub fn draw(cfg: &DatasetConfig, seed: u64) -> SampleParams {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x0da7_a5e7);
+    let r = &cfg.randomise;
+    let b = &cfg.scene;
+    let mut u = |range: Option<Range>, base: f32| range.map_or(base, |[a, c]| a + (c - a) * rng.random::<f32>());
+    let led_intensity = u(r.led_intensity, b.lighting.led_intensity);
+    let colour_temperature_k = u(r.colour_temperature_k, b.lighting.colour_temperature_k);
+    let sun_elevation_rad = u(r.sun_elevation_rad, b.lighting.sun_elevation_rad);
+    let soil_albedo_scale = u(r.soil_albedo_scale, 1.0);
+    let soil_texture_variation = u(r.soil_texture_variation, b.bed.soil.albedo_variation);
+    let soil_moisture = u(r.soil_moisture, b.bed.soil.moisture);
+    let clods_per_m2 = u(r.clods_per_m2, b.bed.soil.clods_per_m2);
+    let straw_per_m2 = u(r.straw_per_m2, b.bed.soil.straw_per_m2);
+    let weeds_per_m2 = u(r.weeds_per_m2, b.bed.weeds.per_m2);
+    let spear_colour_scale = u(r.spear_colour_scale, 1.0);
+    let diameter_mean_m = u(r.diameter_mean_m, b.bed.spears.diameter_mean_m);
+    let height_min_m = u(r.height_min_m, b.bed.spears.height_min_m);
+    let height_max_m = u(r.height_max_m, b.bed.spears.height_max_m).max(height_min_m);
+    let tilt_sd_rad = u(r.tilt_sd_rad, b.bed.spears.tilt_sd_rad);
+    let curvature_max_per_m = u(r.curvature_max_per_m, b.bed.spears.curvature_max_per_m);
+    let exposure = u(r.exposure, b.cameras.exposure);
+    let gain_db = u(r.gain_db, b.cameras.gain_db);
+    let shot_noise = u(r.shot_noise, b.cameras.shot_noise);
+    let read_noise = u(r.read_noise, b.cameras.read_noise);
+    let blur_px = u(r.blur_px, 0.0);
+    let vignetting = u(r.vignetting, b.cameras.vignetting);
+    let tilt = r.rig_tilt_rad.unwrap_or(0.0);
+    let heave = r.rig_heave_m.unwrap_or(0.0);
+    let rig_pitch_rad = u(Some([-tilt, tilt]), 0.0);
+    let rig_roll_rad = u(Some([-tilt, tilt]), 0.0);
+    let rig_heave_m = u(Some([-heave, heave]), 0.0);
+    let rig_x_m = u(Some([0.1, cfg.bed_length_m - 1.0]), 0.0);
+    let drift = r.camera_drift_rad.unwrap_or(0.0);
+    let camera_drift_rad = (0..3)
+        .map(|_| {
+            let axis = Vec3::new(rng.random::<f32>() - 0.5, rng.random::<f32>() - 0.5, rng.random::<f32>() - 0.5).normalize_or(Vec3::X);
+            (axis * drift * rng.random::<f32>()).to_array()
+        })
+        .collect();
+    let cover_off = rng.random::<f32>() < r.cover_off_probability;
+    let failed_light = (rng.random::<f32>() < r.one_light_failed_probability).then(|| rng.random_range(0..4usize));
+    SampleParams {
+        lighting_mode: if cover_off { LightingMode::CoverOff } else { b.lighting.mode },
+        led_intensity,
+        colour_temperature_k,
+        failed_light,
+        sun_elevation_rad,
+        soil_albedo_scale,
+        soil_texture_variation,
+        soil_moisture,
+        clods_per_m2,
+        straw_per_m2,
+        weeds_per_m2,
+        spear_colour_scale,
+        diameter_mean_m,
+        height_min_m,
+        height_max_m,
+        tilt_sd_rad,
+        curvature_max_per_m,
+        exposure,
+        gain_db,
+        shot_noise,
+        read_noise,
+        blur_px,
+        vignetting,
+        rig_x_m,
+        rig_pitch_rad,
+        rig_roll_rad,
+        rig_heave_m,
+        camera_drift_rad,
+    }
+}
+
+/// The scenario of one sample: the base with the drawn values applied.
+#[must_use]
+pub fn sample_scenario(cfg: &DatasetConfig, p: &SampleParams) -> Scenario {
+    let mut s = cfg.scene.clone();
+    s.bed.length_m = cfg.bed_length_m;
+    s.bed.margin_m = s.bed.margin_m.min(0.3 * cfg.bed_length_m);
+    s.lighting.mode = p.lighting_mode;
+    s.lighting.led_intensity = p.led_intensity;
+    s.lighting.colour_temperature_k = p.colour_temperature_k;
+    s.lighting.failed_lights = p.failed_light.into_iter().collect();
+    s.lighting.sun_elevation_rad = p.sun_elevation_rad;
+    s.bed.soil.albedo_rgb = s.bed.soil.albedo_rgb.map(|c| (c * p.soil_albedo_scale).clamp(0.0, 1.0));
+    s.bed.soil.albedo_variation = p.soil_texture_variation;
+    s.bed.soil.moisture = p.soil_moisture;
+    s.bed.soil.clods_per_m2 = p.clods_per_m2;
+    s.bed.soil.straw_per_m2 = p.straw_per_m2;
+    s.bed.weeds.per_m2 = p.weeds_per_m2;
+    s.bed.spears.colour_rgb = s.bed.spears.colour_rgb.map(|c| (c * p.spear_colour_scale).clamp(0.0, 1.0));
+    s.bed.spears.diameter_mean_m = p.diameter_mean_m;
+    s.bed.spears.height_min_m = p.height_min_m;
+    s.bed.spears.height_max_m = p.height_max_m;
+    s.bed.spears.tilt_sd_rad = p.tilt_sd_rad;
+    s.bed.spears.curvature_max_per_m = p.curvature_max_per_m;
+    s.cameras.exposure = p.exposure;
+    s.cameras.gain_db = p.gain_db;
+    s.cameras.shot_noise = p.shot_noise;
+    s.cameras.read_noise = p.read_noise;
+    s.cameras.vignetting = p.vignetting;
+    s
+}
+
+#[derive(Debug, Serialize, Deserialize)]
+struct ManifestLine {
+    id: usize,
+    seed: u64,
+    split: String,
+    params: SampleParams,
+    files: Vec<String>,
+    spears: Vec<crate::render_cmd::SpearTruth>,
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+struct CocoImage {
+    id: u64,
+    file_name: String,
+    width: u32,
+    height: u32,
+    sample: usize,
+    split: String,
+    camera: CocoCamera,
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+struct CocoCamera {
+    name: String,
+    #[serde(rename = "K")]
+    k: [[f64; 3]; 3],
+    distortion: [f64; 5],
+    world_from_camera: [[f64; 4]; 4],
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+struct Rle {
+    counts: Vec<u64>,
+    size: [u32; 2],
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+struct CocoAnnotation {
+    id: u64,
+    image_id: u64,
+    category_id: u32,
+    instance_id: u32,
+    segmentation: Rle,
+    area: u64,
+    bbox: [f64; 4],
+    iscrowd: u8,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    keypoints: Option<[f64; 6]>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    num_keypoints: Option<u32>,
+}
+
+#[derive(Debug, Serialize, Deserialize)]
+struct SampleCoco {
+    images: Vec<CocoImage>,
+    annotations: Vec<CocoAnnotation>,
+}
+
+/// Column-major (COCO) uncompressed run-length encoding of `mask`, starting with a
+/// run of zeros.
+fn rle(mask: &[bool], w: usize, h: usize) -> Vec<u64> {
+    let mut counts = Vec::new();
+    let mut cur = false;
+    let mut run = 0u64;
+    for x in 0..w {
+        for y in 0..h {
+            let v = mask[y * w + x];
+            if v != cur {
+                counts.push(run);
+                run = 0;
+                cur = v;
+            }
+            run += 1;
+        }
+    }
+    counts.push(run);
+    counts
+}
+
+/// Separable Gaussian blur of an RGB8 image (sigma in pixels), clamped borders.
+fn blur_rgb(rgb: &mut [u8], w: usize, h: usize, sigma: f32) {
+    if sigma < 0.3 {
+        return;
+    }
+    let r = (3.0 * sigma).ceil() as i64;
+    let k: Vec<f32> = (-r..=r).map(|i| (-(i * i) as f32 / (2.0 * sigma * sigma)).exp()).collect();
+    let norm: f32 = k.iter().sum();
+    let src: Vec<f32> = rgb.iter().map(|&c| f32::from(c)).collect();
+    let mut tmp = vec![0.0f32; src.len()];
+    for y in 0..h {
+        for x in 0..w {
+            for c in 0..3 {
+                let mut acc = 0.0;
+                for (j, kv) in k.iter().enumerate() {
+                    let xx = (x as i64 + j as i64 - r).clamp(0, w as i64 - 1) as usize;
+                    acc += kv * src[(y * w + xx) * 3 + c];
+                }
+                tmp[(y * w + x) * 3 + c] = acc / norm;
+            }
+        }
+    }
+    for y in 0..h {
+        for x in 0..w {
+            for c in 0..3 {
+                let mut acc = 0.0;
+                for (j, kv) in k.iter().enumerate() {
+                    let yy = (y as i64 + j as i64 - r).clamp(0, h as i64 - 1) as usize;
+                    acc += kv * tmp[(yy * w + x) * 3 + c];
+                }
+                rgb[(y * w + x) * 3 + c] = (acc / norm + 0.5).clamp(0.0, 255.0) as u8;
+            }
+        }
+    }
+}
+
+/// Instance annotations of one camera image from its id and depth images.
+fn annotate(img: &CameraImage, bed: &scenes::Bed, image_id: u64, next_id: &mut u64) -> Vec<CocoAnnotation> {
+    let (w, h) = (img.width as usize, img.height as usize);
+    let (Some(ids), Some(depth)) = (&img.id, &img.depth_m) else { return Vec::new() };
+    let present: BTreeSet<u32> = ids.iter().copied().filter(|&i| i != 0).collect();
+    let cfw = img.world_from_camera.inverse();
+    let k = img.intrinsics;
+    let mut out = Vec::new();
+    for inst in present {
+        let mask: Vec<bool> = ids.iter().map(|&i| i == inst).collect();
+        let (mut x0, mut y0, mut x1, mut y1, mut area) = (usize::MAX, usize::MAX, 0usize, 0usize, 0u64);
+        for y in 0..h {
+            for x in 0..w {
+                if mask[y * w + x] {
+                    x0 = x0.min(x);
+                    y0 = y0.min(y);
+                    x1 = x1.max(x);
+                    y1 = y1.max(y);
+                    area += 1;
+                }
+            }
+        }
+        let spear = (inst < scenes::WEED_ID_BASE).then(|| bed.spear(inst)).flatten();
+        let is_weed = inst >= scenes::WEED_ID_BASE && bed.weeds.iter().any(|wd| wd.id == inst);
+        if spear.is_none() && !is_weed {
+            continue; // fern stubs are clutter without a category
+        }
+        let keypoints = spear.map(|s| {
+            let mut kp = [0.0; 6];
+            for (j, p) in [s.base_m, s.tip_m].iter().enumerate() {
+                let q = cfw.transform_point3(*p);
+                let Some([u, v]) = k.project([f64::from(q.x), f64::from(q.y), f64::from(q.z)]) else { continue };
+                let (u, v) = if img.distortion.iter().any(|d| *d != 0.0) {
+                    let (xd, yd) = render::distort(&img.distortion, f64::from(q.x / q.z), f64::from(q.y / q.z));
+                    (k.fx * xd + k.cx, k.fy * yd + k.cy)
+                } else {
+                    (u, v)
+                };
+                let (ui, vi) = (u.round(), v.round());
+                if ui < 0.0 || vi < 0.0 || ui >= w as f64 || vi >= h as f64 {
+                    continue; // outside the image: v = 0
+                }
+                let i = vi as usize * w + ui as usize;
+                // Visible (2) when the depth there reaches the keypoint, else occluded (1).
+                let visible = ids[i] == inst || depth[i] >= q.z - 0.5 * s.diameter_m - 0.004;
+                kp[3 * j] = u;
+                kp[3 * j + 1] = v;
+                kp[3 * j + 2] = if visible { 2.0 } else { 1.0 };
+            }
+            kp
+        });
+        out.push(CocoAnnotation {
+            id: *next_id,
+            image_id,
+            category_id: if spear.is_some() { 1 } else { 2 },
+            instance_id: inst,
+            segmentation: Rle { counts: rle(&mask, w, h), size: [img.height, img.width] },
+            area,
+            bbox: [x0 as f64, y0 as f64, (x1 - x0 + 1) as f64, (y1 - y0 + 1) as f64],
+            iscrowd: 0,
+            num_keypoints: keypoints.map(|kp| u32::from(kp[2] > 0.0) + u32::from(kp[5] > 0.0)),
+            keypoints,
+        });
+        *next_id += 1;
+    }
+    out
+}
+
+/// Options of a dataset run.
+pub struct DatasetRun<'a> {
+    /// The configuration.
+    pub config: &'a DatasetConfig,
+    /// Output folder.
+    pub out: &'a Path,
+    /// This shard (k, n): samples with index % n == k.
+    pub shard: (usize, usize),
+    /// Show a progress bar.
+    pub progress: bool,
+    /// Stop after this many newly written samples (for tests of resumption).
+    pub limit: Option<usize>,
+}
+
+/// What a dataset run did.
+#[derive(Debug, Serialize)]
+pub struct DatasetSummary {
+    /// Samples written by this run.
+    pub written: usize,
+    /// Samples found finished and skipped.
+    pub skipped: usize,
+    /// Wall time, seconds.
+    pub wall_s: f64,
+    /// Samples (three-camera frame sets with all labels) per second.
+    pub samples_per_s: f64,
+}
+
+fn finished_samples(manifest: &Path) -> Result<BTreeSet<usize>> {
+    let mut done = BTreeSet::new();
+    let Ok(text) = std::fs::read_to_string(manifest) else { return Ok(done) };
+    for (n, line) in text.lines().enumerate() {
+        if line.trim().is_empty() {
+            continue;
+        }
+        match serde_json::from_str::<ManifestLine>(line) {
+            Ok(m) => {
+                done.insert(m.id);
+            }
+            // A torn last line (killed mid-write) is ignored: that sample is redone.
+            Err(e) if n + 1 == text.lines().count() => eprintln!("warning: {}: ignoring a torn last line ({e})", manifest.display()),
+            Err(e) => bail!("{}: line {}: {e}", manifest.display(), n + 1),
+        }
+    }
+    Ok(done)
+}
+
+/// Generates (or resumes) a dataset.
+///
+/// # Errors
+/// Renderer creation, bed generation or file writes; errors name the file.
+pub fn run(opts: &DatasetRun<'_>) -> Result<DatasetSummary> {
+    let t0 = std::time::Instant::now();
+    let cfg = opts.config;
+    let (k, n) = opts.shard;
+    if n == 0 || k >= n {
+        bail!("invalid shard {k}/{n}: K must be in 0..N");
+    }
+    let out = opts.out;
+    let dirs = [out.join("coco/images"), out.join("coco/ids"), out.join("coco/samples"), out.join("depth/rgb"), out.join("depth/depth")];
+    for d in &dirs {
+        std::fs::create_dir_all(d).with_context(|| format!("cannot create {}", d.display()))?;
+    }
+    let manifest_path = out.join(if n == 1 { "manifest.jsonl".to_owned() } else { format!("manifest.shard{k}of{n}.jsonl") });
+    let done = finished_samples(&manifest_path)?;
+    let todo: Vec<usize> = (0..cfg.samples).filter(|i| i % n == k && !done.contains(i)).collect();
+    let skipped = (0..cfg.samples).filter(|i| i % n == k && done.contains(i)).count();
+    let mut renderer = Renderer::new(&cfg.scene.cameras, 3)?;
+    let bar = crate::progress::bar(opts.progress, todo.len() as u64, "samples");
+    let mut written = 0;
+    for &index in todo.iter().take(opts.limit.unwrap_or(usize::MAX)) {
+        let seed = sample_seed(cfg.seed, index);
+        let params = draw(cfg, seed);
+        let sc = sample_scenario(cfg, &params);
+        let bed = scenes::generate(&sc.bed, seed).with_context(|| format!("sample {index}: generating the bed"))?;
+        renderer.set_camera_params(&sc.cameras)?;
+        renderer.load_bed(&bed);
+        let mounts = &bed.enclosure.rig.cameras;
+        let rig_from_cameras: Vec<Affine3A> = mounts
+            .iter()
+            .zip(&params.camera_drift_rad)
+            .map(|(m, d)| {
+                let base = m.rig_from_camera();
+                let drift = Quat::from_scaled_axis(Vec3::from_array(*d));
+                Affine3A::from_mat3_translation(glam::Mat3::from_quat(drift) * glam::Mat3::from(base.matrix3), base.translation.into())
+            })
+            .collect();
+        let names: Vec<String> = mounts.iter().map(|c| c.name.clone()).collect();
+        let world_from_rig = Affine3A::from_rotation_translation(
+            Quat::from_rotation_y(params.rig_pitch_rad) * Quat::from_rotation_x(params.rig_roll_rad),
+            Vec3::new(params.rig_x_m, 0.0, params.rig_heave_m),
+        );
+        let mut images = renderer.render(world_from_rig, &rig_from_cameras, &names, &sc.lighting, Outputs::ALL, seed)?;
+        let split = split_of(&cfg.split, seed).to_owned();
+        let mut files = Vec::new();
+        let mut coco = SampleCoco { images: Vec::new(), annotations: Vec::new() };
+        let mut next_ann = (index as u64) * 100_000 + 1;
+        for (ci, img) in images.iter_mut().enumerate() {
+            blur_rgb(&mut img.rgb, img.width as usize, img.height as usize, params.blur_px);
+            let stem = format!("{index:06}_{}", img.name);
+            if cfg.formats.coco {
+                let rel = format!("coco/images/{stem}.png");
+                write_png(&out.join(&rel), img.width, img.height, &img.rgb, image::ExtendedColorType::Rgb8)?;
+                if let Some(ids) = &img.id {
+                    let id_rel = format!("coco/ids/{stem}.png");
+                    write_png(&out.join(&id_rel), img.width, img.height, &crate::render_cmd::id16_png(ids), image::ExtendedColorType::L16)?;
+                    files.push(id_rel);
+                }
+                let image_id = (index as u64) * 10 + ci as u64 + 1;
+                coco.annotations.extend(annotate(img, &bed, image_id, &mut next_ann));
+                coco.images.push(CocoImage {
+                    id: image_id,
+                    file_name: format!("images/{stem}.png"),
+                    width: img.width,
+                    height: img.height,
+                    sample: index,
+                    split: split.clone(),
+                    camera: CocoCamera {
+                        name: img.name.clone(),
+                        k: img.intrinsics.matrix(),
+                        distortion: img.distortion,
+                        world_from_camera: rows4(&img.world_from_camera),
+                    },
+                });
+                files.push(rel);
+            }
+            if cfg.formats.depth {
+                let rgb_rel = format!("depth/rgb/{stem}.png");
+                let d_rel = format!("depth/depth/{stem}.png");
+                write_png(&out.join(&rgb_rel), img.width, img.height, &img.rgb, image::ExtendedColorType::Rgb8)?;
+                if let Some(d) = &img.depth_m {
+                    write_png(&out.join(&d_rel), img.width, img.height, &depth_mm_png(d), image::ExtendedColorType::L16)?;
+                }
+                files.push(rgb_rel);
+                files.push(d_rel);
+            }
+        }
+        if cfg.formats.coco {
+            let p = out.join(format!("coco/samples/{index:06}.json"));
+            std::fs::write(&p, serde_json::to_vec(&coco)?).with_context(|| format!("cannot write {}", p.display()))?;
+        }
+        // The manifest line is the commit point of the sample: appended in one write.
+        let line = ManifestLine { id: index, seed, split, params, files, spears: crate::render_cmd::spear_truth(&bed) };
+        let mut text = serde_json::to_string(&line)?;
+        text.push('\n');
+        let mut f = std::fs::OpenOptions::new()
+            .create(true)
+            .append(true)
+            .open(&manifest_path)
+            .with_context(|| format!("cannot open {}", manifest_path.display()))?;
+        f.write_all(text.as_bytes()).with_context(|| format!("cannot append to {}", manifest_path.display()))?;
+        written += 1;
+        bar.inc(1);
+    }
+    bar.finish_and_clear();
+    finalise(cfg, out)?;
+    let wall_s = t0.elapsed().as_secs_f64();
+    Ok(DatasetSummary { written, skipped, wall_s, samples_per_s: if wall_s > 0.0 { written as f64 / wall_s } else { 0.0 } })
+}
+
+/// Writes `coco/annotations.json` and `depth/intrinsics.json` from every finished
+/// sample found in the output folder (all shards), in sample order. Called after each
+/// run; `dataset-merge` is the same step for shards written on other machines.
+///
+/// # Errors
+/// Unreadable per-sample files or a failed write.
+pub fn finalise(cfg: &DatasetConfig, out: &Path) -> Result<()> {
+    let mut entries: Vec<PathBuf> = std::fs::read_dir(out.join("coco/samples"))
+        .with_context(|| format!("cannot list {}", out.join("coco/samples").display()))?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.extension().is_some_and(|x| x == "json"))
+        .collect();
+    entries.sort();
+    let mut images = Vec::new();
+    let mut annotations = Vec::new();
+    for p in &entries {
+        let s: SampleCoco = serde_json::from_slice(&std::fs::read(p).with_context(|| format!("cannot read {}", p.display()))?)
+            .with_context(|| format!("cannot parse {}", p.display()))?;
+        images.extend(s.images);
+        annotations.extend(s.annotations);
+    }
+    if cfg.formats.coco {
+        let coco = serde_json::json!({
+            "info": {"description": "harvest-twin synthetic asparagus dataset", "version": env!("CARGO_PKG_VERSION")},
+            "licenses": [],
+            "categories": [
+                {"id": 1, "name": "asparagus_spear", "supercategory": "plant", "keypoints": ["base", "tip"], "skeleton": [[1, 2]]},
+                {"id": 2, "name": "weed", "supercategory": "plant"}
+            ],
+            "images": images,
+            "annotations": annotations,
+        });
+        let p = out.join("coco/annotations.json");
+        std::fs::write(&p, serde_json::to_vec(&coco)?).with_context(|| format!("cannot write {}", p.display()))?;
+    }
+    if cfg.formats.depth {
+        let k = cfg.scene.cameras.intrinsics();
+        let intr = serde_json::json!({
+            "width": cfg.scene.cameras.width,
+            "height": cfg.scene.cameras.height,
+            "K": k.matrix(),
+            "fx": k.fx, "fy": k.fy, "cx": k.cx, "cy": k.cy,
+            "distortion": cfg.scene.cameras.distortion,
+            "depth_unit_m": 0.001,
+            "depth_along": "optical axis (camera z); 0 = no surface",
+        });
+        let p = out.join("depth/intrinsics.json");
+        std::fs::write(&p, serde_json::to_vec_pretty(&intr)?).with_context(|| format!("cannot write {}", p.display()))?;
+    }
+    Ok(())
+}
