@@ -39,8 +39,9 @@ pub enum Event {
         t_s: f64,
         /// Spear id (ground truth).
         spear_id: u32,
-        /// Whether the spear was the target of the swing in progress.
-        targeted: bool,
+        /// Whether the glove caught it: the target of the swing in progress, cut in
+        /// that swing's pass (anything else falls where it was cut).
+        caught: bool,
         /// Cut height above the spear's base, m.
         height_m: f64,
         /// Blade speed relative to the spear, m/s.

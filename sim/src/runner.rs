@@ -146,7 +146,8 @@ pub fn run(config: &RunConfig<'_>, source: &mut dyn TargetSource, progress: &mut
                 scheduler.remove(id);
             }
         }
-        let free = active.as_ref().is_none_or(|(p, _, _)| t >= p.release_s);
+        // Free once the carried spear has been let go (never before the release).
+        let free = active.as_ref().is_none_or(|(p, _, released)| *released && t >= p.release_s);
         if free && t >= next_decision && !scheduler.pending().is_empty() {
             next_decision = t + DECISION_PERIOD_S;
             let obstacles: Vec<_> = source.obstacles().iter().filter(|o| !done_targets.contains(&o.id)).copied().collect();

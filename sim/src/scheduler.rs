@@ -29,7 +29,7 @@ const ANGLE_STEP_RAD: f64 = std::f64::consts::PI / 12.0;
 /// is more than this beyond the planning horizon, s.
 const DEFER_SLACK_S: f64 = 0.05;
 /// How many pending targets (by deadline) are tried per decision.
-const CANDIDATES: usize = 3;
+const CANDIDATES: usize = 8;
 
 /// A target waiting for its cut.
 #[derive(Debug, Clone, Copy, PartialEq)]

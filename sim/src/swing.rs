@@ -332,7 +332,8 @@ impl<'a> SwingPlanner<'a> {
                 && let Some((_, [pass, throw, recover], release, landing)) = self.pass_throw_recover(target, side, angle, cut_s)
             {
                 let segments = vec![approach, dive_seg, pass, throw, recover];
-                let predicted_contact_ids = self.predicted_contacts(&segments[..4], obstacles, target);
+                // The whole planned motion, the recovery to the waiting pose included.
+                let predicted_contact_ids = self.predicted_contacts(&segments, obstacles, target);
                 return Some(SwingPlan {
                     target_id: target.id,
                     side,

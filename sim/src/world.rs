@@ -461,7 +461,7 @@ impl HarvesterWorld {
             let platform = self.physics.bodies.get(self.platform).map_or(Pose::IDENTITY, |b| *b.position());
             rec.carry = Some(platform.inverse() * Pose::from_translation(mid));
         }
-        self.events.push(Event::Cut { t_s: t, spear_id: s.id, targeted: carry, height_m, blade_speed_m_per_s: speed });
+        self.events.push(Event::Cut { t_s: t, spear_id: s.id, caught: carry, height_m, blade_speed_m_per_s: speed });
     }
 
     fn track_parts(&mut self) {
