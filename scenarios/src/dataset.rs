@@ -526,25 +526,49 @@ struct SampleCoco {
     annotations: Vec<CocoAnnotation>,
 }
 
-/// Column-major (COCO) uncompressed run-length encoding of `mask`, starting with a
-/// run of zeros.
-fn rle(mask: &[bool], w: usize, h: usize) -> Vec<u64> {
-    let mut counts = Vec::new();
-    let mut cur = false;
-    let mut run = 0u64;
+/// Per instance id: column-major (COCO) uncompressed run-length counts (starting with
+/// a run of zeros), bbox corners and area, all in one pass over the id image: the mask
+/// of an id toggles only where the id changes, so runs are differences of toggles.
+fn instance_runs(ids: &[u32], w: usize, h: usize) -> std::collections::BTreeMap<u32, (Vec<u64>, [usize; 4], u64)> {
+    use std::collections::BTreeMap;
+    let mut toggles: BTreeMap<u32, Vec<u64>> = BTreeMap::new();
+    let mut boxes: BTreeMap<u32, ([usize; 4], u64)> = BTreeMap::new();
+    let mut prev = 0u32;
+    let mut pos = 0u64;
     for x in 0..w {
         for y in 0..h {
-            let v = mask[y * w + x];
-            if v != cur {
-                counts.push(run);
-                run = 0;
-                cur = v;
+            let id = ids[y * w + x];
+            if id != prev {
+                if prev != 0 {
+                    toggles.entry(prev).or_default().push(pos);
+                }
+                if id != 0 {
+                    toggles.entry(id).or_default().push(pos);
+                }
+                prev = id;
             }
-            run += 1;
+            if id != 0 {
+                let e = boxes.entry(id).or_insert(([usize::MAX, usize::MAX, 0, 0], 0));
+                e.0 = [e.0[0].min(x), e.0[1].min(y), e.0[2].max(x), e.0[3].max(y)];
+                e.1 += 1;
+            }
+            pos += 1;
         }
     }
-    counts.push(run);
-    counts
+    let total = pos;
+    toggles
+        .into_iter()
+        .filter_map(|(id, t)| {
+            let mut counts = Vec::with_capacity(t.len() + 2);
+            let mut last = 0u64;
+            for &p in &t {
+                counts.push(p - last);
+                last = p;
+            }
+            counts.push(total - last);
+            boxes.get(&id).map(|&(bb, area)| (id, (counts, bb, area)))
+        })
+        .collect()
 }
 
 /// Separable Gaussian blur of an RGB8 image (sigma in pixels), clamped borders.
@@ -555,9 +579,10 @@ fn blur_rgb(rgb: &mut [u8], w: usize, h: usize, sigma: f32) {
     let r = (3.0 * sigma).ceil() as i64;
     let k: Vec<f32> = (-r..=r).map(|i| (-(i * i) as f32 / (2.0 * sigma * sigma)).exp()).collect();
     let norm: f32 = k.iter().sum();
+    use rayon::prelude::*;
     let src: Vec<f32> = rgb.iter().map(|&c| f32::from(c)).collect();
     let mut tmp = vec![0.0f32; src.len()];
-    for y in 0..h {
+    tmp.par_chunks_mut(w * 3).enumerate().for_each(|(y, row)| {
         for x in 0..w {
             for c in 0..3 {
                 let mut acc = 0.0;
@@ -565,11 +590,11 @@ fn blur_rgb(rgb: &mut [u8], w: usize, h: usize, sigma: f32) {
                     let xx = (x as i64 + j as i64 - r).clamp(0, w as i64 - 1) as usize;
                     acc += kv * src[(y * w + xx) * 3 + c];
                 }
-                tmp[(y * w + x) * 3 + c] = acc / norm;
+                row[x * 3 + c] = acc / norm;
             }
         }
-    }
-    for y in 0..h {
+    });
+    rgb.par_chunks_mut(w * 3).enumerate().for_each(|(y, row)| {
         for x in 0..w {
             for c in 0..3 {
                 let mut acc = 0.0;
@@ -577,34 +602,21 @@ fn blur_rgb(rgb: &mut [u8], w: usize, h: usize, sigma: f32) {
                     let yy = (y as i64 + j as i64 - r).clamp(0, h as i64 - 1) as usize;
                     acc += kv * tmp[(yy * w + x) * 3 + c];
                 }
-                rgb[(y * w + x) * 3 + c] = (acc / norm + 0.5).clamp(0.0, 255.0) as u8;
+                row[x * 3 + c] = (acc / norm + 0.5).clamp(0.0, 255.0) as u8;
             }
         }
-    }
+    });
 }
 
 /// Instance annotations of one camera image from its id and depth images.
 fn annotate(img: &CameraImage, bed: &scenes::Bed, image_id: u64, next_id: &mut u64) -> Vec<CocoAnnotation> {
     let (w, h) = (img.width as usize, img.height as usize);
     let (Some(ids), Some(depth)) = (&img.id, &img.depth_m) else { return Vec::new() };
-    let present: BTreeSet<u32> = ids.iter().copied().filter(|&i| i != 0).collect();
+    let runs = instance_runs(ids, w, h);
     let cfw = img.world_from_camera.inverse();
     let k = img.intrinsics;
     let mut out = Vec::new();
-    for inst in present {
-        let mask: Vec<bool> = ids.iter().map(|&i| i == inst).collect();
-        let (mut x0, mut y0, mut x1, mut y1, mut area) = (usize::MAX, usize::MAX, 0usize, 0usize, 0u64);
-        for y in 0..h {
-            for x in 0..w {
-                if mask[y * w + x] {
-                    x0 = x0.min(x);
-                    y0 = y0.min(y);
-                    x1 = x1.max(x);
-                    y1 = y1.max(y);
-                    area += 1;
-                }
-            }
-        }
+    for (inst, (counts, [x0, y0, x1, y1], area)) in runs {
         let spear = (inst < scenes::WEED_ID_BASE).then(|| bed.spear(inst)).flatten();
         let is_weed = inst >= scenes::WEED_ID_BASE && bed.weeds.iter().any(|wd| wd.id == inst);
         if spear.is_none() && !is_weed {
@@ -639,7 +651,7 @@ fn annotate(img: &CameraImage, bed: &scenes::Bed, image_id: u64, next_id: &mut u
             image_id,
             category_id: if spear.is_some() { 1 } else { 2 },
             instance_id: inst,
-            segmentation: Rle { counts: rle(&mask, w, h), size: [img.height, img.width] },
+            segmentation: Rle { counts, size: [img.height, img.width] },
             area,
             bbox: [x0 as f64, y0 as f64, (x1 - x0 + 1) as f64, (y1 - y0 + 1) as f64],
             iscrowd: 0,
@@ -747,15 +759,30 @@ pub fn run(opts: &DatasetRun<'_>) -> Result<DatasetSummary> {
         let mut files = Vec::new();
         let mut coco = SampleCoco { images: Vec::new(), annotations: Vec::new() };
         let mut next_ann = (index as u64) * 100_000 + 1;
-        for (ci, img) in images.iter_mut().enumerate() {
-            blur_rgb(&mut img.rgb, img.width as usize, img.height as usize, params.blur_px);
+        {
+            use rayon::prelude::*;
+            images.par_iter_mut().for_each(|img| blur_rgb(&mut img.rgb, img.width as usize, img.height as usize, params.blur_px));
+        }
+        // PNG jobs: (relative path, samples, colour type); encoded in parallel below.
+        let mut jobs: Vec<(String, Vec<u8>, image::ExtendedColorType, u32, u32)> = Vec::new();
+        let mut links: Vec<(String, String)> = Vec::new();
+        for (ci, img) in images.iter().enumerate() {
             let stem = format!("{index:06}_{}", img.name);
+            let rgb_rel = format!("coco/images/{stem}.png");
+            let depth_rgb_rel = format!("depth/rgb/{stem}.png");
+            if cfg.formats.coco || cfg.formats.depth {
+                let first = if cfg.formats.coco { &rgb_rel } else { &depth_rgb_rel };
+                jobs.push((first.clone(), img.rgb.clone(), image::ExtendedColorType::Rgb8, img.width, img.height));
+                files.push(first.clone());
+                if cfg.formats.coco && cfg.formats.depth {
+                    links.push((rgb_rel.clone(), depth_rgb_rel.clone()));
+                    files.push(depth_rgb_rel.clone());
+                }
+            }
             if cfg.formats.coco {
-                let rel = format!("coco/images/{stem}.png");
-                write_png(&out.join(&rel), img.width, img.height, &img.rgb, image::ExtendedColorType::Rgb8)?;
                 if let Some(ids) = &img.id {
                     let id_rel = format!("coco/ids/{stem}.png");
-                    write_png(&out.join(&id_rel), img.width, img.height, &crate::render_cmd::id16_png(ids), image::ExtendedColorType::L16)?;
+                    jobs.push((id_rel.clone(), crate::render_cmd::id16_png(ids), image::ExtendedColorType::L16, img.width, img.height));
                     files.push(id_rel);
                 }
                 let image_id = (index as u64) * 10 + ci as u64 + 1;
@@ -774,17 +801,25 @@ pub fn run(opts: &DatasetRun<'_>) -> Result<DatasetSummary> {
                         world_from_camera: rows4(&img.world_from_camera),
                     },
                 });
-                files.push(rel);
             }
-            if cfg.formats.depth {
-                let rgb_rel = format!("depth/rgb/{stem}.png");
+            if cfg.formats.depth
+                && let Some(d) = &img.depth_m
+            {
                 let d_rel = format!("depth/depth/{stem}.png");
-                write_png(&out.join(&rgb_rel), img.width, img.height, &img.rgb, image::ExtendedColorType::Rgb8)?;
-                if let Some(d) = &img.depth_m {
-                    write_png(&out.join(&d_rel), img.width, img.height, &depth_mm_png(d), image::ExtendedColorType::L16)?;
-                }
-                files.push(rgb_rel);
+                jobs.push((d_rel.clone(), depth_mm_png(d), image::ExtendedColorType::L16, img.width, img.height));
                 files.push(d_rel);
+            }
+        }
+        {
+            use rayon::prelude::*;
+            jobs.par_iter().try_for_each(|(rel, data, colour, w, h)| write_png(&out.join(rel), *w, *h, data, *colour))?;
+        }
+        // The same RGB image in both layouts: a hard link where the file system has them.
+        for (src, dst) in &links {
+            let (src, dst) = (out.join(src), out.join(dst));
+            let _ = std::fs::remove_file(&dst);
+            if std::fs::hard_link(&src, &dst).is_err() {
+                std::fs::copy(&src, &dst).with_context(|| format!("cannot write {}", dst.display()))?;
             }
         }
         if cfg.formats.coco {

@@ -4,13 +4,14 @@ use glam::{Vec2, Vec3};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal, Poisson};
+use rayon::prelude::*;
 use serde::Serialize;
 
 use crate::enclosure::Enclosure;
 use crate::error::SceneError;
 use crate::noise;
 use crate::params::BedParams;
-use crate::soil::{AlbedoTexture, Heightfield, srgb8_from_linear};
+use crate::soil::{AlbedoTexture, Heightfield, SrgbLut};
 use crate::spear::Spear;
 use crate::weed::{Leaf, WEED_ID_BASE, Weed};
 
@@ -315,9 +316,10 @@ fn make_albedo(p: &BedParams, soil: &Heightfield, clods: &[Blob], stones: &[Blob
     let nseed: u32 = rng.random();
     let wet = 1.0 - 0.5 * s.moisture;
     let mut lin = vec![[0.0f32; 3]; width * height];
-    for j in 0..height {
+    // Rows in parallel: every texel is a pure function of its position and the seed.
+    lin.par_chunks_mut(width).enumerate().for_each(|(j, row)| {
         let y = lo.y + (j as f32 + 0.5) * MACRO_TEXEL_M;
-        for i in 0..width {
+        for (i, px) in row.iter_mut().enumerate() {
             let x = lo.x + (i as f32 + 0.5) * MACRO_TEXEL_M;
             // Colour variation at 5 cm, moisture patches at 30 cm, speckle at 4 mm.
             let v = noise::fbm(nseed, x / 0.05, y / 0.05, 3);
@@ -325,9 +327,9 @@ fn make_albedo(p: &BedParams, soil: &Heightfield, clods: &[Blob], stones: &[Blob
             let speck = noise::value(nseed ^ 0x99, x / 0.004, y / 0.004) - 0.5;
             let k = (1.0 + s.albedo_variation * (1.2 * v + 0.8 * speck)) * (wet + 0.3 * s.moisture * patch);
             let warm = 1.0 + 0.1 * v;
-            lin[j * width + i] = [s.albedo_rgb[0] * k * warm, s.albedo_rgb[1] * k, s.albedo_rgb[2] * k / warm];
+            *px = [s.albedo_rgb[0] * k * warm, s.albedo_rgb[1] * k, s.albedo_rgb[2] * k / warm];
         }
-    }
+    });
     let mut stamp = |c: Vec2, r: f32, f: &mut dyn FnMut(&mut [f32; 3], f32, Vec2)| {
         let i0 = ((c.x - r - lo.x) / MACRO_TEXEL_M).floor().max(0.0) as usize;
         let i1 = (((c.x + r - lo.x) / MACRO_TEXEL_M).ceil() as usize).min(width.saturating_sub(1));
@@ -384,7 +386,8 @@ fn make_albedo(p: &BedParams, soil: &Heightfield, clods: &[Blob], stones: &[Blob
             }
         });
     }
-    let macro_srgba8 = lin.iter().flat_map(|c| [srgb8_from_linear(c[0]), srgb8_from_linear(c[1]), srgb8_from_linear(c[2]), 255]).collect();
+    let lut = SrgbLut::new();
+    let macro_srgba8 = lin.iter().flat_map(|c| [lut.encode(c[0]), lut.encode(c[1]), lut.encode(c[2]), 255]).collect();
     let gseed: u32 = rng.random();
     let mut grain_r8 = vec![0u8; GRAIN_SIZE * GRAIN_SIZE];
     for j in 0..GRAIN_SIZE {

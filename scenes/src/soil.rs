@@ -119,10 +119,25 @@ pub struct AlbedoTexture {
     pub grain_r8: Vec<u8>,
 }
 
-/// Linear to sRGB8 (IEC 61966-2-1).
+/// Linear to sRGB8 (IEC 61966-2-1), exact.
 #[must_use]
 pub fn srgb8_from_linear(c: f32) -> u8 {
     let c = c.clamp(0.0, 1.0);
     let s = if c <= 0.003_130_8 { 12.92 * c } else { 1.055 * c.powf(1.0 / 2.4) - 0.055 };
     (s * 255.0 + 0.5) as u8
+}
+
+/// Linear to sRGB8 through a 4096-entry table (millions of texels per bed); differs
+/// from [`srgb8_from_linear`] by at most one level in the darkest tones.
+pub(crate) struct SrgbLut(Vec<u8>);
+
+impl SrgbLut {
+    pub(crate) fn new() -> Self {
+        Self((0..4096).map(|i| srgb8_from_linear(i as f32 / 4095.0)).collect())
+    }
+
+    #[inline]
+    pub(crate) fn encode(&self, c: f32) -> u8 {
+        self.0[(c.clamp(0.0, 1.0) * 4095.0 + 0.5) as usize]
+    }
 }
