@@ -151,11 +151,14 @@ pub struct Formats {
     pub coco: bool,
     /// RGB / depth pairs.
     pub depth: bool,
+    /// One MCAP recording per sample (`mcap/NNNNNN.mcap`): images, calibration,
+    /// frame transforms and ground-truth spears with Foxglove's schemas.
+    pub mcap: bool,
 }
 
 impl Default for Formats {
     fn default() -> Self {
-        Self { coco: true, depth: true }
+        Self { coco: true, depth: true, mcap: false }
     }
 }
 
@@ -721,7 +724,14 @@ pub fn run(opts: &DatasetRun<'_>) -> Result<DatasetSummary> {
         bail!("invalid shard {k}/{n}: K must be in 0..N");
     }
     let out = opts.out;
-    let dirs = [out.join("coco/images"), out.join("coco/ids"), out.join("coco/samples"), out.join("depth/rgb"), out.join("depth/depth")];
+    let dirs = [
+        out.join("coco/images"),
+        out.join("coco/ids"),
+        out.join("coco/samples"),
+        out.join("depth/rgb"),
+        out.join("depth/depth"),
+        out.join("mcap"),
+    ];
     for d in &dirs {
         std::fs::create_dir_all(d).with_context(|| format!("cannot create {}", d.display()))?;
     }
@@ -813,6 +823,21 @@ pub fn run(opts: &DatasetRun<'_>) -> Result<DatasetSummary> {
         {
             use rayon::prelude::*;
             jobs.par_iter().try_for_each(|(rel, data, colour, w, h)| write_png(&out.join(rel), *w, *h, data, *colour))?;
+        }
+        if cfg.formats.mcap {
+            let rel = format!("mcap/{index:06}.mcap");
+            let path = out.join(&rel);
+            let f = std::fs::File::create(&path).with_context(|| format!("cannot create {}", path.display()))?;
+            let mut rec = crate::mcap_out::Recorder::new(std::io::BufWriter::new(f))?;
+            let t_ns = index as u64 * 1_000_000_000;
+            rec.transforms(&world_from_rig, &images.iter().map(|i| (i.name.clone(), i.world_from_camera)).collect::<Vec<_>>(), t_ns)?;
+            for (img, first) in images.iter().zip(jobs.iter().filter(|j| j.2 == image::ExtendedColorType::Rgb8)) {
+                let png = std::fs::read(out.join(&first.0)).with_context(|| format!("cannot read {}", first.0))?;
+                rec.camera(img, &png, t_ns)?;
+            }
+            rec.spears(&bed.spears, t_ns)?;
+            rec.finish().with_context(|| format!("writing {}", path.display()))?;
+            files.push(rel);
         }
         // The same RGB image in both layouts: a hard link where the file system has them.
         for (src, dst) in &links {

@@ -55,6 +55,9 @@ struct DatasetArgs {
     /// Only this deterministic slice K/N of the samples (K in 0..N), for job arrays.
     #[arg(long, value_parser = parse_shard, default_value = "0/1")]
     shard: (usize, usize),
+    /// Also write one MCAP recording per sample (Foxglove schemas) under DIR/mcap/.
+    #[arg(long)]
+    mcap: bool,
     /// No progress bar.
     #[arg(long)]
     quiet: bool,
@@ -193,6 +196,7 @@ fn run() -> Result<()> {
             if let Some(seed) = a.seed {
                 cfg.seed = seed;
             }
+            cfg.formats.mcap |= a.mcap;
             cfg.validate().map_err(|m| anyhow::anyhow!("{}: {m}", a.config.display()))?;
             std::fs::create_dir_all(&a.out).with_context(|| format!("cannot create {}", a.out.display()))?;
             let s = scenarios::dataset::run(&scenarios::dataset::DatasetRun {

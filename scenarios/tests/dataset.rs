@@ -166,3 +166,47 @@ fn invalid_ranges_are_named() {
     assert!(msg.contains("randomise.soil_wetness"), "{msg}");
     let _ = std::fs::remove_file(&path);
 }
+
+#[test]
+fn mcap_recordings_read_back_with_foxglove_schemas() {
+    let mut cfg = small_config(2);
+    cfg.formats.mcap = true;
+    let out = tmp("mcap");
+    generate(&cfg, &out, (0, 1), None);
+    for index in 0..2u64 {
+        let bytes = std::fs::read(out.join(format!("mcap/{index:06}.mcap"))).unwrap();
+        let mut topics: std::collections::BTreeMap<String, (String, usize)> = std::collections::BTreeMap::new();
+        for m in mcap::MessageStream::new(&bytes).unwrap() {
+            let m = m.unwrap();
+            assert_eq!(m.log_time, index * 1_000_000_000, "log time of {}", m.channel.topic);
+            assert_eq!(m.channel.message_encoding, "json");
+            let schema = m.channel.schema.as_ref().unwrap();
+            assert_eq!(schema.encoding, "jsonschema");
+            let v: serde_json::Value = serde_json::from_slice(&m.data).unwrap();
+            if schema.name == "foxglove.CompressedImage" {
+                use base64::Engine;
+                let png = base64::engine::general_purpose::STANDARD.decode(v["data"].as_str().unwrap()).unwrap();
+                let img = image::load_from_memory(&png).unwrap();
+                assert_eq!((img.width(), img.height()), (256, 192));
+            }
+            if schema.name == "foxglove.FrameTransforms" {
+                assert_eq!(v["transforms"].as_array().unwrap().len(), 4); // world->rig, rig->3 cameras
+            }
+            let e = topics.entry(m.channel.topic.clone()).or_insert((schema.name.clone(), 0));
+            e.1 += 1;
+        }
+        let want = [
+            ("/cam0/calibration", "foxglove.CameraCalibration"),
+            ("/cam0/image", "foxglove.CompressedImage"),
+            ("/cam1/calibration", "foxglove.CameraCalibration"),
+            ("/cam1/image", "foxglove.CompressedImage"),
+            ("/cam2/calibration", "foxglove.CameraCalibration"),
+            ("/cam2/image", "foxglove.CompressedImage"),
+            ("/ground_truth/spears", "foxglove.SceneUpdate"),
+            ("/tf", "foxglove.FrameTransforms"),
+        ];
+        let got: Vec<(&str, &str, usize)> = topics.iter().map(|(t, (s, n))| (t.as_str(), s.as_str(), *n)).collect();
+        assert_eq!(got, want.iter().map(|(t, s)| (*t, *s, 1)).collect::<Vec<_>>());
+    }
+    let _ = std::fs::remove_dir_all(&out);
+}

@@ -15,11 +15,19 @@ fn every_shipped_scenario_loads() {
     let mut n = 0;
     for entry in std::fs::read_dir(&dir).unwrap() {
         let p = entry.unwrap().path();
-        if p.extension().is_some_and(|e| e == "toml") && p.file_name().is_some_and(|f| f != "Cargo.toml") {
+        let name = p.file_name().map(|f| f.to_string_lossy().into_owned()).unwrap_or_default();
+        if !name.ends_with(".toml") || name == "Cargo.toml" {
+            continue;
+        }
+        if name.starts_with("dataset") {
+            // Dataset configurations wrap a scenario in `[scene]`.
+            let d = scenarios::dataset::DatasetConfig::load(&p).unwrap_or_else(|e| panic!("{e:#}"));
+            assert!(d.samples > 0, "{}", p.display());
+        } else {
             let s = Scenario::load(&p).unwrap_or_else(|e| panic!("{e}"));
             assert!(s.frame_count() > 1, "{}", p.display());
-            n += 1;
         }
+        n += 1;
     }
     assert!(n >= 1);
 }
