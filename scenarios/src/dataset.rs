@@ -445,6 +445,9 @@ pub fn draw(cfg: &DatasetConfig, seed: u64) -> SampleParams {
 pub fn sample_scenario(cfg: &DatasetConfig, p: &SampleParams) -> Scenario {
     let mut s = cfg.scene.clone();
     s.bed.length_m = cfg.bed_length_m;
+    // The rig stands within [0.1, L - 1] m: soil from 1.3 m before to 1.3 m after the row
+    // covers the enclosure; the default apron is sized for a pass that starts earlier.
+    s.bed.apron_m = s.bed.apron_m.min(1.3);
     s.bed.margin_m = s.bed.margin_m.min(0.3 * cfg.bed_length_m);
     s.lighting.mode = p.lighting_mode;
     s.lighting.led_intensity = p.led_intensity;

@@ -15,8 +15,9 @@ use crate::soil::{AlbedoTexture, Heightfield, SrgbLut};
 use crate::spear::Spear;
 use crate::weed::{Leaf, WEED_ID_BASE, Weed};
 
-/// Soil modelled beyond the planted row at each end, metres: the rig starts before
-/// the bed and its enclosure reaches 1.2 m either side of the camera bar.
+/// Default soil modelled beyond the planted row at each end, metres
+/// (`bed.apron_m`): the rig starts 1 m before the bed and its enclosure reaches
+/// 1.2 m either side of the camera bar.
 pub const END_APRON_M: f32 = 2.5;
 /// Half width of the modelled soil across y, metres (the enclosure is 1.4 m wide).
 pub const SOIL_HALF_WIDTH_M: f32 = 0.75;
@@ -102,8 +103,8 @@ struct Blob {
 
 fn make_soil(p: &BedParams, rng: &mut ChaCha8Rng) -> (Heightfield, Vec<Blob>, Vec<Blob>) {
     let s = &p.soil;
-    let origin = Vec2::new(-END_APRON_M, -SOIL_HALF_WIDTH_M);
-    let nx = ((p.length_m + 2.0 * END_APRON_M) / s.grid_m).ceil() as usize + 1;
+    let origin = Vec2::new(-p.apron_m, -SOIL_HALF_WIDTH_M);
+    let nx = ((p.length_m + 2.0 * p.apron_m) / s.grid_m).ceil() as usize + 1;
     let ny = (2.0 * SOIL_HALF_WIDTH_M / s.grid_m).ceil() as usize + 1;
     let nseed: u32 = rng.random();
     let half_w = 0.5 * p.width_m;
@@ -120,7 +121,7 @@ fn make_soil(p: &BedParams, rng: &mut ChaCha8Rng) -> (Heightfield, Vec<Blob>, Ve
             h[j * nx + i] = profile + relief;
         }
     }
-    let area = (p.length_m + 2.0 * END_APRON_M) * 2.0 * SOIL_HALF_WIDTH_M;
+    let area = (p.length_m + 2.0 * p.apron_m) * 2.0 * SOIL_HALF_WIDTH_M;
     let blobs = |density: f32, r_mean: f32, rng: &mut ChaCha8Rng| -> Vec<Blob> {
         let n = (density * area).round() as usize;
         (0..n)

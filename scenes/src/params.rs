@@ -16,6 +16,9 @@ pub struct BedParams {
     pub width_m: f32,
     /// Distance kept free of crowns at both ends of the row, metres.
     pub margin_m: f32,
+    /// Soil modelled beyond each end of the row, metres: it must reach under the
+    /// whole enclosure wherever the rig is (1.2 m either side of the camera bar).
+    pub apron_m: f32,
     /// Soil relief and appearance.
     pub soil: SoilParams,
     /// Crowns and spears.
@@ -30,6 +33,7 @@ impl Default for BedParams {
             length_m: 5.0,
             width_m: 1.0,
             margin_m: 0.2,
+            apron_m: crate::bed::END_APRON_M,
             soil: SoilParams::default(),
             spears: SpearParams::default(),
             weeds: WeedParams::default(),
