@@ -585,33 +585,40 @@ fn blur_rgb(rgb: &mut [u8], w: usize, h: usize, sigma: f32) {
     let r = (3.0 * sigma).ceil() as i64;
     let k: Vec<f32> = (-r..=r).map(|i| (-(i * i) as f32 / (2.0 * sigma * sigma)).exp()).collect();
     let norm: f32 = k.iter().sum();
-    use rayon::prelude::*;
+    let k: Vec<f32> = k.iter().map(|v| v / norm).collect();
     let src: Vec<f32> = rgb.iter().map(|&c| f32::from(c)).collect();
-    let mut tmp = vec![0.0f32; src.len()];
-    tmp.par_chunks_mut(w * 3).enumerate().for_each(|(y, row)| {
+    let tmp = convolve_1d(&src, w, h, &k, true);
+    for (o, v) in rgb.iter_mut().zip(convolve_1d(&tmp, w, h, &k, false)) {
+        *o = (v + 0.5).clamp(0.0, 255.0) as u8;
+    }
+}
+
+/// One pass of a separable filter over an RGB f32 image, along x or along y, with
+/// clamped borders; `k` is the normalised kernel (odd length, centred).
+fn convolve_1d(src: &[f32], w: usize, h: usize, k: &[f32], along_x: bool) -> Vec<f32> {
+    use rayon::prelude::*;
+    let r = (k.len() / 2) as i64;
+    let mut out = vec![0.0f32; src.len()];
+    out.par_chunks_mut(w * 3).enumerate().for_each(|(y, row)| {
         for x in 0..w {
             for c in 0..3 {
-                let mut acc = 0.0;
-                for (j, kv) in k.iter().enumerate() {
-                    let xx = (x as i64 + j as i64 - r).clamp(0, w as i64 - 1) as usize;
-                    acc += kv * src[(y * w + xx) * 3 + c];
-                }
-                row[x * 3 + c] = acc / norm;
+                row[x * 3 + c] = k
+                    .iter()
+                    .enumerate()
+                    .map(|(j, kv)| {
+                        let o = j as i64 - r;
+                        let (xx, yy) = if along_x {
+                            ((x as i64 + o).clamp(0, w as i64 - 1) as usize, y)
+                        } else {
+                            (x, (y as i64 + o).clamp(0, h as i64 - 1) as usize)
+                        };
+                        kv * src[(yy * w + xx) * 3 + c]
+                    })
+                    .sum();
             }
         }
     });
-    rgb.par_chunks_mut(w * 3).enumerate().for_each(|(y, row)| {
-        for x in 0..w {
-            for c in 0..3 {
-                let mut acc = 0.0;
-                for (j, kv) in k.iter().enumerate() {
-                    let yy = (y as i64 + j as i64 - r).clamp(0, h as i64 - 1) as usize;
-                    acc += kv * tmp[(yy * w + x) * 3 + c];
-                }
-                row[x * 3 + c] = (acc / norm + 0.5).clamp(0.0, 255.0) as u8;
-            }
-        }
-    });
+    out
 }
 
 /// Instance annotations of one camera image from its id and depth images.
@@ -923,4 +930,53 @@ pub fn finalise(cfg: &DatasetConfig, out: &Path) -> Result<()> {
         std::fs::write(&p, serde_json::to_vec_pretty(&intr)?).with_context(|| format!("cannot write {}", p.display()))?;
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)]
+    use super::{blur_rgb, instance_runs};
+
+    #[test]
+    fn blur_keeps_flat_images_flat_and_spreads_an_impulse_symmetrically() {
+        let (w, h) = (21, 15);
+        let mut flat = vec![100u8; w * h * 3];
+        blur_rgb(&mut flat, w, h, 1.5);
+        assert!(flat.iter().all(|&v| v == 100));
+        let mut img = vec![0u8; w * h * 3];
+        img[(7 * w + 10) * 3 + 1] = 255;
+        blur_rgb(&mut img, w, h, 1.0);
+        let g = |x: usize, y: usize| img[(y * w + x) * 3 + 1];
+        assert!(g(10, 7) > g(11, 7) && g(11, 7) > g(12, 7) && g(12, 7) > 0);
+        assert_eq!((g(9, 7), g(10, 6)), (g(11, 7), g(10, 8)));
+        // A 2-D Gaussian of sigma 1 puts 1/(2 pi) of its mass at the centre.
+        assert!((f32::from(g(10, 7)) - 255.0 / std::f32::consts::TAU).abs() < 3.0);
+    }
+
+    #[test]
+    fn instance_runs_match_a_direct_column_major_encoding() {
+        let (w, h) = (5, 4);
+        let ids: Vec<u32> = vec![0, 1, 1, 0, 2, 0, 1, 0, 0, 2, 3, 3, 0, 0, 2, 0, 0, 0, 1, 2];
+        let runs = instance_runs(&ids, w, h);
+        for (&id, (counts, bbox, area)) in &runs {
+            let mut direct = Vec::new();
+            let (mut cur, mut run) = (false, 0u64);
+            for x in 0..w {
+                for y in 0..h {
+                    let v = ids[y * w + x] == id;
+                    if v != cur {
+                        direct.push(run);
+                        (cur, run) = (v, 0);
+                    }
+                    run += 1;
+                }
+            }
+            direct.push(run);
+            assert_eq!(counts, &direct, "id {id}");
+            assert_eq!(*area, ids.iter().filter(|&&i| i == id).count() as u64);
+            let xs: Vec<usize> = (0..w * h).filter(|&i| ids[i] == id).map(|i| i % w).collect();
+            assert_eq!((bbox[0], bbox[2]), (*xs.iter().min().unwrap(), *xs.iter().max().unwrap()));
+        }
+        assert_eq!(runs.keys().copied().collect::<Vec<_>>(), vec![1, 2, 3]);
+    }
 }
