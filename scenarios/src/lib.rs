@@ -6,6 +6,7 @@
 
 pub mod bench_cmd;
 pub mod dataset;
+pub mod gate;
 pub mod mcap_out;
 pub mod progress;
 pub mod render_cmd;

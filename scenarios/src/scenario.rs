@@ -18,12 +18,27 @@ pub struct RunParams {
     pub camera_rate_hz: f32,
     /// Simulated duration, seconds; `None`: until the cameras have passed the whole bed.
     pub duration_s: Option<f32>,
+    /// Delay from a frame to the targets the pipeline found in it, s; `None` (the
+    /// default): the pipeline step's measured wall time. A fixed latency makes a
+    /// closed-loop run reproducible to the bit.
+    pub pipeline_latency_s: Option<f64>,
+    /// The calibration the pipeline runs with (closed loop).
+    pub calibration: CalibrationSource,
 }
 
 impl Default for RunParams {
     fn default() -> Self {
-        Self { seed: 1, camera_rate_hz: 30.0, duration_s: None }
+        Self { seed: 1, camera_rate_hz: 30.0, duration_s: None, pipeline_latency_s: None, calibration: CalibrationSource::True }
     }
+}
+
+/// Where the closed loop's pipeline gets its calibration (`run.calibration`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum CalibrationSource {
+    /// The renderer's true intrinsics and camera mounts.
+    #[default]
+    True,
 }
 
 /// A scenario: the bed, the light, the cameras, the tractor and the run.
@@ -50,6 +65,10 @@ pub struct Scenario {
     pub oracle: sim::oracle::OracleParams,
     /// Physics settings (`[physics]`).
     pub physics: sim::world::PhysicsParams,
+    /// The perception pipeline's thresholds and settings (`[pipeline]`, `[pipeline.hypotheses]`, ...).
+    pub pipeline: pipeline::PipelineConfig,
+    /// Pass criteria checked after a run (`[gate]`).
+    pub gate: crate::gate::Gate,
 }
 
 impl Default for Scenario {
@@ -65,6 +84,8 @@ impl Default for Scenario {
             robot: sim::robot_params::RobotParams::default(),
             oracle: sim::oracle::OracleParams::default(),
             physics: sim::world::PhysicsParams::default(),
+            pipeline: pipeline::PipelineConfig::default(),
+            gate: crate::gate::Gate::default(),
         }
     }
 }
@@ -177,6 +198,11 @@ impl Scenario {
             if !ok || !value.is_finite() {
                 return Err(format!("invalid value for `{key}`: {value} ({reason})"));
             }
+        }
+        if let Some(l) = self.run.pipeline_latency_s
+            && !(l >= 0.0 && l < 10.0)
+        {
+            return Err(format!("invalid value for `run.pipeline_latency_s`: {l} (must be in [0, 10) s)"));
         }
         if let Some(d) = self.run.duration_s
             && !(d > 0.0 && d.is_finite())
