@@ -5,12 +5,15 @@
 //! `[cameras]` into the renderer's, `[tractor]` into [`scenes::TractorParams`].
 
 pub mod bench_cmd;
+pub mod closed_loop;
 pub mod dataset;
 pub mod gate;
 pub mod mcap_out;
+pub mod perception_score;
 pub mod progress;
 pub mod render_cmd;
 pub mod run_cmd;
+pub mod run_report;
 pub mod scenario;
 
 pub use scenario::{RunParams, Scenario, ScenarioError};

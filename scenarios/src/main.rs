@@ -24,9 +24,9 @@ enum Command {
     /// Render a pass of the rig along the bed: RGB, depth and id images per camera and
     /// frame, ground_truth.json and the true calibration.toml.
     Render(RenderArgs),
-    /// Run tractor, robot and physics over the bed with targets from a perception
-    /// source (no rendering): DIR/report.json, DIR/events.jsonl and a plot of success
-    /// along the bed.
+    /// Run the closed loop over the bed: cameras rendered at 30 Hz, the perception
+    /// pipeline, the robot and the physics (or ground-truth targets with `--perception
+    /// oracle`): DIR/report.json, DIR/events.jsonl, plots, overlays and DIR/report.html.
     Run(RunArgs),
     /// Run the perception pipeline over a folder of frames (e.g. OUT/frames of `render`):
     /// OUT/tracks.json with harvest targets, tracks and stage timings, and overlays.
@@ -117,8 +117,9 @@ struct RenderArgs {
 struct RunArgs {
     /// Scenario file (TOML), e.g. scenarios/default.toml.
     scenario: PathBuf,
-    /// Where the robot's targets come from.
-    #[arg(long, value_enum)]
+    /// Where the robot's targets come from: the perception pipeline on the rendered
+    /// cameras (closed loop), or the ground truth (no rendering).
+    #[arg(long, value_enum, default_value = "pipeline")]
     perception: scenarios::run_cmd::Perception,
     /// Output folder (created if missing).
     #[arg(long)]
@@ -173,19 +174,28 @@ fn run() -> Result<()> {
             }
             let r = scenarios::run_cmd::run(&sc, a.perception, &a.out, !a.quiet)?;
             println!(
-                "`{}` seed {}: success {:.1} % ({} of {}), collateral {:.1} %, harvested damage {:.1} %, {:.2} spears/s, real-time factor {:.2}, economic bar {} -> {}",
+                "`{}` seed {} ({}): success {:.1} % ({} of {}), collateral {:.1} %, harvested damage {:.1} %, {:.2} spears/s; recall {:.1} %, precision {:.1} %; real-time factor {:.2}; economic bar {}",
                 r.scenario,
                 r.seed,
+                r.targets_source,
                 100.0 * r.harvest.success_rate,
                 r.harvest.harvested,
                 r.spears.harvestable,
                 100.0 * r.harvest.collateral_damage_rate,
                 100.0 * r.harvest.harvested_damage_rate,
                 r.harvest.throughput_spears_per_s,
+                100.0 * r.perception.recall,
+                100.0 * r.perception.precision,
                 r.timing.real_time_factor,
                 if r.economic_bar_cleared { "cleared" } else { "not cleared" },
-                a.out.display()
             );
+            println!("report: {}", a.out.join("report.html").display());
+            if !r.gates_failed.is_empty() {
+                for g in &r.gates_failed {
+                    eprintln!("FAILED {g}");
+                }
+                anyhow::bail!("{} gate(s) of {} failed", r.gates_failed.len(), a.scenario.display());
+            }
         }
         Command::Perceive(a) => perceive_cmd::run(&a)?,
         Command::Dataset(a) => {

@@ -28,6 +28,9 @@ pub enum SimError {
         /// What the valid range is.
         reason: &'static str,
     },
+    /// The targets source failed while observing the world.
+    #[error("targets source: {0}")]
+    Source(String),
     /// No ballistic arc reaches the requested landing point.
     #[error("no ballistic arc reaches the landing point from the release point")]
     NoBallisticSolution,

@@ -9,12 +9,35 @@ use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
 use serde::{Deserialize, Serialize};
 
+use crate::error::SimError;
 use crate::target::{Obstacle, Target};
+use crate::world::WorldView;
 
 /// Where a run's targets come from.
+///
+/// A source that perceives (cameras and the pipeline) asks for a [`frame_period_s`]
+/// and is shown the world at each frame through [`observe`], before it is polled at
+/// that instant.
+///
+/// [`frame_period_s`]: TargetSource::frame_period_s
+/// [`observe`]: TargetSource::observe
 pub trait TargetSource {
     /// Name for reports (`"oracle"`, `"pipeline"`).
     fn name(&self) -> &str;
+    /// Period at which the source looks at the world, s; `None`: it never does.
+    fn frame_period_s(&self) -> Option<f64> {
+        None
+    }
+    /// The world at a frame time (called at the first physics step at or after each
+    /// multiple of [`frame_period_s`](TargetSource::frame_period_s)).
+    ///
+    /// # Errors
+    /// Whatever stops the source (e.g. a renderer or pipeline failure); the run stops
+    /// with it.
+    fn observe(&mut self, view: &WorldView<'_>) -> Result<(), SimError> {
+        let _ = view;
+        Ok(())
+    }
     /// Targets that became available at or before `t_s` and were not returned before.
     fn poll(&mut self, t_s: f64) -> Vec<Target>;
     /// Everything standing that the tool should avoid, as far as the source knows.

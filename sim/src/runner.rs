@@ -79,10 +79,11 @@ pub struct RunConfig<'a> {
 }
 
 /// Runs the harvester over the bed. `progress` gets the fraction done (0..1) now and
-/// then.
+/// then. A source with a frame period observes the world at each frame.
 ///
 /// # Errors
-/// [`SimError::InvalidParameter`] for invalid robot parameters or tractor speed.
+/// [`SimError::InvalidParameter`] for invalid robot parameters or tractor speed;
+/// [`SimError::Source`] when the source fails to observe a frame.
 pub fn run(config: &RunConfig<'_>, source: &mut dyn TargetSource, progress: &mut dyn FnMut(f64)) -> Result<RunOutcome, SimError> {
     let robot = Robot::new(*config.robot)?;
     let speed = f64::from(config.tractor.speed_m_per_s);
@@ -124,9 +125,17 @@ pub fn run(config: &RunConfig<'_>, source: &mut dyn TargetSource, progress: &mut
     let mut swings = 0;
     let mut misses_reported = 0;
     let mut last_progress = 0;
+    let frame_period = source.frame_period_s().filter(|p| p.is_finite() && *p > 0.0);
+    let mut frame = 0_u64;
 
     for step in 0..steps {
         let t = world.time_s();
+        if let Some(p) = frame_period
+            && t + 0.5 * dt >= frame as f64 * p
+        {
+            source.observe(&world.view(traj.state_at(t).position_m))?;
+            frame += 1;
+        }
         for target in source.poll(t) {
             if let Some(i) = spear_at(target.cut_point_m.as_dvec3(), &world) {
                 targeted[i] = true;

@@ -109,6 +109,38 @@ pub struct SpearSim {
     pub soil_contact: bool,
     /// Whether the part is in the water.
     pub in_water: bool,
+    /// Centreline parameter of the cut and the part body's world origin at the cut
+    /// (its shape frame is the world frame translated to that origin), if severed.
+    pub piece: Option<(f32, Vec3)>,
+}
+
+/// A drawable piece of a spear: the whole spear while it stands, else the stump and
+/// the severed part, each as the spear's centreline range and a rigid transform of the
+/// spear's own (bed) frame into the world.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SpearPiece {
+    /// Index of the spear in the bed.
+    pub index: usize,
+    /// Drawn centreline range [s0, s1] within [0, 1].
+    pub s_range: [f32; 2],
+    /// Rigid transform of the spear's bed-frame geometry into the world (identity for
+    /// the standing spear and the stump).
+    pub world_from_shape: Affine3A,
+}
+
+/// What an observer sees of the world at one instant (for rendering and recording).
+#[derive(Debug, Clone)]
+pub struct WorldView<'a> {
+    /// Simulated time, s.
+    pub t_s: f64,
+    /// The rig's pose, vibration included.
+    pub world_from_rig: Affine3A,
+    /// Every spear piece.
+    pub pieces: Vec<SpearPiece>,
+    /// The spears' physical records.
+    pub spears: &'a [SpearSim],
+    /// The robot platform's commanded position, rig frame, m.
+    pub platform_rig_m: DVec3,
 }
 
 /// The harvester's physics world.
@@ -202,6 +234,7 @@ impl HarvesterWorld {
                 touched: false,
                 soil_contact: false,
                 in_water: false,
+                piece: None,
             });
         }
 
@@ -457,6 +490,7 @@ impl HarvesterWorld {
         rec.status = SpearStatus::Severed;
         rec.cut = Some((height_m, speed));
         rec.part = Some((body, collider));
+        rec.piece = Some((sc, mid));
         if carry {
             let platform = self.physics.bodies.get(self.platform).map_or(Pose::IDENTITY, |b| *b.position());
             rec.carry = Some(platform.inverse() * Pose::from_translation(mid));
@@ -548,6 +582,27 @@ impl HarvesterWorld {
         let (body, _) = self.spears.get(i)?.part?;
         let b = self.physics.bodies.get(body)?;
         Some(self.world_from_rig(self.time_s).inverse().transform_point3(b.translation()).as_dvec3())
+    }
+
+    /// The world as an observer sees it now; `platform_rig_m` is the platform's
+    /// commanded position (rig frame, m).
+    #[must_use]
+    pub fn view(&self, platform_rig_m: DVec3) -> WorldView<'_> {
+        let mut pieces = Vec::with_capacity(self.spears.len() + 8);
+        for (index, s) in self.spears.iter().enumerate() {
+            let body = s.part.and_then(|(b, _)| self.physics.bodies.get(b));
+            match (s.piece, body) {
+                (Some((s_cut, origin)), Some(b)) => {
+                    pieces.push(SpearPiece { index, s_range: [0.0, s_cut], world_from_shape: Affine3A::IDENTITY });
+                    let p = b.position();
+                    let world_from_body = Affine3A::from_rotation_translation(p.rotation, p.translation);
+                    let world_from_shape = world_from_body * Affine3A::from_translation(-origin);
+                    pieces.push(SpearPiece { index, s_range: [s_cut, 1.0], world_from_shape });
+                }
+                _ => pieces.push(SpearPiece { index, s_range: [0.0, 1.0], world_from_shape: Affine3A::IDENTITY }),
+            }
+        }
+        WorldView { t_s: self.time_s, world_from_rig: self.world_from_rig(self.time_s), pieces, spears: &self.spears, platform_rig_m }
     }
 
     /// Whether any part is still carried.

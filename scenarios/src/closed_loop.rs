@@ -1,0 +1,289 @@
+//! The closed loop's targets source (DESIGN §1): at each camera period the renderer
+//! draws the three cameras at the rig's pose (vibration included) from the physics'
+//! spear states (standing spears, stumps, flying and carried pieces); the perception
+//! pipeline gets only the three RGB images and the time stamp; its harvest targets are
+//! mapped from its ground frame (the rig frame at the frame's time) into the world by
+//! the tractor's odometry (nominal travel, no vibration: what a real machine knows),
+//! and held back by the pipeline's latency (measured wall time of the step, or
+//! `run.pipeline_latency_s`) before the robot may use them.
+//!
+//! Obstacles for the robot are the pipeline's valid tracks, as upright cylinders of the
+//! track's estimated height.
+
+use std::collections::BTreeMap;
+
+use glam::{Affine3A, Vec3};
+use image::RgbImage;
+use pipeline::{Calibration, HarvestTarget, Pipeline, PipelineConfig, StageTimings};
+use render::{Outputs, Renderer, SpearInstance};
+use sim::SimError;
+use sim::oracle::TargetSource;
+use sim::target::{Obstacle, Target};
+use sim::world::WorldView;
+
+use crate::Scenario;
+
+/// Radius given to obstacles built from tracks (the pipeline estimates no diameter), m.
+pub const OBSTACLE_RADIUS_M: f32 = 0.007;
+
+/// A harvest target as the pipeline issued it, in the world frame (by odometry).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct IssuedTarget {
+    /// Track id.
+    pub track_id: u64,
+    /// Frame time of the decision, s.
+    pub t_s: f64,
+    /// Time from which the robot may use it (decision + latency), s.
+    pub available_s: f64,
+    /// Estimated base position, world frame, m.
+    pub xy_m: [f64; 2],
+    /// Estimated height, m.
+    pub height_m: f64,
+}
+
+/// A valid track at its last estimate, world frame.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TrackSeen {
+    /// Track id.
+    pub track_id: u64,
+    /// Estimated base position, world frame, m.
+    pub xy_m: [f64; 2],
+    /// Estimated height, m.
+    pub height_m: f64,
+    /// Associated detections.
+    pub length: u32,
+}
+
+/// A frame kept for the report's overlays.
+#[derive(Debug, Clone)]
+pub struct OverlayFrame {
+    /// Frame index.
+    pub frame: u64,
+    /// Time, s.
+    pub t_s: f64,
+    /// Ground overlay above the three camera views (thesis figure 4.12).
+    pub image: RgbImage,
+}
+
+/// Everything the closed loop's perception did.
+#[derive(Debug, Clone, Default)]
+pub struct PerceptionLog {
+    /// Targets, in order of decision.
+    pub targets: Vec<IssuedTarget>,
+    /// Valid tracks at their last estimate, by id.
+    pub tracks: BTreeMap<u64, TrackSeen>,
+    /// Wall time of each pipeline step, ms.
+    pub step_ms: Vec<f64>,
+    /// Stage timings of each step.
+    pub stages: Vec<StageTimings>,
+    /// Wall time of each three-camera render, ms.
+    pub render_ms: Vec<f64>,
+    /// Frames perceived.
+    pub frames: u64,
+    /// Frames whose pipeline step failed (frame, message); the loop goes on without them.
+    pub failures: Vec<(u64, String)>,
+    /// Sampled overlays.
+    pub overlays: Vec<OverlayFrame>,
+}
+
+/// Renderer + pipeline as the robot's targets source.
+pub struct PipelineTargets<'b> {
+    bed: &'b scenes::Bed,
+    renderer: Renderer,
+    lighting: render::LightingParams,
+    rig_from_cameras: Vec<Affine3A>,
+    names: Vec<String>,
+    pipeline: Pipeline,
+    period_s: f64,
+    fixed_latency_s: Option<f64>,
+    seed: u64,
+    tractor: scenes::TractorParams,
+    cut_height_m: f64,
+    pending: Vec<Target>,
+    obstacles: Vec<Obstacle>,
+    obstacle_of_track: BTreeMap<u64, usize>,
+    overlay_at: Vec<u64>,
+    log: PerceptionLog,
+}
+
+impl<'b> PipelineTargets<'b> {
+    /// A source for `scenario` over `bed`, with the renderer's true calibration. Keeps
+    /// overlays of the frames listed in `overlay_frames`.
+    ///
+    /// # Errors
+    /// No GPU adapter, an invalid camera or pipeline configuration.
+    pub fn new(scenario: &Scenario, bed: &'b scenes::Bed, overlay_frames: Vec<u64>) -> anyhow::Result<Self> {
+        use anyhow::Context;
+        let mounts = &bed.enclosure.rig.cameras;
+        let mut renderer = Renderer::new(&scenario.cameras, mounts.len()).context("creating the renderer")?;
+        renderer.load_bed(bed);
+        let calibration = Calibration::from_toml_str(&crate::render_cmd::calibration_toml(scenario, bed))
+            .context("building the true calibration of the rendered cameras")?;
+        let config: PipelineConfig = scenario.pipeline.clone();
+        let cut_height_m = config.decision.cut_height_m;
+        let pipeline = Pipeline::new(&calibration, config).context("scenario [pipeline]")?;
+        Ok(Self {
+            bed,
+            renderer,
+            lighting: scenario.lighting.clone(),
+            rig_from_cameras: mounts.iter().map(scenes::CameraMount::rig_from_camera).collect(),
+            names: mounts.iter().map(|c| c.name.clone()).collect(),
+            pipeline,
+            period_s: 1.0 / f64::from(scenario.run.camera_rate_hz),
+            fixed_latency_s: scenario.run.pipeline_latency_s,
+            seed: scenario.run.seed,
+            tractor: scenario.tractor,
+            cut_height_m,
+            pending: Vec::new(),
+            obstacles: Vec::new(),
+            obstacle_of_track: BTreeMap::new(),
+            overlay_at: overlay_frames,
+            log: PerceptionLog::default(),
+        })
+    }
+
+    /// Name of the GPU adapter.
+    #[must_use]
+    pub fn adapter_name(&self) -> &str {
+        self.renderer.adapter_name()
+    }
+
+    /// What the perception did so far.
+    #[must_use]
+    pub fn log(&self) -> &PerceptionLog {
+        &self.log
+    }
+
+    /// Takes the log out.
+    #[must_use]
+    pub fn into_log(self) -> PerceptionLog {
+        self.log
+    }
+
+    /// World position of a rig-ground-frame point at `t_s` by odometry, m.
+    fn to_world(&self, t_s: f64, x_m: f64, y_m: f64) -> [f64; 2] {
+        [x_m + f64::from(self.tractor.start_x_m) + f64::from(self.tractor.speed_m_per_s) * t_s, y_m]
+    }
+
+    fn instances(&self, view: &WorldView<'_>) -> Vec<SpearInstance> {
+        let mut out = Vec::with_capacity(view.pieces.len() + self.bed.stubs.len());
+        for p in &view.pieces {
+            let Some(s) = self.bed.spears.get(p.index) else { continue };
+            let mut inst = SpearInstance::standing(s);
+            inst.world_from_shape = p.world_from_shape;
+            inst.s_range = p.s_range;
+            out.push(inst);
+        }
+        out.extend(self.bed.stubs.iter().map(SpearInstance::standing));
+        out
+    }
+}
+
+impl TargetSource for PipelineTargets<'_> {
+    fn name(&self) -> &str {
+        "pipeline"
+    }
+
+    fn frame_period_s(&self) -> Option<f64> {
+        Some(self.period_s)
+    }
+
+    fn observe(&mut self, view: &WorldView<'_>) -> Result<(), SimError> {
+        let frame = self.log.frames;
+        self.log.frames += 1;
+        let instances = self.instances(view);
+        self.renderer.set_spears(&instances);
+        let r0 = std::time::Instant::now();
+        let frame_seed = self.seed.wrapping_mul(1_000_003).wrapping_add(frame);
+        let shots = self
+            .renderer
+            .render(view.world_from_rig, &self.rig_from_cameras, &self.names, &self.lighting, Outputs::RGB, frame_seed)
+            .map_err(|e| SimError::Source(format!("rendering frame {frame} at t = {:.3} s: {e}", view.t_s)))?;
+        self.log.render_ms.push(r0.elapsed().as_secs_f64() * 1e3);
+        let images: Vec<RgbImage> = shots
+            .into_iter()
+            .map(|c| RgbImage::from_raw(c.width, c.height, c.rgb).ok_or_else(|| SimError::Source(format!("camera {}: short image", c.name))))
+            .collect::<Result<_, _>>()?;
+        let refs: Vec<&RgbImage> = images.iter().collect();
+        let step = match self.pipeline.step(&refs, view.t_s) {
+            Ok(s) => s,
+            Err(e) => {
+                self.log.failures.push((frame, e.to_string()));
+                return Ok(());
+            }
+        };
+        let t = view.t_s;
+        self.log.step_ms.push(step.timings.total_ms);
+        self.log.stages.push(step.timings);
+        let latency = self.fixed_latency_s.unwrap_or(step.timings.total_ms * 1e-3);
+        for tg in &step.new_targets {
+            let xy = self.to_world(t, tg.x_m, tg.y_m);
+            if !(xy[0].is_finite() && xy[1].is_finite() && tg.height_m.is_finite()) {
+                continue;
+            }
+            let issued = IssuedTarget { track_id: tg.track_id, t_s: t, available_s: t + latency, xy_m: xy, height_m: tg.height_m };
+            self.log.targets.push(issued);
+            #[allow(clippy::cast_possible_truncation)]
+            self.pending.push(Target {
+                id: (tg.track_id & u64::from(u32::MAX)) as u32,
+                cut_point_m: Vec3::new(xy[0] as f32, xy[1] as f32, self.cut_height_m as f32),
+                height_m: tg.height_m as f32,
+                available_s: issued.available_s,
+            });
+        }
+        for tr in step.tracks.iter().filter(|tr| tr.valid) {
+            let xy = self.to_world(t, tr.state[0], tr.state[1]);
+            let h = tr.state[2];
+            if !(xy[0].is_finite() && xy[1].is_finite() && h.is_finite()) {
+                continue;
+            }
+            self.log.tracks.insert(tr.track_id, TrackSeen { track_id: tr.track_id, xy_m: xy, height_m: h, length: tr.length });
+            #[allow(clippy::cast_possible_truncation)]
+            let o = Obstacle {
+                id: (tr.track_id & u64::from(u32::MAX)) as u32,
+                base_m: Vec3::new(xy[0] as f32, xy[1] as f32, 0.0),
+                tip_m: Vec3::new(xy[0] as f32, xy[1] as f32, h.max(0.0) as f32),
+                radius_m: OBSTACLE_RADIUS_M,
+            };
+            match self.obstacle_of_track.get(&tr.track_id) {
+                Some(&i) => self.obstacles[i] = o,
+                None => {
+                    self.obstacle_of_track.insert(tr.track_id, self.obstacles.len());
+                    self.obstacles.push(o);
+                }
+            }
+        }
+        if self.overlay_at.contains(&frame) {
+            let marks: Vec<HarvestTarget> = step
+                .tracks
+                .iter()
+                .filter(|t| t.targeted)
+                .map(|tr| HarvestTarget {
+                    track_id: tr.track_id,
+                    frame: step.frame,
+                    t_s: t,
+                    x_m: tr.state[0],
+                    y_m: tr.state[1],
+                    height_m: tr.state[2],
+                    cut_point_m: [tr.state[0], tr.state[1], self.cut_height_m],
+                })
+                .collect();
+            let image = pipeline::overlay::compose_overlay(&step, self.pipeline.grid(), self.pipeline.cameras(), &refs, &marks);
+            self.log.overlays.push(OverlayFrame { frame, t_s: t, image });
+        }
+        Ok(())
+    }
+
+    fn poll(&mut self, t_s: f64) -> Vec<Target> {
+        if self.pending.is_empty() {
+            return Vec::new();
+        }
+        let (ready, later): (Vec<Target>, Vec<Target>) = self.pending.drain(..).partition(|tg| tg.available_s <= t_s);
+        self.pending = later;
+        ready
+    }
+
+    fn obstacles(&self) -> &[Obstacle] {
+        &self.obstacles
+    }
+}
