@@ -897,6 +897,9 @@ impl Renderer {
         let full = outputs.depth || outputs.id;
         let vi = usize::from(full);
         let walls_on = lighting.mode == LightingMode::Enclosure;
+        // The background where no geometry is hit: the sky, as bright as the scene's sky
+        // (nominal at sky_intensity >= 1, black at night).
+        let sky_level = if walls_on { 1.0 } else { f64::from(lighting.sky_intensity.clamp(0.0, 1.0)) };
         let device = &self.gpu.device;
         let scope = device.push_error_scope(wgpu::ErrorFilter::Validation);
         let mut encoder = device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("frame") });
@@ -947,7 +950,7 @@ impl Renderer {
                     depth_slice: None,
                     resolve_target: None,
                     ops: wgpu::Operations {
-                        load: wgpu::LoadOp::Clear(wgpu::Color { r: 0.35, g: 0.45, b: 0.6, a: 1.0 }),
+                        load: wgpu::LoadOp::Clear(wgpu::Color { r: 0.35 * sky_level, g: 0.45 * sky_level, b: 0.6 * sky_level, a: 1.0 }),
                         store: wgpu::StoreOp::Store,
                     },
                 });

@@ -27,7 +27,7 @@ use crate::Scenario;
 pub const OBSTACLE_RADIUS_M: f32 = 0.007;
 
 /// A harvest target as the pipeline issued it, in the world frame (by odometry).
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
 pub struct IssuedTarget {
     /// Track id.
     pub track_id: u64,
@@ -42,7 +42,7 @@ pub struct IssuedTarget {
 }
 
 /// A valid track at its last estimate, world frame.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
 pub struct TrackSeen {
     /// Track id.
     pub track_id: u64,
@@ -202,7 +202,9 @@ impl TargetSource for PipelineTargets<'_> {
         self.log.render_ms.push(r0.elapsed().as_secs_f64() * 1e3);
         let images: Vec<RgbImage> = shots
             .into_iter()
-            .map(|c| RgbImage::from_raw(c.width, c.height, c.rgb).ok_or_else(|| SimError::Source(format!("camera {}: short image", c.name))))
+            .map(|c| {
+                RgbImage::from_raw(c.width, c.height, c.rgb).ok_or_else(|| SimError::Source(format!("camera {}: short image", c.name)))
+            })
             .collect::<Result<_, _>>()?;
         let refs: Vec<&RgbImage> = images.iter().collect();
         let step = match self.pipeline.step(&refs, view.t_s) {

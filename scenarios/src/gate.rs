@@ -75,7 +75,10 @@ impl Gate {
         if let Some(want) = self.economic_bar {
             let got = report.get("economic_bar_cleared").and_then(serde_json::Value::as_bool);
             if got != Some(want) {
-                out.push(format!("gate economic_bar = {want}: economic_bar_cleared is {}", got.map_or("missing".into(), |b| b.to_string())));
+                out.push(format!(
+                    "gate economic_bar = {want}: economic_bar_cleared is {}",
+                    got.map_or("missing".into(), |b| b.to_string())
+                ));
             }
         }
         out

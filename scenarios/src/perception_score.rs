@@ -105,7 +105,8 @@ pub fn score(
     latencies_ms: &[f64],
 ) -> (PerceptionReport, Vec<Option<usize>>) {
     let harvestable: Vec<usize> = (0..bed.spears.len()).filter(|&i| bed.spears[i].harvestable).collect();
-    let bases: Vec<[f64; 2]> = harvestable.iter().map(|&i| [f64::from(bed.spears[i].base_m.x), f64::from(bed.spears[i].base_m.y)]).collect();
+    let bases: Vec<[f64; 2]> =
+        harvestable.iter().map(|&i| [f64::from(bed.spears[i].base_m.x), f64::from(bed.spears[i].base_m.y)]).collect();
     let m = match_estimates(&bases, targets, MATCH_RADIUS_M);
     let mut of_spear = vec![None; bed.spears.len()];
     let (mut se_loc, mut se_h, mut n) = (0.0, 0.0, 0usize);
@@ -141,6 +142,7 @@ pub fn score(
 }
 
 #[cfg(test)]
+#[allow(clippy::expect_used)]
 mod tests {
     use super::*;
 

@@ -297,5 +297,15 @@ pub fn write_outputs(scenario: &Scenario, result: &RunResult, out: &Path) -> Res
         writeln!(f, "{}", serde_json::to_string(e)?).with_context(|| format!("cannot write {}", path.display()))?;
     }
     f.flush().with_context(|| format!("cannot write {}", path.display()))?;
+    if result.log.frames > 0 {
+        let path = out.join("perception.json");
+        let doc = serde_json::json!({
+            "frame": "world (base positions by odometry), metres",
+            "targets": result.log.targets,
+            "tracks": result.log.tracks.values().collect::<Vec<_>>(),
+            "failures": result.log.failures,
+        });
+        std::fs::write(&path, serde_json::to_string_pretty(&doc)? + "\n").with_context(|| format!("cannot write {}", path.display()))?;
+    }
     crate::run_report::write(scenario, result, out)
 }

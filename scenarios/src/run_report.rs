@@ -82,14 +82,16 @@ fn plot_along_bed(report: &Report, length_m: f64, path: &Path) -> Result<()> {
             .map(|(i, c)| ((i as f64 + 0.5) * PLOT_BIN_M, (if k == 1 { c.1 } else { c.2 }) as f64 / c.0 as f64))
             .collect()
     };
-    for (k, colour, label) in [(1, BLUE, "success"), (2, RGBColor(230, 120, 0), "recall")] {
+    // Recall wide and light underneath, success narrow on top: both stay visible where
+    // they coincide.
+    for (k, colour, width, radius, label) in [(2, RGBColor(240, 160, 60), 6, 7, "recall"), (1, BLUE, 2, 4, "success")] {
         let pts = series(k);
         chart
-            .draw_series(LineSeries::new(pts.clone(), colour.stroke_width(2)))
+            .draw_series(LineSeries::new(pts.clone(), colour.stroke_width(width)))
             .map_err(pe)?
             .label(label)
-            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], colour.stroke_width(2)));
-        chart.draw_series(pts.iter().map(|&p| Circle::new(p, 4, colour.filled()))).map_err(pe)?;
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], colour.stroke_width(width)));
+        chart.draw_series(pts.iter().map(|&p| Circle::new(p, radius, colour.filled()))).map_err(pe)?;
     }
     chart.configure_series_labels().background_style(WHITE.mix(0.8)).border_style(BLACK).draw().map_err(pe)?;
     root.present().map_err(pe)?;
@@ -116,9 +118,7 @@ fn plot_heights(report: &Report, scenario: &Scenario, path: &Path) -> Result<()>
     for h in [w.min_height_m, w.max_height_m] {
         chart.draw_series(LineSeries::new(vec![(0.0, h), (hi, h)], RED.mix(0.4))).map_err(pe)?;
     }
-    chart
-        .draw_series(pts.iter().map(|&(t, e, ok)| Circle::new((t, e), 4, if ok { BLUE.filled() } else { RED.filled() })))
-        .map_err(pe)?;
+    chart.draw_series(pts.iter().map(|&(t, e, ok)| Circle::new((t, e), 4, if ok { BLUE.filled() } else { RED.filled() }))).map_err(pe)?;
     root.present().map_err(pe)?;
     Ok(())
 }
@@ -145,7 +145,10 @@ fn plot_latency(step_ms: &[f64], path: &Path) -> Result<()> {
     chart.configure_mesh().x_desc("wall time (ms)").y_desc("timesteps").draw().map_err(pe)?;
     chart
         .draw_series(
-            counts.iter().enumerate().map(|(i, &c)| Rectangle::new([(i as f64 * w, 0.0), ((i + 1) as f64 * w, f64::from(c))], BLUE.mix(0.6).filled())),
+            counts
+                .iter()
+                .enumerate()
+                .map(|(i, &c)| Rectangle::new([(i as f64 * w, 0.0), ((i + 1) as f64 * w, f64::from(c))], BLUE.mix(0.6).filled())),
         )
         .map_err(pe)?;
     root.present().map_err(pe)?;
@@ -258,7 +261,10 @@ figure {{ margin: 0 0 1em; }} figcaption {{ color: #555; font-size: 0.9em; }}
     if !overlays.is_empty() {
         s.push_str("<h2>Sampled frames</h2>\n<p>Ground-plane probability map (1 px = 1 mm) with the hypotheses, tracks and harvest targets, above the three camera views with the targets projected (thesis figure 4.12).</p>\n");
         for (name, frame, t_s) in overlays {
-            let _ = writeln!(s, "<figure><img src=\"{name}\" alt=\"frame {frame}\"><figcaption>frame {frame}, t = {t_s:.2} s</figcaption></figure>");
+            let _ = writeln!(
+                s,
+                "<figure><img src=\"{name}\" alt=\"frame {frame}\"><figcaption>frame {frame}, t = {t_s:.2} s</figcaption></figure>"
+            );
         }
     }
     s.push_str("<h2>Spears</h2>\n<details><summary>Each spear's fate</summary><table>\n<tr><th>id</th><th>x (m)</th><th>y (m)</th><th>height (mm)</th><th>harvestable</th><th>detected</th><th>est. height (mm)</th><th>fate</th><th>damaged</th></tr>\n");

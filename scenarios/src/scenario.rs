@@ -200,7 +200,7 @@ impl Scenario {
             }
         }
         if let Some(l) = self.run.pipeline_latency_s
-            && !(l >= 0.0 && l < 10.0)
+            && !(0.0..10.0).contains(&l)
         {
             return Err(format!("invalid value for `run.pipeline_latency_s`: {l} (must be in [0, 10) s)"));
         }

@@ -31,7 +31,21 @@ fn the_run_command_writes_the_report_the_events_and_the_plot() {
         k.sort();
         k
     };
-    assert_eq!(keys(&json), ["economic_bar_cleared", "harvest", "perception", "scenario", "seed", "spears", "timing"]);
+    assert_eq!(
+        keys(&json),
+        [
+            "economic_bar_cleared",
+            "fates",
+            "gates_failed",
+            "harvest",
+            "perception",
+            "scenario",
+            "seed",
+            "spears",
+            "targets_source",
+            "timing"
+        ]
+    );
     assert_eq!(keys(&json["spears"]), ["harvestable", "total"]);
     assert_eq!(
         keys(&json["harvest"]),
@@ -46,8 +60,18 @@ fn the_run_command_writes_the_report_the_events_and_the_plot() {
             "throughput_spears_per_s"
         ]
     );
-    assert_eq!(keys(&json["timing"]), ["real_time_factor", "sim_s", "wall_s"]);
-    assert_eq!(json["perception"], "oracle");
+    for k in ["real_time_factor", "sim_s", "wall_s"] {
+        assert!(json["timing"].get(k).is_some(), "timing.{k}");
+    }
+    for k in ["recall", "precision", "localisation_rmse_mm", "height_rmse_mm", "false_tracks", "latency_ms_median", "latency_ms_p99"] {
+        assert!(json["perception"].get(k).is_some(), "perception.{k}");
+    }
+    assert_eq!(json["perception"]["source"], "oracle");
+    assert_eq!(json["targets_source"], "oracle");
+    // The oracle's targets are the harvestable spears' cut points: all found, none extra.
+    assert_eq!(json["perception"]["recall"], 1.0);
+    assert_eq!(json["perception"]["precision"], 1.0);
+    assert_eq!(json["fates"].as_array().expect("fates").len(), report.spears.total);
     let events = std::fs::read_to_string(out.join("events.jsonl")).expect("events.jsonl");
     let cuts = events.lines().filter(|l| l.contains(r#""event":"cut""#)).count();
     assert!(cuts >= report.harvest.harvested, "{cuts} cut events for {} harvested", report.harvest.harvested);
@@ -73,4 +97,15 @@ fn the_same_seed_gives_the_same_report() {
     let (b, ob) = simulate(&sc, Perception::Oracle, false).expect("run");
     assert_eq!(without_wall_time(a), without_wall_time(b));
     assert_eq!(oa.events, ob.events);
+}
+
+#[test]
+fn a_gate_the_run_misses_is_reported() {
+    let mut sc = default_scenario();
+    sc.bed.length_m = 1.5;
+    // A throughput no robot reaches, and a success bar the oracle clears.
+    sc.gate = scenarios::gate::Gate { throughput_spears_per_s_min: Some(1000.0), success_rate_min: Some(0.5), ..Default::default() };
+    let (report, _) = simulate(&sc, Perception::Oracle, false).expect("run");
+    assert_eq!(report.gates_failed.len(), 1, "{:?}", report.gates_failed);
+    assert!(report.gates_failed[0].contains("throughput_spears_per_s_min"), "{:?}", report.gates_failed);
 }

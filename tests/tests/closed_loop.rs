@@ -1,0 +1,136 @@
+//! The closed loop (issue #5): renderer → perception pipeline → robot → physics, scored
+//! against the bed's ground truth. Needs a wgpu adapter (lavapipe).
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::print_stdout, missing_docs)]
+
+use std::path::PathBuf;
+
+use scenarios::Scenario;
+use scenarios::run_cmd::{Perception, run, simulate, simulate_full};
+use sim::outcome::Fate;
+
+fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..")
+}
+
+fn scenario(name: &str, length_m: f32) -> Scenario {
+    let mut sc = Scenario::load(&root().join("scenarios").join(format!("{name}.toml"))).expect("scenario");
+    sc.bed.length_m = length_m;
+    sc
+}
+
+fn tmp(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("closed-loop-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    d
+}
+
+/// A 3 m pass of the default scenario with the pipeline in the loop clears the harvest
+/// bar; its perception scores agree with a re-match of perception.json against the bed
+/// generated again from the scenario; and on the same bed the oracle harvests at least
+/// as well, while the pipeline harvests nothing it did not detect.
+#[test]
+fn pipeline_in_the_loop_harvests_the_default_bed_and_is_scored_against_ground_truth() {
+    let mut sc = scenario("default", 3.0);
+    sc.run.pipeline_latency_s = Some(0.03);
+    let out = tmp("default");
+    let r = run(&sc, Perception::Pipeline, &out, false).expect("closed loop");
+    println!(
+        "closed loop 3 m: success {:.3}, collateral {:.3}, recall {:.3}, precision {:.3}, loc {:?} mm, height {:?} mm, RTF {:.2}",
+        r.harvest.success_rate,
+        r.harvest.collateral_damage_rate,
+        r.perception.recall,
+        r.perception.precision,
+        r.perception.localisation_rmse_mm,
+        r.perception.height_rmse_mm,
+        r.timing.real_time_factor
+    );
+    assert!(r.perception.frames > 60, "{} frames", r.perception.frames);
+    assert_eq!(r.perception.frames_failed, 0);
+    assert!(r.harvest.success_rate >= 0.85, "success {:.3}", r.harvest.success_rate);
+    assert!(r.harvest.collateral_damage_rate <= 0.05, "collateral {:.3}", r.harvest.collateral_damage_rate);
+
+    // Independent re-scoring: the bed again from (params, seed), the targets from
+    // perception.json, matched by brute force within 15 mm.
+    let bed = scenes::generate(&sc.bed, sc.run.seed).expect("bed");
+    let doc: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("perception.json")).unwrap()).unwrap();
+    let targets: Vec<[f64; 2]> =
+        doc["targets"].as_array().unwrap().iter().map(|t| [t["xy_m"][0].as_f64().unwrap(), t["xy_m"][1].as_f64().unwrap()]).collect();
+    let harvestable: Vec<&scenes::Spear> = bed.spears.iter().filter(|s| s.harvestable).collect();
+    assert_eq!(harvestable.len(), r.perception.harvestable);
+    assert_eq!(targets.len(), r.perception.targets);
+    let near = |s: &scenes::Spear, t: &[f64; 2]| (f64::from(s.base_m.x) - t[0]).hypot(f64::from(s.base_m.y) - t[1]) < 0.015;
+    let found = harvestable.iter().filter(|s| targets.iter().any(|t| near(s, t))).count();
+    let true_targets = targets.iter().filter(|t| harvestable.iter().any(|s| near(s, t))).count();
+    // Spears far enough apart that a target is near one spear at most: the one-to-one
+    // matching of the report gives the same counts.
+    assert!((r.perception.recall - found as f64 / harvestable.len() as f64).abs() < 1e-9, "recall");
+    assert!((r.perception.precision - true_targets as f64 / targets.len().max(1) as f64).abs() < 1e-9, "precision");
+    assert!(r.perception.recall >= 0.8 && r.perception.precision >= 0.9, "{:?}", r.perception);
+    assert!(r.perception.localisation_rmse_mm.unwrap() < 10.0 && r.perception.height_rmse_mm.unwrap() < 15.0);
+
+    // Same bed, ground-truth targets.
+    let (o, _) = simulate(&sc, Perception::Oracle, false).expect("oracle");
+    assert_eq!(o.fates.len(), r.fates.len());
+    assert!(o.fates.iter().zip(&r.fates).all(|(a, b)| a.id == b.id && a.base_m == b.base_m), "not the same bed");
+    assert_eq!(o.perception.recall, 1.0);
+    assert!(o.harvest.success_rate >= r.harvest.success_rate, "oracle {} < pipeline {}", o.harvest.success_rate, r.harvest.success_rate);
+    for f in r.fates.iter().filter(|f| f.harvestable && f.fate == Fate::InTray) {
+        assert!(f.targeted, "spear {} is in a tray without a target", f.id);
+    }
+
+    // The report page and everything it links.
+    let html = std::fs::read_to_string(out.join("report.html")).expect("report.html");
+    let links: Vec<&str> = html.split("src=\"").skip(1).filter_map(|s| s.split('"').next()).collect();
+    assert!(links.len() >= 4, "{links:?}");
+    for l in &links {
+        assert!(out.join(l).is_file(), "report.html links {l}, which is missing");
+    }
+    assert!(html.contains("economic bar"));
+    let _ = std::fs::remove_dir_all(&out);
+}
+
+fn without_timing(r: &scenarios::run_cmd::Report) -> serde_json::Value {
+    let mut v = serde_json::to_value(r).unwrap();
+    v.as_object_mut().unwrap().remove("timing");
+    v
+}
+
+/// Same scenario and seed, fixed latency: the same report (bar the wall-clock block)
+/// and the same events.
+#[test]
+fn the_same_seed_gives_the_same_closed_loop_report() {
+    let mut sc = scenario("default", 1.5);
+    sc.run.pipeline_latency_s = Some(0.02);
+    let a = simulate_full(&sc, Perception::Pipeline, false).expect("run a");
+    let b = simulate_full(&sc, Perception::Pipeline, false).expect("run b");
+    assert!(a.report.perception.frames > 0);
+    assert_eq!(without_timing(&a.report), without_timing(&b.report));
+    assert_eq!(a.outcome.events, b.outcome.events);
+    assert_eq!(a.log.targets, b.log.targets);
+}
+
+/// Every shipped scenario loads and runs a short pass in the closed loop.
+#[test]
+fn every_shipped_scenario_runs_a_short_closed_loop_pass() {
+    let names = ["default", "in_lab", "on_farm", "night", "bumpy", "fast", "dense"];
+    for name in names {
+        let mut sc = scenario(name, 0.8);
+        sc.run.pipeline_latency_s = Some(0.02);
+        let (r, outcome) = simulate(&sc, Perception::Pipeline, false).unwrap_or_else(|e| panic!("{name}: {e:#}"));
+        println!(
+            "{name}: {} spears, success {:.2}, recall {:.2}, {} frames, RTF {:.2}",
+            r.spears.total, r.harvest.success_rate, r.perception.recall, r.perception.frames, r.timing.real_time_factor
+        );
+        assert_eq!(r.scenario, name);
+        assert_eq!(r.perception.frames_failed, 0, "{name}");
+        // One frame per camera period over the simulated time.
+        let expected = (outcome.sim_s * f64::from(sc.run.camera_rate_hz)).floor() as u64;
+        assert!(r.perception.frames.abs_diff(expected) <= 1, "{name}: {} frames for {} s", r.perception.frames, outcome.sim_s);
+    }
+    // The scenario files differ where they say they do.
+    assert_eq!(scenario("fast", 1.0).tractor.speed_m_per_s, 2.0);
+    assert!(scenario("bumpy", 1.0).tractor.vibration.pitch_amplitude_rad > 0.0);
+    assert!(scenario("on_farm", 1.0).bed.weeds.per_m2 > 0.0);
+    assert!(scenario("dense", 1.0).bed.spears.crown_spacing_max_m < scenario("default", 1.0).bed.spears.crown_spacing_min_m);
+    assert_eq!(scenario("night", 1.0).lighting.mode, render::LightingMode::CoverOff);
+}
