@@ -9,6 +9,11 @@
 //!
 //! Obstacles for the robot are the pipeline's valid tracks, as upright cylinders of the
 //! track's estimated height.
+//!
+//! With a recording attached ([`PipelineTargets::record_to`]) every frame goes into an
+//! MCAP file: the three camera images and calibrations, the transforms world → rig →
+//! cameras and rig → robot platform, the ground-truth spear pieces (standing, stumps,
+//! flying and carried), and the pipeline's tracks and targets.
 
 use std::collections::BTreeMap;
 
@@ -22,6 +27,7 @@ use sim::target::{Obstacle, Target};
 use sim::world::WorldView;
 
 use crate::Scenario;
+use crate::mcap_out::{Cylinder, Recorder, SPEARS_TOPIC, TARGETS_TOPIC, TRACKS_TOPIC};
 
 /// Radius given to obstacles built from tracks (the pipeline estimates no diameter), m.
 pub const OBSTACLE_RADIUS_M: f32 = 0.007;
@@ -104,6 +110,7 @@ pub struct PipelineTargets<'b> {
     obstacle_of_track: BTreeMap<u64, usize>,
     overlay_at: Vec<u64>,
     log: PerceptionLog,
+    recorder: Option<(std::path::PathBuf, Recorder<std::io::BufWriter<std::fs::File>>)>,
 }
 
 impl<'b> PipelineTargets<'b> {
@@ -139,7 +146,93 @@ impl<'b> PipelineTargets<'b> {
             obstacle_of_track: BTreeMap::new(),
             overlay_at: overlay_frames,
             log: PerceptionLog::default(),
+            recorder: None,
         })
+    }
+
+    /// Records every frame into the MCAP file `path` (created or replaced).
+    ///
+    /// # Errors
+    /// The file cannot be created.
+    pub fn record_to(&mut self, path: &std::path::Path) -> anyhow::Result<()> {
+        use anyhow::Context;
+        let f = std::fs::File::create(path).with_context(|| format!("cannot create {}", path.display()))?;
+        let rec = Recorder::new(std::io::BufWriter::new(f)).with_context(|| format!("cannot write {}", path.display()))?;
+        self.recorder = Some((path.to_owned(), rec));
+        Ok(())
+    }
+
+    /// Finishes the recording, if any (its summary and indexes).
+    ///
+    /// # Errors
+    /// The file cannot be written.
+    pub fn finish_recording(&mut self) -> anyhow::Result<()> {
+        use anyhow::Context;
+        if let Some((path, rec)) = self.recorder.take() {
+            rec.finish().with_context(|| format!("cannot write {}", path.display()))?;
+        }
+        Ok(())
+    }
+
+    /// Records what the cameras and the physics show at this frame.
+    fn record_frame(&mut self, view: &WorldView<'_>, shots: &[render::CameraImage]) -> anyhow::Result<()> {
+        use anyhow::Context;
+        let bed = self.bed;
+        let Some((path, rec)) = self.recorder.as_mut() else { return Ok(()) };
+        let ctx = || format!("cannot write {}", path.display());
+        let t_ns = (view.t_s * 1e9).round().max(0.0) as u64;
+        let cams: Vec<(String, Affine3A)> = shots.iter().map(|c| (c.name.clone(), c.world_from_camera)).collect();
+        let robot = Affine3A::from_translation(view.platform_rig_m.as_vec3());
+        rec.transforms(&view.world_from_rig, &cams, &[("robot_platform", robot)], t_ns).with_context(ctx)?;
+        for c in shots {
+            let mut png = Vec::new();
+            image::ImageEncoder::write_image(
+                image::codecs::png::PngEncoder::new_with_quality(
+                    &mut png,
+                    image::codecs::png::CompressionType::Fast,
+                    image::codecs::png::FilterType::Sub,
+                ),
+                &c.rgb,
+                c.width,
+                c.height,
+                image::ExtendedColorType::Rgb8,
+            )
+            .context("encoding a camera image as PNG")?;
+            rec.camera(c, &png, t_ns).with_context(ctx)?;
+        }
+        let pieces: Vec<Cylinder> = view
+            .pieces
+            .iter()
+            .filter_map(|p| {
+                let s = bed.spears.get(p.index)?;
+                let mut c = Cylinder::spear(s);
+                c.base_m = p.world_from_shape.transform_point3(s.point_at(p.s_range[0]));
+                c.tip_m = p.world_from_shape.transform_point3(s.point_at(p.s_range[1]));
+                c.diameter_m = 2.0 * s.radius_at(p.s_range[0]);
+                Some(c)
+            })
+            .collect();
+        rec.cylinders(SPEARS_TOPIC, "spears", "world", &pieces, t_ns).with_context(ctx)
+    }
+
+    /// Records the pipeline's tracks and targets so far, at `t_s`.
+    #[allow(clippy::cast_possible_truncation)]
+    fn record_perception(&mut self, t_s: f64) -> anyhow::Result<()> {
+        use anyhow::Context;
+        let Some((path, rec)) = self.recorder.as_mut() else { return Ok(()) };
+        let t_ns = (t_s * 1e9).round().max(0.0) as u64;
+        let upright = |xy: [f64; 2], h: f64, d: f32, rgba: [f32; 4]| Cylinder {
+            base_m: Vec3::new(xy[0] as f32, xy[1] as f32, 0.0),
+            tip_m: Vec3::new(xy[0] as f32, xy[1] as f32, h.max(0.005) as f32),
+            diameter_m: d,
+            taper: 1.0,
+            rgba,
+        };
+        let tracks: Vec<Cylinder> = self.log.tracks.values().map(|t| upright(t.xy_m, t.height_m, 0.02, [1.0, 0.6, 0.1, 0.5])).collect();
+        let targets: Vec<Cylinder> =
+            self.log.targets.iter().map(|t| upright(t.xy_m, self.cut_height_m, 0.03, [1.0, 0.0, 1.0, 0.8])).collect();
+        rec.cylinders(TRACKS_TOPIC, "tracks", "world", &tracks, t_ns).with_context(|| format!("cannot write {}", path.display()))?;
+        rec.cylinders(TARGETS_TOPIC, "targets", "world", &targets, t_ns).with_context(|| format!("cannot write {}", path.display()))
     }
 
     /// Name of the GPU adapter.
@@ -200,6 +293,8 @@ impl TargetSource for PipelineTargets<'_> {
             .render(view.world_from_rig, &self.rig_from_cameras, &self.names, &self.lighting, Outputs::RGB, frame_seed)
             .map_err(|e| SimError::Source(format!("rendering frame {frame} at t = {:.3} s: {e}", view.t_s)))?;
         self.log.render_ms.push(r0.elapsed().as_secs_f64() * 1e3);
+        let source_err = |e: anyhow::Error| SimError::Source(format!("{e:#}"));
+        self.record_frame(view, &shots).map_err(source_err)?;
         let images: Vec<RgbImage> = shots
             .into_iter()
             .map(|c| {
@@ -211,7 +306,7 @@ impl TargetSource for PipelineTargets<'_> {
             Ok(s) => s,
             Err(e) => {
                 self.log.failures.push((frame, e.to_string()));
-                return Ok(());
+                return self.record_perception(view.t_s).map_err(source_err);
             }
         };
         let t = view.t_s;
@@ -273,7 +368,7 @@ impl TargetSource for PipelineTargets<'_> {
             let image = pipeline::overlay::compose_overlay(&step, self.pipeline.grid(), self.pipeline.cameras(), &refs, &marks);
             self.log.overlays.push(OverlayFrame { frame, t_s: t, image });
         }
-        Ok(())
+        self.record_perception(t).map_err(source_err)
     }
 
     fn poll(&mut self, t_s: f64) -> Vec<Target> {

@@ -840,7 +840,7 @@ pub fn run(opts: &DatasetRun<'_>) -> Result<DatasetSummary> {
             let f = std::fs::File::create(&path).with_context(|| format!("cannot create {}", path.display()))?;
             let mut rec = crate::mcap_out::Recorder::new(std::io::BufWriter::new(f))?;
             let t_ns = index as u64 * 1_000_000_000;
-            rec.transforms(&world_from_rig, &images.iter().map(|i| (i.name.clone(), i.world_from_camera)).collect::<Vec<_>>(), t_ns)?;
+            rec.transforms(&world_from_rig, &images.iter().map(|i| (i.name.clone(), i.world_from_camera)).collect::<Vec<_>>(), &[], t_ns)?;
             for (img, first) in images.iter().zip(jobs.iter().filter(|j| j.2 == image::ExtendedColorType::Rgb8)) {
                 let png = std::fs::read(out.join(&first.0)).with_context(|| format!("cannot read {}", first.0))?;
                 rec.camera(img, &png, t_ns)?;

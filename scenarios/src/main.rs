@@ -127,6 +127,10 @@ struct RunArgs {
     /// Seed (overrides the scenario's run.seed).
     #[arg(long)]
     seed: Option<u64>,
+    /// Record the closed loop into this MCAP file (Foxglove schemas): camera images,
+    /// calibration, transforms with the robot, ground truth, tracks and targets.
+    #[arg(long)]
+    record: Option<PathBuf>,
     /// No progress bar.
     #[arg(long)]
     quiet: bool,
@@ -172,7 +176,7 @@ fn run() -> Result<()> {
             if let Some(seed) = a.seed {
                 sc.run.seed = seed;
             }
-            let r = scenarios::run_cmd::run(&sc, a.perception, &a.out, !a.quiet)?;
+            let r = scenarios::run_cmd::run_recorded(&sc, a.perception, &a.out, !a.quiet, a.record.as_deref())?;
             println!(
                 "`{}` seed {} ({}): success {:.1} % ({} of {}), collateral {:.1} %, harvested damage {:.1} %, {:.2} spears/s; recall {:.1} %, precision {:.1} %; real-time factor {:.2}; economic bar {}",
                 r.scenario,
@@ -190,6 +194,9 @@ fn run() -> Result<()> {
                 if r.economic_bar_cleared { "cleared" } else { "not cleared" },
             );
             println!("report: {}", a.out.join("report.html").display());
+            if let Some(path) = &a.record {
+                println!("recording: {}", path.display());
+            }
             if !r.gates_failed.is_empty() {
                 for g in &r.gates_failed {
                     eprintln!("FAILED {g}");

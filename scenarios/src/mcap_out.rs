@@ -2,7 +2,8 @@
 //! Foxglove opens them without plugins: per camera `foxglove.CompressedImage` (PNG)
 //! and `foxglove.CameraCalibration`; `foxglove.FrameTransforms` for world → rig →
 //! cameras; ground-truth spears as `foxglove.SceneUpdate` cylinders (green:
-//! harvestable, grey: not).
+//! harvestable, grey: not). Closed-loop recordings (`run --record`) add the robot's
+//! platform to the transforms and the pipeline's tracks and targets as scene entities.
 //!
 //! JSON-encoded Foxglove messages carry bytes as base64 and times as
 //! `{"sec", "nsec"}`; each channel's schema is a JSON Schema named after the Foxglove
@@ -21,6 +22,39 @@ use serde_json::{Value, json};
 pub const SPEARS_TOPIC: &str = "/ground_truth/spears";
 /// Topic of the frame transforms.
 pub const TF_TOPIC: &str = "/tf";
+/// Topic of the pipeline's valid tracks (closed loop).
+pub const TRACKS_TOPIC: &str = "/perception/tracks";
+/// Topic of the pipeline's harvest targets (closed loop).
+pub const TARGETS_TOPIC: &str = "/perception/targets";
+
+/// A tapered cylinder from base to tip (a spear, a stump, a track), metres.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Cylinder {
+    /// Base centre, m.
+    pub base_m: Vec3,
+    /// Tip centre, m.
+    pub tip_m: Vec3,
+    /// Diameter at the base, m.
+    pub diameter_m: f32,
+    /// Tip/base diameter ratio.
+    pub taper: f32,
+    /// Colour, RGBA in [0, 1].
+    pub rgba: [f32; 4],
+}
+
+impl Cylinder {
+    /// A ground-truth spear (green: harvestable, grey: not).
+    #[must_use]
+    pub fn spear(s: &scenes::Spear) -> Self {
+        Self {
+            base_m: s.base_m,
+            tip_m: s.tip_m,
+            diameter_m: s.diameter_m,
+            taper: s.taper,
+            rgba: if s.harvestable { [0.1, 0.9, 0.1, 1.0] } else { [0.6, 0.6, 0.6, 0.8] },
+        }
+    }
+}
 
 fn schema(name: &str, properties: Value) -> Vec<u8> {
     serde_json::to_vec(&json!({
@@ -102,17 +136,28 @@ impl<W: Write + Seek> Recorder<W> {
         self.write(&format!("/{}/calibration", img.name), "foxglove.CameraCalibration", props, t_ns, &msg)
     }
 
-    /// Frame transforms world → rig and rig → each camera at `t_ns`.
+    /// Frame transforms world → rig, rig → each camera, and rig → each of `extra`
+    /// (e.g. the robot's platform) at `t_ns`. Camera poses are given in the world.
     ///
     /// # Errors
     /// The message cannot be written.
-    pub fn transforms(&mut self, world_from_rig: &Affine3A, cameras: &[(String, Affine3A)], t_ns: u64) -> Result<()> {
+    pub fn transforms(
+        &mut self,
+        world_from_rig: &Affine3A,
+        cameras: &[(String, Affine3A)],
+        extra: &[(&str, Affine3A)],
+        t_ns: u64,
+    ) -> Result<()> {
         let mut tfs = Vec::new();
         let (t, r) = pose(world_from_rig);
         tfs.push(json!({"timestamp": time(t_ns), "parent_frame_id": "world", "child_frame_id": "rig", "translation": t, "rotation": r}));
         let rig_from_world = world_from_rig.inverse();
         for (name, world_from_camera) in cameras {
             let (t, r) = pose(&(rig_from_world * *world_from_camera));
+            tfs.push(json!({"timestamp": time(t_ns), "parent_frame_id": "rig", "child_frame_id": name, "translation": t, "rotation": r}));
+        }
+        for (name, rig_from_child) in extra {
+            let (t, r) = pose(rig_from_child);
             tfs.push(json!({"timestamp": time(t_ns), "parent_frame_id": "rig", "child_frame_id": name, "translation": t, "rotation": r}));
         }
         let props = json!({"transforms": {"type": "array"}});
@@ -124,29 +169,39 @@ impl<W: Write + Seek> Recorder<W> {
     /// # Errors
     /// The message cannot be written.
     pub fn spears(&mut self, spears: &[scenes::Spear], t_ns: u64) -> Result<()> {
-        let cylinders: Vec<Value> = spears
+        let c: Vec<Cylinder> = spears.iter().map(Cylinder::spear).collect();
+        self.cylinders(SPEARS_TOPIC, "spears", "world", &c, t_ns)
+    }
+
+    /// One `foxglove.SceneUpdate` on `topic` with one entity `id` made of cylinders in
+    /// `frame_id`.
+    ///
+    /// # Errors
+    /// The message cannot be written.
+    pub fn cylinders(&mut self, topic: &str, id: &str, frame_id: &str, cylinders: &[Cylinder], t_ns: u64) -> Result<()> {
+        let cylinders: Vec<Value> = cylinders
             .iter()
-            .map(|s| {
-                let chord = s.tip_m - s.base_m;
+            .map(|c| {
+                let chord = c.tip_m - c.base_m;
                 let len = chord.length().max(1e-4);
                 let rot = Quat::from_rotation_arc(Vec3::Z, chord / len);
-                let mid = s.base_m + 0.5 * chord;
-                let colour = if s.harvestable { json!({"r": 0.1, "g": 0.9, "b": 0.1, "a": 1.0}) } else { json!({"r": 0.6, "g": 0.6, "b": 0.6, "a": 0.8}) };
+                let mid = c.base_m + 0.5 * chord;
+                let [r, g, b, a] = c.rgba;
                 json!({
                     "pose": {"position": {"x": mid.x, "y": mid.y, "z": mid.z}, "orientation": {"x": rot.x, "y": rot.y, "z": rot.z, "w": rot.w}},
-                    "size": {"x": s.diameter_m, "y": s.diameter_m, "z": len},
+                    "size": {"x": c.diameter_m, "y": c.diameter_m, "z": len},
                     "bottom_scale": 1.0,
-                    "top_scale": s.taper,
-                    "color": colour,
+                    "top_scale": c.taper,
+                    "color": {"r": r, "g": g, "b": b, "a": a},
                 })
             })
             .collect();
         let entity = json!({
-            "timestamp": time(t_ns), "frame_id": "world", "id": "spears", "lifetime": {"sec": 0, "nsec": 0}, "frame_locked": false,
+            "timestamp": time(t_ns), "frame_id": frame_id, "id": id, "lifetime": {"sec": 0, "nsec": 0}, "frame_locked": false,
             "metadata": [], "arrows": [], "cubes": [], "spheres": [], "cylinders": cylinders, "lines": [], "triangles": [], "texts": [], "models": [],
         });
         let props = json!({"deletions": {"type": "array"}, "entities": {"type": "array"}});
-        self.write(SPEARS_TOPIC, "foxglove.SceneUpdate", props, t_ns, &json!({"deletions": [], "entities": [entity]}))
+        self.write(topic, "foxglove.SceneUpdate", props, t_ns, &json!({"deletions": [], "entities": [entity]}))
     }
 
     /// Finishes the file (summary, indexes).

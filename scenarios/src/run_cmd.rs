@@ -171,6 +171,20 @@ pub fn simulate(scenario: &Scenario, perception: Perception, progress: bool) -> 
 /// # Errors
 /// As [`simulate`].
 pub fn simulate_full(scenario: &Scenario, perception: Perception, progress: bool) -> Result<RunResult> {
+    simulate_recorded(scenario, perception, progress, None)
+}
+
+/// As [`simulate_full`], and with the pipeline records every frame into the MCAP file
+/// `record` (camera images, calibration, transforms including the robot's platform,
+/// ground-truth spear pieces, the pipeline's tracks and targets).
+///
+/// # Errors
+/// As [`simulate`]; a recording asked of the oracle (it renders nothing); a recording
+/// that cannot be written.
+pub fn simulate_recorded(scenario: &Scenario, perception: Perception, progress: bool, record: Option<&Path>) -> Result<RunResult> {
+    if record.is_some() && perception == Perception::Oracle {
+        anyhow::bail!("--record needs the cameras: use --perception pipeline (the oracle renders nothing)");
+    }
     let seed = scenario.run.seed;
     let bed = scenes::generate(&scenario.bed, seed).context("generating the bed")?;
     let bar = crate::progress::bar(progress, 1000, perception.name());
@@ -193,8 +207,12 @@ pub fn simulate_full(scenario: &Scenario, perception: Perception, progress: bool
             let frames = f64::from(scenario.duration_s()) * f64::from(scenario.run.camera_rate_hz);
             let overlay_frames = OVERLAY_FRACTIONS.iter().map(|f| (f * frames).round() as u64).collect();
             let mut source = PipelineTargets::new(scenario, &bed, overlay_frames)?;
+            if let Some(path) = record {
+                source.record_to(path)?;
+            }
             let adapter = source.adapter_name().to_owned();
             let outcome = sim::runner::run(&config, &mut source, &mut on_progress).context("running the closed loop")?;
+            source.finish_recording()?;
             let log = source.into_log();
             let targets: Vec<Estimate> = log.targets.iter().map(|t| Estimate { xy_m: t.xy_m, height_m: t.height_m }).collect();
             let tracks: Vec<Estimate> = log.tracks.values().map(|t| Estimate { xy_m: t.xy_m, height_m: t.height_m }).collect();
@@ -277,8 +295,17 @@ pub fn simulate_full(scenario: &Scenario, perception: Perception, progress: bool
 /// # Errors
 /// Simulation errors, or a file that cannot be written (named in the error).
 pub fn run(scenario: &Scenario, perception: Perception, out: &Path, progress: bool) -> Result<Report> {
+    run_recorded(scenario, perception, out, progress, None)
+}
+
+/// As [`run`], recording the closed loop into the MCAP file `record` (see
+/// [`simulate_recorded`]).
+///
+/// # Errors
+/// As [`run`] and [`simulate_recorded`].
+pub fn run_recorded(scenario: &Scenario, perception: Perception, out: &Path, progress: bool, record: Option<&Path>) -> Result<Report> {
     std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
-    let result = simulate_full(scenario, perception, progress)?;
+    let result = simulate_recorded(scenario, perception, progress, record)?;
     write_outputs(scenario, &result, out)?;
     Ok(result.report)
 }

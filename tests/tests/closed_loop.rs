@@ -134,3 +134,63 @@ fn every_shipped_scenario_runs_a_short_closed_loop_pass() {
     assert!(scenario("dense", 1.0).bed.spears.crown_spacing_max_m < scenario("default", 1.0).bed.spears.crown_spacing_min_m);
     assert_eq!(scenario("night", 1.0).lighting.mode, render::LightingMode::CoverOff);
 }
+
+/// `run --record`: the MCAP file reads back with the `mcap` crate: one message per frame
+/// on every topic, Foxglove schemas, time stamps at the frames' times, the robot in the
+/// transforms, and the pipeline's targets on their topic by the end.
+#[test]
+fn a_recorded_closed_loop_reads_back_with_foxglove_schemas() {
+    let mut sc = scenario("default", 1.0);
+    sc.cameras.width = 320;
+    sc.cameras.height = 240;
+    sc.run.pipeline_latency_s = Some(0.02);
+    let out = tmp("record");
+    std::fs::create_dir_all(&out).unwrap();
+    let path = out.join("run.mcap");
+    let r = scenarios::run_cmd::simulate_recorded(&sc, Perception::Pipeline, false, Some(&path)).expect("recorded run");
+    let frames = r.report.perception.frames as usize;
+    assert!(frames > 30);
+    let bytes = std::fs::read(&path).expect("run.mcap");
+    let mut topics: std::collections::BTreeMap<String, (String, Vec<u64>)> = std::collections::BTreeMap::new();
+    let mut last_targets = 0;
+    for m in mcap::MessageStream::new(&bytes).expect("mcap") {
+        let m = m.expect("message");
+        let schema = m.channel.schema.as_ref().expect("schema");
+        assert_eq!((schema.encoding.as_str(), m.channel.message_encoding.as_str()), ("jsonschema", "json"));
+        let v: serde_json::Value = serde_json::from_slice(&m.data).expect("json");
+        if schema.name == "foxglove.FrameTransforms" {
+            let children: Vec<&str> = v["transforms"].as_array().unwrap().iter().map(|t| t["child_frame_id"].as_str().unwrap()).collect();
+            assert_eq!(children, ["rig", "cam0", "cam1", "cam2", "robot_platform"]);
+        }
+        if m.channel.topic == "/perception/targets" {
+            last_targets = v["entities"][0]["cylinders"].as_array().unwrap().len();
+        }
+        topics.entry(m.channel.topic.clone()).or_insert((schema.name.clone(), Vec::new())).1.push(m.log_time);
+    }
+    let want = [
+        ("/cam0/calibration", "foxglove.CameraCalibration"),
+        ("/cam0/image", "foxglove.CompressedImage"),
+        ("/cam1/calibration", "foxglove.CameraCalibration"),
+        ("/cam1/image", "foxglove.CompressedImage"),
+        ("/cam2/calibration", "foxglove.CameraCalibration"),
+        ("/cam2/image", "foxglove.CompressedImage"),
+        ("/ground_truth/spears", "foxglove.SceneUpdate"),
+        ("/perception/targets", "foxglove.SceneUpdate"),
+        ("/perception/tracks", "foxglove.SceneUpdate"),
+        ("/tf", "foxglove.FrameTransforms"),
+    ];
+    let got: Vec<(&str, &str)> = topics.iter().map(|(t, (s, _))| (t.as_str(), s.as_str())).collect();
+    assert_eq!(got, want);
+    // One message per frame on every topic, at the frame times: increasing, one camera
+    // period apart to within a physics step.
+    let period_ns = 1e9 / f64::from(sc.run.camera_rate_hz);
+    for (topic, (_, times)) in &topics {
+        assert_eq!(times.len(), frames, "{topic}");
+        for w in times.windows(2) {
+            let dt = w[1] as f64 - w[0] as f64;
+            assert!((dt - period_ns).abs() <= 1.0e6 + 1.0, "{topic}: frames {dt} ns apart");
+        }
+    }
+    assert_eq!(last_targets, r.report.perception.targets);
+    let _ = std::fs::remove_dir_all(&out);
+}
