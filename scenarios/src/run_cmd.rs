@@ -188,7 +188,13 @@ pub fn simulate_recorded(scenario: &Scenario, perception: Perception, progress: 
     let seed = scenario.run.seed;
     let bed = scenes::generate(&scenario.bed, seed).context("generating the bed")?;
     let bar = crate::progress::bar(progress, 1000, perception.name());
-    let config = RunConfig { bed: &bed, tractor: &scenario.tractor, robot: &scenario.robot, physics: &scenario.physics };
+    let config = RunConfig {
+        bed: &bed,
+        tractor: &scenario.tractor,
+        robot: &scenario.robot,
+        physics: &scenario.physics,
+        duration_s: scenario.run.duration_s.map(f64::from),
+    };
     let wall = Instant::now();
     let mut on_progress = |f: f64| bar.set_position((f * 1000.0) as u64);
     let (outcome, targets, tracks, latencies, log, adapter) = match perception {

@@ -16,7 +16,9 @@ pub struct RunParams {
     pub seed: u64,
     /// Camera frame rate, hertz (the closed loop's period).
     pub camera_rate_hz: f32,
-    /// Simulated duration, seconds; `None`: until the cameras have passed the whole bed.
+    /// Simulated duration, seconds; `None`: the whole pass (`render`: until the
+    /// cameras have passed the bed; `run`: until the last spear has left the robot's
+    /// workspace and thrown spears have landed).
     pub duration_s: Option<f32>,
     /// Delay from a frame to the targets the pipeline found in it, s; `None` (the
     /// default): the pipeline step's measured wall time. A fixed latency makes a

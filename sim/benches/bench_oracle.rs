@@ -22,7 +22,7 @@ fn run_once(bed: &scenes::Bed, speed: f32) -> RunOutcome {
     let robot = RobotParams::default();
     let physics = PhysicsParams::default();
     let mut source = OracleTargets::new(bed, &tractor, &OracleParams::default(), 1);
-    run(&RunConfig { bed, tractor: &tractor, robot: &robot, physics: &physics }, &mut source, &mut |_| {}).expect("run")
+    run(&RunConfig { bed, tractor: &tractor, robot: &robot, physics: &physics, duration_s: None }, &mut source, &mut |_| {}).expect("run")
 }
 
 fn default_bed() -> scenes::Bed {

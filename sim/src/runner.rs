@@ -76,6 +76,9 @@ pub struct RunConfig<'a> {
     pub robot: &'a RobotParams,
     /// Physics settings.
     pub physics: &'a PhysicsParams,
+    /// Stop after this much simulated time, s; `None`: once the last spear has left the
+    /// workspace and thrown spears have landed.
+    pub duration_s: Option<f64>,
 }
 
 /// Runs the harvester over the bed. `progress` gets the fraction done (0..1) now and
@@ -102,6 +105,7 @@ pub fn run(config: &RunConfig<'_>, source: &mut dyn TargetSource, progress: &mut
     let reach = robot.params.limits.working_radius_m;
     let last_x = config.bed.spears.iter().map(|s| f64::from(s.base_m.x)).fold(f64::NEG_INFINITY, f64::max);
     let end_s = if last_x.is_finite() { ((last_x - rig.start_x_m - robot.mount_m().x + reach) / speed).max(0.0) } else { 0.0 } + SETTLE_S;
+    let end_s = config.duration_s.filter(|d| d.is_finite() && *d > 0.0).map_or(end_s, |d| d.min(end_s));
     let steps = (end_s / dt).ceil() as usize;
 
     let spear_at = |p: DVec3, world: &HarvesterWorld| -> Option<usize> {

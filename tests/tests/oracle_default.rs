@@ -109,3 +109,14 @@ fn a_gate_the_run_misses_is_reported() {
     assert_eq!(report.gates_failed.len(), 1, "{:?}", report.gates_failed);
     assert!(report.gates_failed[0].contains("throughput_spears_per_s_min"), "{:?}", report.gates_failed);
 }
+
+#[test]
+fn run_duration_stops_the_run_at_that_simulated_time() {
+    let mut sc = default_scenario();
+    sc.run.duration_s = Some(2.0);
+    let (report, outcome) = simulate(&sc, Perception::Oracle, false).expect("run");
+    assert!((report.timing.sim_s - 2.0).abs() <= 1.5e-3, "{} s", report.timing.sim_s);
+    assert!(outcome.events.iter().all(|e| sim::runner::event_time(e) <= 2.0 + 1e-9));
+    // Spears the harvester has not reached yet are still standing.
+    assert!(outcome.spears.iter().filter(|s| s.x_m > 2.0).all(|s| s.fate == sim::outcome::Fate::Standing));
+}

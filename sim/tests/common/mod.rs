@@ -48,5 +48,5 @@ pub fn run_oracle_with(bed: &scenes::Bed, speed: f32, robot: &RobotParams) -> Ru
     let robot = *robot;
     let physics = PhysicsParams::default();
     let mut source = OracleTargets::new(bed, &tractor, &OracleParams::default(), 1);
-    run(&RunConfig { bed, tractor: &tractor, robot: &robot, physics: &physics }, &mut source, &mut |_| {}).expect("run")
+    run(&RunConfig { bed, tractor: &tractor, robot: &robot, physics: &physics, duration_s: None }, &mut source, &mut |_| {}).expect("run")
 }
