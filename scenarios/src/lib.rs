@@ -12,5 +12,7 @@ pub mod progress;
 pub mod render_cmd;
 pub mod run_cmd;
 pub mod scenario;
+pub mod sweep;
+pub mod sweep_report;
 
 pub use scenario::{RunParams, Scenario, ScenarioError};

@@ -37,6 +37,54 @@ enum Command {
     /// Benchmarks (figures printed as a table and JSON).
     #[command(subcommand)]
     Bench(BenchCommand),
+    /// Run a scenario sweep (a grid of dotted-key overrides of a base scenario, each
+    /// point with every seed): DIR/runs.jsonl (resumable), DIR/summary.csv, plots,
+    /// Pareto fronts and DIR/report.html; exits non-zero when a run fails a gate.
+    Sweep(SweepArgs),
+    /// Join the output folders of sweep shards into OUT (runs.jsonl, summary, plots,
+    /// report); exits non-zero when a run fails a gate.
+    SweepMerge(SweepMergeArgs),
+}
+
+#[derive(clap::Args)]
+struct SweepArgs {
+    /// Sweep file (TOML), e.g. sweeps/speed.toml.
+    sweep: PathBuf,
+    /// Output folder (created if missing; a re-run resumes, skipping finished runs).
+    #[arg(long)]
+    out: PathBuf,
+    /// Runs in parallel (default: the number of cores).
+    #[arg(long)]
+    jobs: Option<usize>,
+    /// Only this deterministic slice K/N of the runs (run index % N == K), for job arrays.
+    #[arg(long, value_parser = parse_shard, default_value = "0/1")]
+    shard: (usize, usize),
+    /// Run at most this many of the runs still to do, then write the outputs.
+    #[arg(long)]
+    max_runs: Option<usize>,
+    /// No progress bar.
+    #[arg(long)]
+    quiet: bool,
+}
+
+#[derive(clap::Args)]
+struct SweepMergeArgs {
+    /// Output folder of the merged sweep.
+    out: PathBuf,
+    /// Output folders of the shards.
+    #[arg(required = true)]
+    dirs: Vec<PathBuf>,
+}
+
+fn print_gate_failures(failures: &[scenarios::sweep::GateFailure]) -> Result<()> {
+    if failures.is_empty() {
+        return Ok(());
+    }
+    for f in failures {
+        eprintln!("FAILED run {} ({}): {}", f.run, f.key, f.message);
+    }
+    let runs: std::collections::BTreeSet<usize> = failures.iter().map(|f| f.run).collect();
+    anyhow::bail!("{} gate failure(s) in {} run(s)", failures.len(), runs.len())
 }
 
 #[derive(clap::Args)]
@@ -214,6 +262,45 @@ fn run() -> Result<()> {
                 s.samples_per_s,
                 a.out.display()
             );
+        }
+        Command::Sweep(a) => {
+            let jobs = a.jobs.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, std::num::NonZero::get));
+            let s = scenarios::sweep::run_sweep(&scenarios::sweep::SweepOptions {
+                sweep: a.sweep.clone(),
+                out: a.out.clone(),
+                jobs,
+                shard: a.shard,
+                max_runs: a.max_runs,
+                progress: !a.quiet,
+            })?;
+            println!(
+                "sweep {}: {} runs done, {} skipped (already recorded), {} failed, of {} in shard {}/{}; {:.1} bed-metres in {:.1} s = {:.1} simulated bed-metres per wall-minute ({jobs} jobs) -> {}",
+                a.sweep.display(),
+                s.done,
+                s.skipped,
+                s.failed,
+                s.planned,
+                a.shard.0,
+                a.shard.1,
+                s.bed_m,
+                s.wall_s,
+                s.bed_m_per_wall_min,
+                s.report.display()
+            );
+            print_gate_failures(&s.gate_failures)?;
+        }
+        Command::SweepMerge(a) => {
+            let s = scenarios::sweep::merge(&a.out, &a.dirs)?;
+            println!(
+                "sweep-merge: {} of {} runs recorded ({} missing, {} duplicates dropped, {} failed) -> {}",
+                s.recorded,
+                s.planned,
+                s.planned - s.recorded,
+                s.duplicates,
+                s.failed,
+                s.report.display()
+            );
+            print_gate_failures(&s.gate_failures)?;
         }
         Command::Bench(BenchCommand::Render { scenario, frames, resolution }) => {
             let sc = Scenario::load(&scenario)?;
