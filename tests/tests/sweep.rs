@@ -1,0 +1,253 @@
+//! `harvest-twin sweep` / `sweep-merge`: expansion, validation before anything runs,
+//! resumption after an interruption (and a torn last line), shards merged back into the
+//! whole, and gates. Runs use oracle targets on short beds (no rendering).
+#![allow(clippy::unwrap_used, clippy::expect_used, missing_docs)]
+
+use std::collections::BTreeSet;
+use std::path::{Path, PathBuf};
+
+use scenarios::sweep::{Sweep, SweepOptions, merge, read_records, run_sweep};
+
+fn default_scenario() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios/default.toml").canonicalize().expect("scenarios/default.toml")
+}
+
+/// A fresh folder for one test.
+fn scratch(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("sweep_test_{}_{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+/// Writes a sweep file on the default scenario; `body` follows the header.
+fn sweep_file(dir: &Path, name: &str, body: &str) -> PathBuf {
+    let path = dir.join(format!("{name}.toml"));
+    let text = format!("name = \"{name}\"\nbase = {:?}\nperception = \"oracle\"\n{body}", default_scenario().display().to_string());
+    std::fs::write(&path, text).unwrap();
+    path
+}
+
+/// Six runs: three speeds x two seeds on a 1.5 m bed.
+const SMALL: &str = "seeds = [1, 2]\n[set]\n\"bed.length_m\" = 1.5\n[[vary]]\nkey = \"tractor.speed_m_per_s\"\nvalues = [0.5, 1.0, 1.5]\n";
+
+fn opts(sweep: &Path, out: &Path) -> SweepOptions {
+    SweepOptions { sweep: sweep.to_owned(), out: out.to_owned(), jobs: 2, shard: (0, 1), max_runs: None, progress: false }
+}
+
+/// The records of a folder as JSON, sorted by run, without wall-clock figures.
+fn comparable(dir: &Path) -> Vec<serde_json::Value> {
+    let mut recs = read_records(&dir.join("runs.jsonl"), false).unwrap();
+    recs.sort_by_key(|r| r.run);
+    recs.into_iter()
+        .map(|r| {
+            let mut v = serde_json::to_value(r).unwrap();
+            let o = v.as_object_mut().unwrap();
+            o.remove("wall_s");
+            if let Some(rep) = o.get_mut("report").and_then(serde_json::Value::as_object_mut) {
+                rep.remove("timing");
+            }
+            v
+        })
+        .collect()
+}
+
+fn keys_of(dir: &Path) -> Vec<String> {
+    read_records(&dir.join("runs.jsonl"), false).unwrap().into_iter().map(|r| r.key).collect()
+}
+
+#[test]
+fn an_interrupted_sweep_resumes_to_the_same_runs_as_an_uninterrupted_one() {
+    let dir = scratch("resume");
+    let sweep = sweep_file(&dir, "small", SMALL);
+    let whole = dir.join("whole");
+    let s = run_sweep(&opts(&sweep, &whole)).unwrap();
+    assert_eq!((s.planned, s.done, s.skipped, s.failed), (6, 6, 0, 0));
+    assert!(s.gate_failures.is_empty(), "{:?}", s.gate_failures);
+    assert!((s.bed_m - 6.0 * 1.5).abs() < 1e-6, "{}", s.bed_m);
+
+    let part = dir.join("part");
+    let s = run_sweep(&SweepOptions { max_runs: Some(2), ..opts(&sweep, &part) }).unwrap();
+    assert_eq!((s.done, s.skipped), (2, 0));
+    assert_eq!(keys_of(&part).len(), 2);
+    // A crash mid-append leaves a torn last line: a prefix of a record, no newline.
+    let full = std::fs::read_to_string(whole.join("runs.jsonl")).unwrap();
+    let torn = &full.lines().nth(3).unwrap()[..40];
+    let mut text = std::fs::read_to_string(part.join("runs.jsonl")).unwrap();
+    text.push_str(torn);
+    std::fs::write(part.join("runs.jsonl"), text).unwrap();
+
+    let s = run_sweep(&opts(&sweep, &part)).unwrap();
+    assert_eq!((s.done, s.skipped, s.failed), (4, 2, 0));
+    let text = std::fs::read_to_string(part.join("runs.jsonl")).unwrap();
+    assert!(text.ends_with('\n'), "{text}");
+    assert_eq!(text.lines().count(), 6, "the torn line is gone, every run once");
+    assert!(text.lines().all(|l| serde_json::from_str::<serde_json::Value>(l).is_ok()), "{text}");
+    let keys = keys_of(&part);
+    let unique: BTreeSet<&String> = keys.iter().collect();
+    assert_eq!(unique.len(), keys.len(), "duplicate keys: {keys:?}");
+    assert_eq!(comparable(&part), comparable(&whole));
+    // A third invocation has nothing to do and rewrites the same outputs.
+    let s = run_sweep(&opts(&sweep, &part)).unwrap();
+    assert_eq!((s.done, s.skipped), (0, 6));
+    let csv = std::fs::read_to_string(part.join("summary.csv")).unwrap();
+    assert_eq!(csv.lines().count(), 7, "{csv}");
+    for f in ["report.html", "sweep.json", "pareto_success_damage.svg", "harvest_success_rate_vs_tractor_speed_m_per_s.svg"] {
+        assert!(part.join(f).is_file(), "{f}");
+    }
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn merged_shards_equal_the_unsharded_sweep() {
+    let dir = scratch("shards");
+    let sweep = sweep_file(&dir, "small", SMALL);
+    let whole = dir.join("whole");
+    run_sweep(&opts(&sweep, &whole)).unwrap();
+    let shards: Vec<PathBuf> = (0..2).map(|k| dir.join(format!("shard-{k}"))).collect();
+    for (k, d) in shards.iter().enumerate() {
+        let s = run_sweep(&SweepOptions { shard: (k, 2), jobs: 1, ..opts(&sweep, d) }).unwrap();
+        assert_eq!(s.done, 3);
+        let runs: Vec<usize> = read_records(&d.join("runs.jsonl"), false).unwrap().iter().map(|r| r.run).collect();
+        assert!(runs.iter().all(|r| r % 2 == k), "shard {k}: {runs:?}");
+    }
+    let merged = dir.join("merged");
+    // A shard given twice: its duplicates are dropped.
+    let m = merge(&merged, &[shards[0].clone(), shards[1].clone(), shards[0].clone()]).unwrap();
+    assert_eq!((m.planned, m.recorded, m.duplicates), (6, 6, 3));
+    assert_eq!(comparable(&merged), comparable(&whole));
+    let runs: Vec<usize> = read_records(&merged.join("runs.jsonl"), false).unwrap().iter().map(|r| r.run).collect();
+    assert_eq!(runs, (0..6).collect::<Vec<_>>(), "sorted by run index");
+    assert!(merged.join("report.html").is_file() && merged.join("summary.csv").is_file());
+
+    // Another sweep is refused: by merge, and by a run into a folder holding this one.
+    let other = sweep_file(&dir, "other", &SMALL.replace("1.5]", "2.0]"));
+    let odir = dir.join("other");
+    run_sweep(&SweepOptions { max_runs: Some(1), ..opts(&other, &odir) }).unwrap();
+    let e = merge(&dir.join("bad"), &[shards[0].clone(), odir.clone()]).unwrap_err().to_string();
+    assert!(e.contains("another sweep"), "{e}");
+    let e = run_sweep(&opts(&other, &whole)).unwrap_err().to_string();
+    assert!(e.contains("another sweep") && e.contains("sweep.json"), "{e}");
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn an_unknown_or_invalid_key_is_named_before_anything_runs() {
+    let dir = scratch("badkey");
+    let cases = [
+        ("vary_unknown", "[[vary]]\nkey = \"tractor.sped_m_per_s\"\nvalues = [0.5]\n", "tractor.sped_m_per_s"),
+        ("set_unknown", "[set]\n\"bed.lenght_m\" = 2.0\n", "bed.lenght_m"),
+        ("vary_range", "[[vary]]\nkey = \"tractor.speed_m_per_s\"\nvalues = [1.0, -1.0]\n", "tractor.speed_m_per_s"),
+        ("file_key", "sedes = [1]\n", "sedes"),
+        ("vary_shape", "[[vary]]\nkey = \"tractor.speed_m_per_s\"\nrange = [0.5, 1.0]\n", "tractor.speed_m_per_s"),
+    ];
+    for (name, body, key) in cases {
+        let sweep = sweep_file(&dir, name, body);
+        let out = dir.join(name).join("out");
+        let e = format!("{:#}", run_sweep(&opts(&sweep, &out)).unwrap_err());
+        assert!(e.contains(&format!("{name}.toml")) && e.contains(key), "{name}: {e}");
+        assert!(!out.join("runs.jsonl").exists() && !out.exists(), "{name}: nothing may run");
+    }
+    // An unknown perception source names the key.
+    let sweep = dir.join("perc.toml");
+    std::fs::write(&sweep, format!("base = {:?}\nperception = \"crystal_ball\"\n", default_scenario().display().to_string())).unwrap();
+    let e = run_sweep(&opts(&sweep, &dir.join("perc"))).unwrap_err().to_string();
+    assert!(e.contains("perception") && e.contains("crystal_ball") && e.contains("oracle"), "{e}");
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn a_gate_that_cannot_be_met_fails_every_run() {
+    let dir = scratch("gate");
+    let body = format!("{SMALL}[gate]\nsuccess_rate_min = 1.01\ncollateral_damage_rate_max = 1.0\n");
+    let sweep = sweep_file(&dir, "gated", &body);
+    let out = dir.join("out");
+    let s = run_sweep(&opts(&sweep, &out)).unwrap();
+    assert_eq!(s.done, 6);
+    assert_eq!(s.gate_failures.len(), 6, "{:?}", s.gate_failures);
+    assert!(s.gate_failures.iter().all(|f| f.message.contains("success_rate_min")), "{:?}", s.gate_failures);
+    let runs: BTreeSet<usize> = s.gate_failures.iter().map(|f| f.run).collect();
+    assert_eq!(runs, (0..6).collect());
+    let html = std::fs::read_to_string(out.join("report.html")).unwrap();
+    assert!(html.contains("success_rate_min") && html.contains("6 failed a gate"), "report names the failures");
+    // A gate every oracle run clears.
+    let sweep = sweep_file(&dir, "easy", &format!("{SMALL}[gate]\ncollateral_damage_rate_max = 1.0\n"));
+    assert!(run_sweep(&opts(&sweep, &dir.join("easy"))).unwrap().gate_failures.is_empty());
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn expansion_is_the_grid_product_with_closed_form_ranges_and_seeded_samples() {
+    let dir = scratch("expand");
+    let body = |seed: u64| {
+        format!(
+            "seed = {seed}\nseeds = [3, 4]\n\
+             [[vary]]\nkey = \"lighting.mode\"\nvalues = [\"enclosure\", \"cover_off\"]\n\
+             [[vary]]\nkey = \"tractor.speed_m_per_s\"\nrange = [0.5, 2.5]\nstep = 0.5\n\
+             [[vary]]\nkey = \"lighting.led_intensity\"\nrange = [0.25, 1.75]\nsamples = 3\n\
+             [[vary]]\nkey = \"pipeline.tracking.min_track_length\"\nrange = [2, 4]\nstep = 1\n"
+        )
+    };
+    let s = Sweep::load(&sweep_file(&dir, "grid", &body(7))).unwrap();
+    assert_eq!(s.runs.len(), 2 * 5 * 3 * 3 * 2);
+    assert_eq!(s.varied, ["lighting.mode", "tractor.speed_m_per_s", "lighting.led_intensity", "pipeline.tracking.min_track_length"]);
+    let speeds: Vec<f32> = (0..5).map(|i| 0.5 + 0.5 * i as f32).collect();
+    let samples = |s: &Sweep| -> Vec<f32> {
+        let mut v: Vec<f32> = Vec::new();
+        for r in &s.runs {
+            if !v.contains(&r.scenario.lighting.led_intensity) {
+                v.push(r.scenario.lighting.led_intensity);
+            }
+        }
+        v
+    };
+    let drawn = samples(&s);
+    assert_eq!(drawn.len(), 3);
+    assert!(drawn.iter().all(|&x| (0.25..1.75).contains(&x)), "{drawn:?}");
+    for (i, r) in s.runs.iter().enumerate() {
+        // The first axis varies slowest, the seeds fastest.
+        let (seed_i, rest) = (i % 2, i / 2);
+        let (track_i, rest) = (rest % 3, rest / 3);
+        let (led_i, rest) = (rest % 3, rest / 3);
+        let (speed_i, mode_i) = (rest % 5, rest / 5);
+        assert_eq!(r.index, i);
+        assert_eq!(r.seed, [3, 4][seed_i]);
+        assert_eq!(r.scenario.run.seed, r.seed);
+        assert_eq!(serde_json::to_value(r.scenario.lighting.mode).unwrap(), ["enclosure", "cover_off"][mode_i]);
+        assert_eq!(r.scenario.tractor.speed_m_per_s, speeds[speed_i]);
+        assert_eq!(r.scenario.lighting.led_intensity, drawn[led_i]);
+        assert_eq!(r.scenario.pipeline.tracking.min_track_length, 2 + track_i as u32, "range values retried as integers");
+    }
+    // Random samples are a function of the sweep's seed.
+    assert_eq!(samples(&Sweep::load(&sweep_file(&dir, "again", &body(7))).unwrap()), drawn);
+    assert_ne!(samples(&Sweep::load(&sweep_file(&dir, "other", &body(8))).unwrap()), drawn);
+
+    // A range's end is included within 1e-9 steps: 0.1 * 3 is 0.30000000000000004.
+    let v = scenarios::sweep::Vary { key: "k".into(), values: None, range: Some([0.0, 0.3]), step: Some(0.1), samples: None };
+    let got: Vec<f64> = v.values(1, 0).unwrap().iter().map(|x| x.as_float().unwrap()).collect();
+    assert_eq!(got, [0.0, 0.1, 0.2, 0.1 * 3.0]);
+    let v = scenarios::sweep::Vary { range: Some([0.0, 1.0]), step: Some(0.3), ..v };
+    assert_eq!(v.values(1, 0).unwrap().len(), 4, "0, 0.3, 0.6, 0.9: the end is no step");
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn every_shipped_sweep_expands_and_validates() {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../sweeps");
+    let mut names = Vec::new();
+    for entry in std::fs::read_dir(&dir).unwrap() {
+        let p = entry.unwrap().path();
+        if p.extension().is_some_and(|e| e == "toml") {
+            let s = Sweep::load(&p).unwrap_or_else(|e| panic!("{e:#}"));
+            assert!(!s.runs.is_empty(), "{}", p.display());
+            names.push(p.file_stem().unwrap().to_string_lossy().into_owned());
+        }
+    }
+    names.sort();
+    assert_eq!(names, ["ci", "lighting", "speed", "thresholds"]);
+    let ci = Sweep::load(&dir.join("ci.toml")).unwrap();
+    assert!(ci.perception().is_ok() && !ci.file.gate.is_empty());
+    let speed = Sweep::load(&dir.join("speed.toml")).unwrap();
+    let speeds: Vec<f32> = speed.runs.iter().map(|r| r.scenario.tractor.speed_m_per_s).collect();
+    assert_eq!(speeds, [0.5, 0.5, 1.0, 1.0, 1.5, 1.5, 2.0, 2.0, 2.5, 2.5]);
+}
