@@ -645,13 +645,18 @@ fn panic_message(p: &(dyn std::any::Any + Send)) -> String {
 
 /// Runs one point and records it; errors and panics become the record's `error`.
 fn execute(run: &Run, perception: Perception, sweep_gate: &Gate) -> RunRecord {
+    record_run(run, sweep_gate, || {
+        let (report, _) = crate::run_cmd::simulate(&run.scenario, perception, false)?;
+        serde_json::to_value(&report).context("cannot serialise the report")
+    })
+}
+
+/// Times `simulate` (the run's report as JSON), catching errors and panics, and checks
+/// the sweep's and the run's scenario gates on the report.
+fn record_run(run: &Run, sweep_gate: &Gate, simulate: impl FnOnce() -> Result<serde_json::Value>) -> RunRecord {
     let t = Instant::now();
-    let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| crate::run_cmd::simulate(&run.scenario, perception, false)));
-    let (report, error) = match result {
-        Ok(Ok((r, _))) => match serde_json::to_value(&r) {
-            Ok(v) => (Some(v), None),
-            Err(e) => (None, Some(format!("cannot serialise the report: {e}"))),
-        },
+    let (report, error) = match std::panic::catch_unwind(std::panic::AssertUnwindSafe(simulate)) {
+        Ok(Ok(v)) => (Some(v), None),
         Ok(Err(e)) => (None, Some(format!("{e:#}"))),
         Err(p) => (None, Some(format!("panicked: {}", panic_message(p.as_ref())))),
     };
@@ -862,6 +867,27 @@ mod tests {
         assert_eq!(t["a"]["b"]["c"].as_integer(), Some(3));
         assert!(set_dotted(&mut t, "a.b.c.d", toml::Value::Integer(1)).unwrap_err().contains("`a.b.c`"));
         assert!(set_dotted(&mut t, "a..b", toml::Value::Integer(1)).is_err());
+    }
+
+    #[test]
+    fn errors_and_panics_are_recorded_as_failed_runs_and_gates_as_messages() {
+        let mut scenario = Scenario::default();
+        scenario.gate.success_rate_min = Some(0.9);
+        let run = Run { index: 3, key: "k=1,seed=1".into(), seed: 1, params: vec![("k".into(), toml::Value::Integer(1))], scenario };
+        let gate = Gate { collateral_damage_rate_max: Some(0.05), ..Gate::default() };
+        let r = record_run(&run, &gate, || Err(anyhow!("bed generation failed")));
+        assert_eq!((r.run, r.report.is_none()), (3, true));
+        assert_eq!(r.error.as_deref(), Some("bed generation failed"));
+        assert_eq!(r.gates_failed, ["the run failed: bed generation failed"]);
+        let r = record_run(&run, &gate, || panic!("boom"));
+        assert_eq!(r.error.as_deref(), Some("panicked: boom"));
+        assert_eq!(r.params["k"], 1);
+        let report = serde_json::json!({"harvest": {"success_rate": 0.5, "collateral_damage_rate": 0.1}});
+        let r = record_run(&run, &gate, || Ok(report.clone()));
+        assert_eq!(r.error, None);
+        assert_eq!(r.gates_failed.len(), 2, "{:?}", r.gates_failed);
+        assert!(r.gates_failed[0].starts_with("sweep gate collateral_damage_rate_max"), "{:?}", r.gates_failed);
+        assert!(r.gates_failed[1].starts_with("scenario gate success_rate_min"), "{:?}", r.gates_failed);
     }
 
     #[test]

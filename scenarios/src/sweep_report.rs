@@ -55,6 +55,14 @@ pub fn pareto_front(points: &[(f64, f64)]) -> Vec<usize> {
         .collect()
 }
 
+/// The first index with the largest score (ties go to the lowest run).
+fn first_max(indices: impl Iterator<Item = usize>, score: impl Fn(usize) -> f64) -> Option<usize> {
+    indices.fold(None, |best: Option<usize>, i| match best {
+        Some(b) if score(b) >= score(i) => Some(b),
+        _ => Some(i),
+    })
+}
+
 /// A run on a Pareto plot.
 #[derive(Debug, Clone)]
 struct Dot {
@@ -92,7 +100,7 @@ fn pareto_recall_precision(records: &[RunRecord]) -> Option<Pareto> {
         return None;
     }
     let front = pareto_front(&dots.iter().map(|d| (d.x, d.y)).collect::<Vec<_>>());
-    let best = front.iter().copied().max_by(|&a, &b| (dots[a].x * dots[a].y).total_cmp(&(dots[b].x * dots[b].y)));
+    let best = first_max(front.iter().copied(), |i| dots[i].x * dots[i].y);
     let best_text = best.map_or_else(String::new, |i| {
         let d = &dots[i];
         format!("run {} ({}): recall {:.3}, precision {:.3} (recall x precision {:.3})", d.run, d.key, d.x, d.y, d.x * d.y)
@@ -128,7 +136,7 @@ fn pareto_success_damage(records: &[RunRecord]) -> Option<Pareto> {
         return None;
     }
     let front = pareto_front(&dots.iter().map(|d| (-d.x, d.y)).collect::<Vec<_>>());
-    let best = front.iter().copied().filter(|&i| dots[i].x <= COLLATERAL_LIMIT).max_by(|&a, &b| dots[a].y.total_cmp(&dots[b].y));
+    let best = first_max(front.iter().copied().filter(|&i| dots[i].x <= COLLATERAL_LIMIT), |i| dots[i].y);
     let best_text = best.map_or_else(
         || format!("no run on the front has collateral damage <= {:.0} %", 100.0 * COLLATERAL_LIMIT),
         |i| {
@@ -449,6 +457,7 @@ pub fn write(out: &Path, plan: &Plan, records: &[RunRecord]) -> Result<PathBuf> 
 
 #[cfg(test)]
 mod tests {
+    #![allow(clippy::unwrap_used)]
     use super::*;
 
     #[test]
@@ -457,6 +466,33 @@ mod tests {
         let pts = [(1.0, 1.0), (0.5, 0.5), (1.0, 0.5), (0.2, 2.0), (2.0, 0.2), (2.0, 0.2), (0.1, 1.9)];
         assert_eq!(pareto_front(&pts), vec![0, 3, 4, 5]);
         assert!(pareto_front(&[]).is_empty());
+    }
+
+    fn record(run: usize, success: f64, collateral: f64) -> RunRecord {
+        RunRecord {
+            run,
+            key: format!("run{run}"),
+            seed: 1,
+            params: serde_json::Map::new(),
+            report: Some(serde_json::json!({"harvest": {"success_rate": success, "collateral_damage_rate": collateral}})),
+            error: None,
+            gates_failed: Vec::new(),
+            wall_s: 0.0,
+        }
+    }
+
+    #[test]
+    fn the_best_harvest_is_the_most_successful_front_point_within_the_collateral_limit() {
+        // Run 2 has the highest success but 10 % collateral; runs 1 and 3 tie inside the limit.
+        let recs = [record(0, 0.5, 0.0), record(1, 0.8, 0.04), record(2, 0.95, 0.10), record(3, 0.8, 0.04), record(4, 0.7, 0.06)];
+        let p = pareto_success_damage(&recs).unwrap();
+        let front: Vec<usize> = p.front.iter().map(|&i| p.dots[i].run).collect();
+        assert_eq!(front, [0, 1, 2, 3]);
+        assert_eq!(p.best.map(|i| p.dots[i].run), Some(1));
+        assert!(p.best_text.contains("run 1") && p.best_text.contains("80.0 %"), "{}", p.best_text);
+        let none = pareto_success_damage(&[record(0, 0.9, 0.2)]).unwrap();
+        assert!(none.best.is_none() && none.best_text.contains("no run"), "{}", none.best_text);
+        assert!(pareto_recall_precision(&recs).is_none(), "no perception figures");
     }
 
     #[test]
