@@ -15,5 +15,7 @@ pub mod render_cmd;
 pub mod run_cmd;
 pub mod run_report;
 pub mod scenario;
+pub mod sweep;
+pub mod sweep_report;
 
 pub use scenario::{RunParams, Scenario, ScenarioError};
