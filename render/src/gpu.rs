@@ -1,5 +1,11 @@
 //! The wgpu device: adapter selection (lavapipe through Vulkan by default,
 //! `WGPU_BACKEND=gl` for llvmpipe through EGL) with a clear error when none exists.
+//!
+//! Renderers share one process-wide device ([`Gpu::shared`]): wgpu's device and queue
+//! are thread-safe, while separate Vulkan instances created and destroyed on parallel
+//! threads (a sweep's runs) corrupted lavapipe's heap.
+
+use std::sync::{Arc, Mutex};
 
 use crate::error::RenderError;
 
@@ -15,7 +21,25 @@ pub struct Gpu {
     pub max_texture_dimension: u32,
 }
 
+/// The process-wide device, opened on first use.
+static SHARED: Mutex<Option<Arc<Gpu>>> = Mutex::new(None);
+
 impl Gpu {
+    /// The process-wide device, opened on the first call (an error is not cached:
+    /// a later call tries again).
+    ///
+    /// # Errors
+    /// As [`Gpu::new`].
+    pub fn shared() -> Result<Arc<Self>, RenderError> {
+        let mut slot = SHARED.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
+        if let Some(g) = slot.as_ref() {
+            return Ok(Arc::clone(g));
+        }
+        let g = Arc::new(Self::new()?);
+        *slot = Some(Arc::clone(&g));
+        Ok(g)
+    }
+
     /// Opens the default adapter (no window, no surface). `WGPU_BACKEND` picks the
     /// backend (vulkan, gl); `WGPU_ADAPTER_NAME` a specific adapter.
     ///

@@ -284,7 +284,7 @@ struct SceneGpu {
 
 /// Renders a bed from the three cameras of the rig.
 pub struct Renderer {
-    gpu: Gpu,
+    gpu: std::sync::Arc<Gpu>,
     params: CameraParams,
     pipelines: Pipelines,
     bind_layout: wgpu::BindGroupLayout,
@@ -337,7 +337,7 @@ impl Renderer {
     /// No adapter, a device failure or invalid camera parameters.
     pub fn new(params: &CameraParams, camera_count: usize) -> Result<Self, RenderError> {
         params.validate()?;
-        let gpu = Gpu::new()?;
+        let gpu = Gpu::shared()?;
         if params.width > gpu.max_texture_dimension || params.height > gpu.max_texture_dimension {
             return Err(RenderError::InvalidParameter {
                 key: "cameras.width".into(),
