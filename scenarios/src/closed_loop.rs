@@ -29,6 +29,9 @@ use sim::world::WorldView;
 use crate::Scenario;
 use crate::mcap_out::{Cylinder, Recorder, SPEARS_TOPIC, TARGETS_TOPIC, TRACKS_TOPIC};
 
+/// JPEG quality of the camera images in a run's recording.
+pub const RECORD_JPEG_QUALITY: u8 = 90;
+
 /// Radius given to obstacles built from tracks (the pipeline estimates no diameter), m.
 pub const OBSTACLE_RADIUS_M: f32 = 0.007;
 
@@ -185,20 +188,13 @@ impl<'b> PipelineTargets<'b> {
         let robot = Affine3A::from_translation(view.platform_rig_m.as_vec3());
         rec.transforms(&view.world_from_rig, &cams, &[("robot_platform", robot)], t_ns).with_context(ctx)?;
         for c in shots {
-            let mut png = Vec::new();
-            image::ImageEncoder::write_image(
-                image::codecs::png::PngEncoder::new_with_quality(
-                    &mut png,
-                    image::codecs::png::CompressionType::Fast,
-                    image::codecs::png::FilterType::Sub,
-                ),
-                &c.rgb,
-                c.width,
-                c.height,
-                image::ExtendedColorType::Rgb8,
-            )
-            .context("encoding a camera image as PNG")?;
-            rec.camera(c, &png, t_ns).with_context(ctx)?;
+            // JPEG (quality 90): a run's recording is for looking at; PNG would be
+            // about 2 MB per image at 1024x768, JPEG is about a tenth of it.
+            let mut jpeg = Vec::new();
+            image::codecs::jpeg::JpegEncoder::new_with_quality(&mut jpeg, RECORD_JPEG_QUALITY)
+                .encode(&c.rgb, c.width, c.height, image::ExtendedColorType::Rgb8)
+                .context("encoding a camera image as JPEG")?;
+            rec.camera_encoded(c, &jpeg, "jpeg", t_ns).with_context(ctx)?;
         }
         let pieces: Vec<Cylinder> = view
             .pieces

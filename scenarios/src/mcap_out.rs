@@ -115,8 +115,17 @@ impl<W: Write + Seek> Recorder<W> {
     /// # Errors
     /// The image cannot be encoded or written.
     pub fn camera(&mut self, img: &CameraImage, png: &[u8], t_ns: u64) -> Result<()> {
-        let b64 = base64::engine::general_purpose::STANDARD.encode(png);
-        let msg = json!({"timestamp": time(t_ns), "frame_id": img.name, "data": b64, "format": "png"});
+        self.camera_encoded(img, png, "png", t_ns)
+    }
+
+    /// One camera's encoded image (`format`: `png` or `jpeg`) and its calibration at
+    /// `t_ns` (nanoseconds).
+    ///
+    /// # Errors
+    /// The message cannot be written.
+    pub fn camera_encoded(&mut self, img: &CameraImage, data: &[u8], format: &str, t_ns: u64) -> Result<()> {
+        let b64 = base64::engine::general_purpose::STANDARD.encode(data);
+        let msg = json!({"timestamp": time(t_ns), "frame_id": img.name, "data": b64, "format": format});
         let props = json!({"timestamp": {"type": "object"}, "frame_id": {"type": "string"}, "data": {"type": "string", "contentEncoding": "base64"}, "format": {"type": "string"}});
         self.write(&format!("/{}/image", img.name), "foxglove.CompressedImage", props, t_ns, &msg)?;
         let k = img.intrinsics;

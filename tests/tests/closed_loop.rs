@@ -162,6 +162,13 @@ fn a_recorded_closed_loop_reads_back_with_foxglove_schemas() {
             let children: Vec<&str> = v["transforms"].as_array().unwrap().iter().map(|t| t["child_frame_id"].as_str().unwrap()).collect();
             assert_eq!(children, ["rig", "cam0", "cam1", "cam2", "robot_platform"]);
         }
+        if schema.name == "foxglove.CompressedImage" {
+            use base64::Engine;
+            assert_eq!(v["format"], "jpeg");
+            let data = base64::engine::general_purpose::STANDARD.decode(v["data"].as_str().unwrap()).unwrap();
+            let img = image::load_from_memory_with_format(&data, image::ImageFormat::Jpeg).expect("a JPEG image");
+            assert_eq!((img.width(), img.height()), (320, 240));
+        }
         if m.channel.topic == "/perception/targets" {
             last_targets = v["entities"][0]["cylinders"].as_array().unwrap().len();
         }
