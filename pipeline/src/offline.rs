@@ -288,15 +288,7 @@ pub fn perceive_folder(opts: &PerceiveOptions) -> Result<PerceiveReport, Offline
                 .tracks
                 .iter()
                 .filter(|t| t.targeted)
-                .map(|t| HarvestTarget {
-                    track_id: t.track_id,
-                    frame: step.frame,
-                    t_s,
-                    x_m: t.state[0],
-                    y_m: t.state[1],
-                    height_m: t.state[2],
-                    cut_point_m: [t.state[0], t.state[1], opts.config.decision.cut_height_m],
-                })
+                .map(|t| t.as_harvest_target(step.frame, t_s, opts.config.decision.cut_height_m))
                 .collect();
             let img = crate::overlay::compose_overlay(&step, pipeline.grid(), pipeline.cameras(), &refs, &marks);
             let path = overlay_dir.join(format!("{index:06}.png"));

@@ -120,6 +120,16 @@ pub struct TrackReport {
     pub targeted: bool,
 }
 
+impl TrackReport {
+    /// The track's current estimate as a harvest mark at `frame` / `t_s` (for drawing
+    /// the targeted tracks of a step), cut point `cut_height_m` above the ground.
+    #[must_use]
+    pub fn as_harvest_target(&self, frame: u64, t_s: f64, cut_height_m: f64) -> HarvestTarget {
+        let [x, y, l] = self.state;
+        HarvestTarget { track_id: self.track_id, frame, t_s, x_m: x, y_m: y, height_m: l, cut_point_m: [x, y, cut_height_m] }
+    }
+}
+
 /// The result of one timestep.
 #[derive(Debug, Clone)]
 pub struct StepOutput {

@@ -347,20 +347,8 @@ impl TargetSource for PipelineTargets<'_> {
             }
         }
         if self.overlay_at.contains(&frame) {
-            let marks: Vec<HarvestTarget> = step
-                .tracks
-                .iter()
-                .filter(|t| t.targeted)
-                .map(|tr| HarvestTarget {
-                    track_id: tr.track_id,
-                    frame: step.frame,
-                    t_s: t,
-                    x_m: tr.state[0],
-                    y_m: tr.state[1],
-                    height_m: tr.state[2],
-                    cut_point_m: [tr.state[0], tr.state[1], self.cut_height_m],
-                })
-                .collect();
+            let marks: Vec<HarvestTarget> =
+                step.tracks.iter().filter(|tr| tr.targeted).map(|tr| tr.as_harvest_target(step.frame, t, self.cut_height_m)).collect();
             let image = pipeline::overlay::compose_overlay(&step, self.pipeline.grid(), self.pipeline.cameras(), &refs, &marks);
             self.log.overlays.push(OverlayFrame { frame, t_s: t, image });
         }
