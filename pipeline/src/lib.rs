@@ -14,6 +14,7 @@
 //! [`Pipeline`] runs them per timestep; [`offline`] runs a folder of frames
 //! (`harvest-twin perceive`). All thresholds are in [`config::PipelineConfig`].
 
+pub mod akaze;
 pub mod calib;
 pub mod config;
 pub mod decision;
