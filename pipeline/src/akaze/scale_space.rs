@@ -47,11 +47,16 @@ const MIN_LEVEL_HEIGHT_PX: usize = 40;
 /// Half-width of the descriptor's footprint in units of sigma_size: pattern size 10 rotated
 /// by any angle, 10 √2. Keypoints are searched at least this far (plus 1 px) from the border.
 const DESCRIPTOR_RADIUS_SIGMAS: f32 = 14.142_136;
+/// Image rows per rayon task: enough work (≥ 10 µs at the widths used) to amortise the
+/// task overhead, few enough to balance two to eight cores on a 40-row level.
+const ROWS_PER_TASK: usize = 8;
+/// Pixels per rayon task in per-pixel maps.
+const PIXELS_PER_TASK: usize = 16 * 1024;
 /// Centre weight of the Scharr smoothing kernel [1, 10/3, 1] (Weickert & Scharr 2002).
 const SCHARR_CENTRE: f32 = 10.0 / 3.0;
 
 /// A row-major f32 image.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, Default)]
 pub(crate) struct Plane {
     pub w: usize,
     pub h: usize,
@@ -61,6 +66,12 @@ pub(crate) struct Plane {
 impl Plane {
     pub(crate) fn new(w: usize, h: usize) -> Self {
         Self { w, h, data: vec![0.0; w * h] }
+    }
+
+    /// Gives the plane the size w x h, keeping its allocation; the values are unspecified.
+    fn reshape(&mut self, w: usize, h: usize) {
+        self.data.resize(w * h, 0.0);
+        (self.w, self.h) = (w, h);
     }
 
     /// Value at a pixel clamped into the image.
@@ -117,45 +128,52 @@ fn border_index(i: isize, n: usize, border: Border) -> usize {
     }
 }
 
-/// Correlation along rows with sparse taps (offset px, weight).
-fn filter_rows(src: &Plane, taps: &[(isize, f32)], border: Border) -> Plane {
+/// Correlation along rows with sparse taps (offset px, weight), written into `out`.
+fn filter_rows(src: &Plane, taps: &[(isize, f32)], border: Border, out: &mut Plane) {
     let (w, h) = (src.w, src.h);
     let pad = taps.iter().map(|t| t.0.unsigned_abs()).max().unwrap_or(0);
-    let mut out = Plane::new(w, h);
-    out.data.par_chunks_mut(w).zip(src.data.par_chunks(w)).for_each_init(
+    out.reshape(w, h);
+    out.data.par_chunks_mut(w).zip(src.data.par_chunks(w)).with_min_len(ROWS_PER_TASK).for_each_init(
         || vec![0.0f32; w + 2 * pad],
         |buf, (o, s)| {
-            for (i, b) in buf.iter_mut().enumerate() {
-                *b = s[border_index(i as isize - pad as isize, w, border)];
+            buf[pad..pad + w].copy_from_slice(s);
+            for i in (0..pad).chain(pad + w..w + 2 * pad) {
+                buf[i] = s[border_index(i as isize - pad as isize, w, border)];
             }
-            for &(off, wt) in taps {
+            for (t, &(off, wt)) in taps.iter().enumerate() {
                 let start = (pad as isize + off) as usize;
-                for (d, v) in o.iter_mut().zip(&buf[start..start + w]) {
-                    *d += wt * v;
+                let seg = &buf[start..start + w];
+                if t == 0 {
+                    o.iter_mut().zip(seg).for_each(|(d, v)| *d = wt * v);
+                } else {
+                    o.iter_mut().zip(seg).for_each(|(d, v)| *d += wt * v);
                 }
             }
         },
     );
-    out
 }
 
-/// Correlation along columns with sparse taps (offset px, weight).
-fn filter_cols(src: &Plane, taps: &[(isize, f32)], border: Border) -> Plane {
+/// Correlation along columns with sparse taps (offset px, weight), written into `out`.
+fn filter_cols(src: &Plane, taps: &[(isize, f32)], border: Border, out: &mut Plane) {
     let (w, h) = (src.w, src.h);
-    let mut out = Plane::new(w, h);
-    out.data.par_chunks_mut(w).enumerate().for_each(|(y, o)| {
-        for &(off, wt) in taps {
+    out.reshape(w, h);
+    out.data.par_chunks_mut(w).enumerate().with_min_len(ROWS_PER_TASK).for_each(|(y, o)| {
+        for (t, &(off, wt)) in taps.iter().enumerate() {
             let yy = border_index(y as isize + off, h, border);
-            for (d, v) in o.iter_mut().zip(&src.data[yy * w..(yy + 1) * w]) {
-                *d += wt * v;
+            let row = &src.data[yy * w..(yy + 1) * w];
+            if t == 0 {
+                o.iter_mut().zip(row).for_each(|(d, v)| *d = wt * v);
+            } else {
+                o.iter_mut().zip(row).for_each(|(d, v)| *d += wt * v);
             }
         }
     });
-    out
 }
 
-fn sep_filter(src: &Plane, row_taps: &[(isize, f32)], col_taps: &[(isize, f32)], border: Border) -> Plane {
-    filter_cols(&filter_rows(src, row_taps, border), col_taps, border)
+/// Separable correlation: rows then columns, `tmp` holding the intermediate.
+fn sep_filter(src: &Plane, row_taps: &[(isize, f32)], col_taps: &[(isize, f32)], border: Border, tmp: &mut Plane, out: &mut Plane) {
+    filter_rows(src, row_taps, border, tmp);
+    filter_cols(tmp, col_taps, border, out);
 }
 
 /// Normalised Gaussian taps of odd size `ksize` (OpenCV `getGaussianKernel`).
@@ -173,9 +191,9 @@ fn gaussian_ksize(sigma: f32) -> usize {
     k | 1
 }
 
-fn gaussian_blur(src: &Plane, ksize: usize, sigma: f32) -> Plane {
+fn gaussian_blur(src: &Plane, ksize: usize, sigma: f32, tmp: &mut Plane, out: &mut Plane) {
     let taps = gaussian_taps(ksize, sigma);
-    sep_filter(src, &taps, &taps, Border::Replicate)
+    sep_filter(src, &taps, &taps, Border::Replicate, tmp, out);
 }
 
 /// Derivative taps at scale s: (L(x+s) - L(x-s)) / (2s), a derivative per px.
@@ -193,13 +211,22 @@ fn smoothing_taps(s: usize) -> [(isize, f32); 3] {
 }
 
 /// d/dx at scale s (Scharr dilated to s), reflect-101 borders as OpenCV's sepFilter2D.
-fn dx(src: &Plane, s: usize) -> Plane {
-    sep_filter(src, &derivative_taps(s), &smoothing_taps(s), Border::Reflect101)
+fn dx(src: &Plane, s: usize, tmp: &mut Plane, out: &mut Plane) {
+    sep_filter(src, &derivative_taps(s), &smoothing_taps(s), Border::Reflect101, tmp, out);
 }
 
 /// d/dy at scale s.
-fn dy(src: &Plane, s: usize) -> Plane {
-    sep_filter(src, &smoothing_taps(s), &derivative_taps(s), Border::Reflect101)
+fn dy(src: &Plane, s: usize, tmp: &mut Plane, out: &mut Plane) {
+    sep_filter(src, &smoothing_taps(s), &derivative_taps(s), Border::Reflect101, tmp, out);
+}
+
+/// Reusable intermediate planes.
+#[derive(Default)]
+struct Scratch {
+    tmp: Plane,
+    a: Plane,
+    b: Plane,
+    c: Plane,
 }
 
 /// Contrast factor k: the `CONTRAST_PERCENTILE` of the histogram of non-zero gradient
@@ -237,23 +264,22 @@ fn contrast_factor(lx: &Plane, ly: &Plane) -> f32 {
     CONTRAST_FALLBACK
 }
 
-/// Perona–Malik g2 conductivity from the Scharr gradient of `smooth` (BMVC eq. 2).
-fn conductivity_g2(smooth: &Plane, k: f32) -> Plane {
-    let lx = dx(smooth, 1);
-    let ly = dy(smooth, 1);
+/// Perona–Malik g2 conductivity from the Scharr gradient of `smooth` (BMVC eq. 2), in `sc.c`.
+fn conductivity_g2(smooth: &Plane, k: f32, sc: &mut Scratch) {
+    dx(smooth, 1, &mut sc.tmp, &mut sc.a);
+    dy(smooth, 1, &mut sc.tmp, &mut sc.b);
     let inv_k2 = 1.0 / (k * k);
-    let mut c = lx;
-    c.data.par_iter_mut().zip(ly.data.par_iter()).for_each(|(gx, gy)| {
-        *gx = 1.0 / (1.0 + (*gx * *gx + gy * gy) * inv_k2);
+    sc.c.reshape(smooth.w, smooth.h);
+    sc.c.data.par_iter_mut().zip(sc.a.data.par_iter().zip(sc.b.data.par_iter())).with_min_len(PIXELS_PER_TASK).for_each(|(c, (gx, gy))| {
+        *c = 1.0 / (1.0 + (gx * gx + gy * gy) * inv_k2);
     });
-    c
 }
 
 /// One explicit step L + tau · div(c ∇L) (BMVC eq. 5), written into `out`.
 fn diffusion_step(lt: &Plane, c: &Plane, tau: f32, out: &mut Plane) {
     let (w, h) = (lt.w, lt.h);
     let half_tau = 0.5 * tau;
-    out.data.par_chunks_mut(w).enumerate().for_each(|(y, o)| {
+    out.data.par_chunks_mut(w).enumerate().with_min_len(ROWS_PER_TASK).for_each(|(y, o)| {
         let l = &lt.data[y * w..(y + 1) * w];
         let cc = &c.data[y * w..(y + 1) * w];
         // Horizontal fluxes (no flux across the left/right border).
@@ -287,7 +313,7 @@ fn diffusion_step(lt: &Plane, c: &Plane, tau: f32, out: &mut Plane) {
 fn downsample(src: &Plane) -> Plane {
     let (w, h) = (src.w / 2, src.h / 2);
     let mut out = Plane::new(w, h);
-    out.data.par_chunks_mut(w.max(1)).enumerate().for_each(|(y, o)| {
+    out.data.par_chunks_mut(w.max(1)).enumerate().with_min_len(ROWS_PER_TASK).for_each(|(y, o)| {
         let r0 = &src.data[2 * y * src.w..];
         let r1 = &src.data[(2 * y + 1) * src.w..];
         for (x, v) in o.iter_mut().enumerate() {
@@ -298,17 +324,22 @@ fn downsample(src: &Plane) -> Plane {
 }
 
 /// Derivatives at the level's scale and the scale-normalised Hessian determinant (eq. 8).
-fn derivatives(smooth: &Plane, s: usize) -> (Plane, Plane, Plane) {
-    let lx = dx(smooth, s);
-    let ly = dy(smooth, s);
-    let lxx = dx(&lx, s);
-    let lxy = dy(&lx, s);
-    let lyy = dy(&ly, s);
+fn derivatives(smooth: &Plane, s: usize, sc: &mut Scratch) -> (Plane, Plane, Plane) {
+    let (mut lx, mut ly) = (Plane::default(), Plane::default());
+    dx(smooth, s, &mut sc.tmp, &mut lx);
+    dy(smooth, s, &mut sc.tmp, &mut ly);
+    dx(&lx, s, &mut sc.tmp, &mut sc.a);
+    dy(&lx, s, &mut sc.tmp, &mut sc.b);
+    dy(&ly, s, &mut sc.tmp, &mut sc.c);
     let norm = (s * s * s * s) as f32;
-    let mut det = lxx;
-    det.data.par_iter_mut().zip(lyy.data.par_iter().zip(lxy.data.par_iter())).for_each(|(xx, (yy, xy))| {
-        *xx = (*xx * yy - xy * xy) * norm;
-    });
+    let mut det = Plane::default();
+    det.reshape(smooth.w, smooth.h);
+    let (lxx, lxy, lyy) = (&sc.a.data, &sc.b.data, &sc.c.data);
+    det.data.par_iter_mut().zip(lxx.par_iter().zip(lyy.par_iter().zip(lxy.par_iter()))).with_min_len(PIXELS_PER_TASK).for_each(
+        |(d, (xx, (yy, xy)))| {
+            *d = (xx * yy - xy * xy) * norm;
+        },
+    );
     (lx, ly, det)
 }
 
@@ -352,13 +383,18 @@ fn level_specs(w: usize, h: usize, octaves: u32, sublevels: u32) -> Vec<LevelSpe
 pub(crate) fn build(img: &Plane, octaves: u32, sublevels: u32) -> Vec<Level> {
     let specs = level_specs(img.w, img.h, octaves, sublevels);
     let mut levels: Vec<Level> = Vec::with_capacity(specs.len());
-    let mut k = contrast_factor(&dx(&gaussian_blur(img, 5, GRADIENT_SIGMA_PX), 1), &dy(&gaussian_blur(img, 5, GRADIENT_SIGMA_PX), 1));
-    let mut scratch = Plane::new(0, 0);
+    let mut sc = Scratch::default();
+    let mut smooth = Plane::default();
+    gaussian_blur(img, 5, GRADIENT_SIGMA_PX, &mut sc.tmp, &mut smooth);
+    dx(&smooth, 1, &mut sc.tmp, &mut sc.a);
+    dy(&smooth, 1, &mut sc.tmp, &mut sc.b);
+    let mut k = contrast_factor(&sc.a, &sc.b);
+    let mut scratch = Plane::default();
     for (i, spec) in specs.iter().enumerate() {
-        let (lt, smooth) = match levels.last() {
+        let lt = match levels.last() {
             None => {
-                let base = gaussian_blur(img, gaussian_ksize(BASE_SIGMA_PX), BASE_SIGMA_PX);
-                (base.clone(), base)
+                gaussian_blur(img, gaussian_ksize(BASE_SIGMA_PX), BASE_SIGMA_PX, &mut sc.tmp, &mut smooth);
+                smooth.clone()
             }
             Some(prev) => {
                 let mut lt = if spec.octave > prev.octave {
@@ -367,20 +403,18 @@ pub(crate) fn build(img: &Plane, octaves: u32, sublevels: u32) -> Vec<Level> {
                 } else {
                     prev.lt.clone()
                 };
-                let smooth = gaussian_blur(&lt, 5, GRADIENT_SIGMA_PX);
-                let c = conductivity_g2(&smooth, k);
-                if scratch.w != lt.w || scratch.h != lt.h {
-                    scratch = Plane::new(lt.w, lt.h);
-                }
+                gaussian_blur(&lt, 5, GRADIENT_SIGMA_PX, &mut sc.tmp, &mut smooth);
+                conductivity_g2(&smooth, k, &mut sc);
+                scratch.reshape(lt.w, lt.h);
                 for tau in fed_cycle_for_time(spec.time - specs[i - 1].time, TAU_MAX) {
-                    diffusion_step(&lt, &c, tau, &mut scratch);
+                    diffusion_step(&lt, &sc.c, tau, &mut scratch);
                     std::mem::swap(&mut lt, &mut scratch);
                 }
-                (lt, smooth)
+                lt
             }
         };
         debug_assert_eq!((lt.w, lt.h), (spec.w, spec.h));
-        let (lx, ly, ldet) = derivatives(&smooth, spec.sigma_size);
+        let (lx, ly, ldet) = derivatives(&smooth, spec.sigma_size, &mut sc);
         levels.push(Level {
             octave: spec.octave,
             sigma_px: spec.sigma_px,
@@ -414,9 +448,10 @@ mod tests {
     #[test]
     fn derivatives_of_a_ramp_are_its_slopes_at_every_scale() {
         let p = ramp(40, 30);
+        let (mut tmp, mut gx, mut gy) = (Plane::default(), Plane::default(), Plane::default());
         for s in 1..5 {
-            let gx = dx(&p, s);
-            let gy = dy(&p, s);
+            dx(&p, s, &mut tmp, &mut gx);
+            dy(&p, s, &mut tmp, &mut gy);
             // Away from the border (reflection flips the slope there).
             for y in 6..24 {
                 for x in 6..34 {
