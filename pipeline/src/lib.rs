@@ -11,6 +11,8 @@
 //! 4. [`flow`] + [`tracking`] — U_k from pyramidal LK, Kalman filter per track;
 //! 5. [`decision`] — harvest targets, cut point 2 cm above ground.
 //!
+//! For the extrinsic calibration (DESIGN §5.1), [`akaze`] detects and describes features.
+//!
 //! [`Pipeline`] runs them per timestep; [`offline`] runs a folder of frames
 //! (`harvest-twin perceive`). All thresholds are in [`config::PipelineConfig`].
 

@@ -272,3 +272,24 @@ fn max_keypoints_keeps_the_strongest() {
     assert!(all.windows(2).all(|w| w[0].response >= w[1].response));
     assert!(all.iter().all(|k| k.response > 0.001));
 }
+
+#[test]
+fn results_are_identical_for_one_and_two_threads() {
+    let img = render(&blobs(3), &Similarity { scale: 1.0, theta_rad: 0.2, shift_px: [0.0, 0.0] });
+    let cfg = AkazeConfig { max_keypoints: 0, ..AkazeConfig::default() };
+    let run = |threads: usize| {
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+        pool.install(|| detect_and_describe(&img, &cfg).unwrap())
+    };
+    let (k1, d1) = run(1);
+    let (k2, d2) = run(2);
+    assert!(!k1.is_empty());
+    assert_eq!(k1.len(), k2.len());
+    for (a, b) in k1.iter().zip(&k2) {
+        assert_eq!(
+            (a.x_px.to_bits(), a.y_px.to_bits(), a.angle_rad.to_bits(), a.response.to_bits()),
+            (b.x_px.to_bits(), b.y_px.to_bits(), b.angle_rad.to_bits(), b.response.to_bits())
+        );
+    }
+    assert_eq!(d1, d2);
+}
