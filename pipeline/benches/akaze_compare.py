@@ -13,8 +13,7 @@ run on the same PNG (after CLAHE, as the calibration does, unless --clahe 0):
   keypoints, and the 200 strongest of each side, the calibration's budget); for keypoints
   at the same place (0.5 px) and octave, the mean Hamming distance between the two
   descriptors (486 bits, same bit order) and the median orientation difference;
-  the median ms per image of each (OpenCV with cv2.getNumThreads() threads, ours with
-  rayon's default).
+  the median ms per image of each (both with their default threads, or --threads N).
 """
 import argparse
 import json
@@ -72,11 +71,12 @@ def main():
     ap.add_argument("--thresholds", default="0.001,0.0002")
     ap.add_argument("--clahe", type=float, default=2.0, help="CLAHE clip limit (8x8 tiles); 0 = none")
     ap.add_argument("--repeat", type=int, default=5)
-    ap.add_argument("--threads", type=int, default=-1, help="cv2.setNumThreads (default: OpenCV's)")
+    ap.add_argument("--threads", type=int, default=0, help="threads for both (cv2.setNumThreads, RAYON_NUM_THREADS); 0: their defaults")
     ap.add_argument("--workdir", default="/tmp/akaze_compare")
     a = ap.parse_args()
-    if a.threads >= 0:
+    if a.threads > 0:
         cv2.setNumThreads(a.threads)
+        os.environ["RAYON_NUM_THREADS"] = str(a.threads)
     os.makedirs(a.workdir, exist_ok=True)
     src = cv2.imread(a.image, cv2.IMREAD_GRAYSCALE)
     if src is None:

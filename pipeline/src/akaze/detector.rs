@@ -11,7 +11,7 @@
 //! Deliberate difference: the same-level neighbour search is a centred disc (OpenCV's loop
 //! bounds leave out the last row and column of the square it filters with a disc).
 
-use super::scale_space::Level;
+use super::scale_space::{Level, Plane};
 use rayon::prelude::*;
 
 /// A detected keypoint before orientation, in input-image pixels.
@@ -25,98 +25,132 @@ pub(crate) struct RawKeypoint {
     pub octave: u32,
 }
 
-/// The first marked pixel of `mask` (w x h) within distance `r` of (x, y), if any.
-fn find_neighbour(mask: &[bool], w: usize, h: usize, x: usize, y: usize, r: usize) -> Option<usize> {
-    let (x0, x1) = (x.saturating_sub(r), (x + r).min(w.saturating_sub(1)));
-    let (y0, y1) = (y.saturating_sub(r), (y + r).min(h.saturating_sub(1)));
-    let r2 = (r * r) as isize;
-    for yy in y0..=y1 {
-        for xx in x0..=x1 {
-            let idx = yy * w + xx;
-            if mask[idx] {
-                let (ddx, ddy) = (xx as isize - x as isize, yy as isize - y as isize);
-                if ddx * ddx + ddy * ddy <= r2 {
-                    return Some(idx);
+/// A response maximum of one level (level pixels).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct Candidate {
+    pub x: usize,
+    pub y: usize,
+    /// The response L_det at (x, y).
+    pub value: f32,
+    /// Sub-pixel offset of the quadratic fit; None when unstable (the candidate still
+    /// suppresses weaker neighbours, as in OpenCV, but is not reported).
+    pub offset: Option<(f32, f32)>,
+}
+
+/// Marks of candidates on a w x h grid: index + 1 into a candidate list, 0 for none.
+/// Allocated zeroed, so only the pages around candidates are ever touched.
+struct Marks {
+    w: usize,
+    h: usize,
+    idx: Vec<u32>,
+}
+
+impl Marks {
+    fn new(w: usize, h: usize) -> Self {
+        Self { w, h, idx: vec![0; w * h] }
+    }
+
+    /// The first mark (raster order) within distance `r` of (x, y), if any.
+    fn find_neighbour(&self, x: usize, y: usize, r: usize) -> Option<usize> {
+        let (x0, x1) = (x.saturating_sub(r), (x + r).min(self.w.saturating_sub(1)));
+        let (y0, y1) = (y.saturating_sub(r), (y + r).min(self.h.saturating_sub(1)));
+        let r2 = (r * r) as isize;
+        for yy in y0..=y1 {
+            for xx in x0..=x1 {
+                let m = self.idx[yy * self.w + xx];
+                if m != 0 {
+                    let (ddx, ddy) = (xx as isize - x as isize, yy as isize - y as isize);
+                    if ddx * ddx + ddy * ddy <= r2 {
+                        return Some(m as usize - 1);
+                    }
                 }
             }
         }
+        None
     }
-    None
 }
 
-/// Candidates of one level: thresholded 8-neighbour maxima, thinned within sigma_size.
-fn level_maxima(level: &Level, threshold: f32) -> Vec<bool> {
-    let (w, h) = (level.ldet.w, level.ldet.h);
-    let d = &level.ldet.data;
-    let mut mask = vec![false; w * h];
-    let b = level.border;
-    if b + 1 >= h || b + 1 >= w || 2 * b >= w || 2 * b >= h {
-        return mask;
+/// Candidates of one level (determinant `det`): above `threshold`, strictly greater than
+/// their 8 neighbours, at least `border` px from the edges; of two within `radius` px
+/// (sigma_size), the weaker is dropped, scanning in raster order as OpenCV.
+pub(crate) fn level_maxima(det: &Plane, border: usize, radius: usize, threshold: f32) -> Vec<Candidate> {
+    let (w, h) = (det.w, det.h);
+    let b = border;
+    if 2 * b >= w || 2 * b >= h || b == 0 {
+        return Vec::new();
     }
-    for y in b..h - b {
-        for x in b..w - b {
-            let i = y * w + x;
-            let v = d[i];
-            if !v.is_finite() || v <= threshold {
-                continue;
-            }
-            let neighbours = [i - w - 1, i - w, i - w + 1, i - 1, i + 1, i + w - 1, i + w, i + w + 1];
-            if neighbours.iter().any(|&j| d[j] >= v) {
-                continue;
-            }
-            if let Some(j) = find_neighbour(&mask, w, h, x, y, level.sigma_size) {
-                if v > d[j] {
-                    mask[j] = false;
-                } else {
-                    continue;
+    let d = &det.data;
+    let raw: Vec<(usize, usize, f32)> = (b..h - b)
+        .into_par_iter()
+        .with_min_len(8)
+        .flat_map_iter(|y| {
+            (b..w - b).filter_map(move |x| {
+                let i = y * w + x;
+                let v = d[i];
+                if !v.is_finite() || v <= threshold {
+                    return None;
                 }
+                let neighbours = [i - w - 1, i - w, i - w + 1, i - 1, i + 1, i + w - 1, i + w, i + w + 1];
+                if neighbours.iter().any(|&j| d[j] >= v) { None } else { Some((x, y, v)) }
+            })
+        })
+        .collect();
+    let mut marks = Marks::new(w, h);
+    let mut kept: Vec<Option<Candidate>> = Vec::with_capacity(raw.len());
+    for (x, y, value) in raw {
+        if let Some(j) = marks.find_neighbour(x, y, radius) {
+            let Some(old) = kept[j] else { continue };
+            if value > old.value {
+                marks.idx[old.y * w + old.x] = 0;
+                kept[j] = None;
+            } else {
+                continue;
             }
-            mask[i] = true;
         }
+        kept.push(Some(Candidate { x, y, value, offset: quadratic_offset(d, w, y * w + x) }));
+        marks.idx[y * w + x] = kept.len() as u32;
     }
-    mask
+    kept.into_iter().flatten().collect()
 }
 
-/// The keypoint masks of all levels after same-level and cross-level suppression.
-fn scale_space_maxima(levels: &[Level], threshold: f32) -> Vec<Vec<bool>> {
-    let mut masks: Vec<Vec<bool>> = levels.par_iter().map(|l| level_maxima(l, threshold)).collect();
-    // A keypoint suppresses weaker ones on the finer level below it.
+/// Cross-level suppression: a candidate removes a weaker one on the finer level below it
+/// within its own size projected onto that level, then (second sweep, coarse to fine) on
+/// the coarser level above it within that level's size. Returns the survivors per level.
+fn suppress_across_levels(levels: &[Level]) -> Vec<Vec<Option<Candidate>>> {
+    let mut alive: Vec<Vec<Option<Candidate>>> = levels.iter().map(|l| l.candidates.iter().copied().map(Some).collect()).collect();
+    let mut marks: Vec<Marks> = levels
+        .iter()
+        .map(|l| {
+            let mut m = Marks::new(l.lt.w, l.lt.h);
+            for (k, c) in l.candidates.iter().enumerate() {
+                m.idx[c.y * l.lt.w + c.x] = k as u32 + 1;
+            }
+            m
+        })
+        .collect();
+    let mut suppress = |from: usize, to: usize, project: &dyn Fn(usize) -> usize, radius: usize| {
+        let (tw, th) = (marks[to].w, marks[to].h);
+        for k in 0..alive[from].len() {
+            let Some(c) = alive[from][k] else { continue };
+            let (px, py) = (project(c.x).min(tw - 1), project(c.y).min(th - 1));
+            if let Some(j) = marks[to].find_neighbour(px, py, radius)
+                && let Some(other) = alive[to][j]
+                && c.value > other.value
+            {
+                alive[to][j] = None;
+                marks[to].idx[other.y * tw + other.x] = 0;
+            }
+        }
+    };
     for i in 1..levels.len() {
-        let (lo, hi) = masks.split_at_mut(i);
-        let (prev_mask, mask) = (&mut lo[i - 1], &hi[0]);
-        let (cur, prev) = (&levels[i], &levels[i - 1]);
-        let ratio = (cur.ratio / prev.ratio) as usize;
-        let radius = cur.sigma_size * ratio;
-        let (w, pw, ph) = (cur.ldet.w, prev.ldet.w, prev.ldet.h);
-        for (j, _) in mask.iter().enumerate().filter(|(_, m)| **m) {
-            let (x, y) = (j % w, j / w);
-            let (px, py) = ((x * ratio).min(pw - 1), (y * ratio).min(ph - 1));
-            if let Some(k) = find_neighbour(prev_mask, pw, ph, px, py, radius)
-                && cur.ldet.data[j] > prev.ldet.data[k]
-            {
-                prev_mask[k] = false;
-            }
-        }
+        let ratio = (levels[i].ratio / levels[i - 1].ratio) as usize;
+        suppress(i, i - 1, &|v| v * ratio, levels[i].sigma_size * ratio);
     }
-    // And on the coarser level above it.
     for i in (0..levels.len().saturating_sub(1)).rev() {
-        let (lo, hi) = masks.split_at_mut(i + 1);
-        let (mask, next_mask) = (&lo[i], &mut hi[0]);
-        let (cur, next) = (&levels[i], &levels[i + 1]);
-        let ratio = (next.ratio / cur.ratio) as usize;
-        let radius = next.sigma_size;
-        let (w, nw, nh) = (cur.ldet.w, next.ldet.w, next.ldet.h);
-        for (j, _) in mask.iter().enumerate().filter(|(_, m)| **m) {
-            let (x, y) = (j % w, j / w);
-            let (nx, ny) = ((x / ratio).min(nw - 1), (y / ratio).min(nh - 1));
-            if let Some(k) = find_neighbour(next_mask, nw, nh, nx, ny, radius)
-                && cur.ldet.data[j] > next.ldet.data[k]
-            {
-                next_mask[k] = false;
-            }
-        }
+        let ratio = (levels[i + 1].ratio / levels[i].ratio) as usize;
+        suppress(i, i + 1, &|v| v / ratio, levels[i + 1].sigma_size);
     }
-    masks
+    alive
 }
 
 /// Sub-pixel offset of the maximum of the quadratic through the 3x3 neighbourhood of `i`:
@@ -138,24 +172,21 @@ pub(crate) fn quadratic_offset(d: &[f32], w: usize, i: usize) -> Option<(f32, f3
     (ox.abs() <= 1.0 && oy.abs() <= 1.0 && ox.is_finite() && oy.is_finite()).then_some((ox, oy))
 }
 
-/// All keypoints of the evolution above `threshold`, in input-image pixels.
-pub(crate) fn detect(levels: &[Level], threshold: f32) -> Vec<RawKeypoint> {
-    let masks = scale_space_maxima(levels, threshold);
+/// All keypoints of the evolution, in input-image pixels.
+pub(crate) fn detect(levels: &[Level]) -> Vec<RawKeypoint> {
     let mut out = Vec::new();
-    for (li, (level, mask)) in levels.iter().zip(&masks).enumerate() {
-        let w = level.ldet.w;
+    for (li, (level, alive)) in levels.iter().zip(suppress_across_levels(levels)).enumerate() {
         let r = level.ratio;
-        for (i, _) in mask.iter().enumerate().filter(|(_, m)| **m) {
-            let Some((ox, oy)) = quadratic_offset(&level.ldet.data, w, i) else { continue };
-            let (x, y) = ((i % w) as f32, (i / w) as f32);
+        for c in alive.into_iter().flatten() {
+            let Some((ox, oy)) = c.offset else { continue };
             out.push(RawKeypoint {
                 level: li,
                 // Level pixel centres sit at ratio·x + (ratio - 1)/2 in input pixels.
-                x_px: (x + ox) * r + 0.5 * (r - 1.0),
-                y_px: (y + oy) * r + 0.5 * (r - 1.0),
+                x_px: (c.x as f32 + ox) * r + 0.5 * (r - 1.0),
+                y_px: (c.y as f32 + oy) * r + 0.5 * (r - 1.0),
                 // Diameter, as OpenCV: 2 · sigma_i · derivative factor.
                 size_px: 2.0 * level.sigma_px * super::scale_space::DERIVATIVE_FACTOR,
-                response: level.ldet.data[i],
+                response: c.value,
                 octave: level.octave,
             });
         }

@@ -155,8 +155,8 @@ pub fn detect_and_describe(img: &image::GrayImage, cfg: &AkazeConfig) -> Result<
         h: height_px as usize,
         data: img.as_raw().iter().map(|&v| f32::from(v) / 255.0).collect(),
     };
-    let levels = scale_space::build(&plane, cfg.octaves, cfg.sublevels);
-    let mut raw = detector::detect(&levels, cfg.threshold);
+    let levels = scale_space::build(&plane, cfg.octaves, cfg.sublevels, cfg.threshold);
+    let mut raw = detector::detect(&levels);
     raw.sort_by(|a, b| {
         b.response.total_cmp(&a.response).then(a.level.cmp(&b.level)).then(a.y_px.total_cmp(&b.y_px)).then(a.x_px.total_cmp(&b.x_px))
     });

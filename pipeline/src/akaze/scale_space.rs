@@ -21,6 +21,7 @@
 //! the level's own FED cycle (the same image that gives the conductivity), and the base
 //! level is the input smoothed with sigma_0 = 1.6 px.
 
+use super::detector::{Candidate, level_maxima};
 use super::fed::{TAU_MAX, fed_cycle_for_time};
 use rayon::prelude::*;
 
@@ -50,6 +51,9 @@ const DESCRIPTOR_RADIUS_SIGMAS: f32 = 14.142_136;
 /// Image rows per rayon task: enough work (≥ 10 µs at the widths used) to amortise the
 /// task overhead, few enough to balance two to eight cores on a 40-row level.
 const ROWS_PER_TASK: usize = 8;
+/// Output rows per band of a separable filter: the band's intermediate rows (plus the
+/// kernel's reach, at most 4 px above and below) stay in the L2 cache at 2048 px a row.
+const BAND_ROWS: usize = 16;
 /// Pixels per rayon task in per-pixel maps.
 const PIXELS_PER_TASK: usize = 16 * 1024;
 /// Centre weight of the Scharr smoothing kernel [1, 10/3, 1] (Weickert & Scharr 2002).
@@ -93,15 +97,14 @@ pub(crate) struct Level {
     pub sigma_size: usize,
     /// 2^octave: input px per level px.
     pub ratio: f32,
-    /// No keypoint is searched closer than this to the level's border (px of this level).
-    pub border: usize,
     /// The evolved image L_t.
     pub lt: Plane,
     /// First derivatives at scale sigma_size (per level px).
     pub lx: Plane,
     pub ly: Plane,
-    /// Scale-normalised Hessian determinant (eq. 8).
-    pub ldet: Plane,
+    /// Maxima of the scale-normalised Hessian determinant (eq. 8) on this level, before
+    /// the comparison with the neighbouring levels.
+    pub candidates: Vec<Candidate>,
 }
 
 #[derive(Debug, Clone, Copy)]
@@ -128,52 +131,60 @@ fn border_index(i: isize, n: usize, border: Border) -> usize {
     }
 }
 
-/// Correlation along rows with sparse taps (offset px, weight), written into `out`.
-fn filter_rows(src: &Plane, taps: &[(isize, f32)], border: Border, out: &mut Plane) {
-    let (w, h) = (src.w, src.h);
+/// Correlation of one row with sparse taps (offset px, weight); `buf` is scratch.
+fn filter_row(s: &[f32], taps: &[(isize, f32)], border: Border, buf: &mut Vec<f32>, o: &mut [f32]) {
+    let w = s.len();
     let pad = taps.iter().map(|t| t.0.unsigned_abs()).max().unwrap_or(0);
+    buf.resize(w + 2 * pad, 0.0);
+    buf[pad..pad + w].copy_from_slice(s);
+    for i in (0..pad).chain(pad + w..w + 2 * pad) {
+        buf[i] = s[border_index(i as isize - pad as isize, w, border)];
+    }
+    for (t, &(off, wt)) in taps.iter().enumerate() {
+        let start = (pad as isize + off) as usize;
+        let seg = &buf[start..start + w];
+        if t == 0 {
+            o.iter_mut().zip(seg).for_each(|(d, v)| *d = wt * v);
+        } else {
+            o.iter_mut().zip(seg).for_each(|(d, v)| *d += wt * v);
+        }
+    }
+}
+
+/// Separable correlation, rows then columns, into `out`. Bands of `BAND_ROWS` output rows
+/// run in parallel; each filters the rows its band needs into a band-local buffer, so the
+/// intermediate image stays in cache instead of going through memory.
+fn sep_filter(src: &Plane, row_taps: &[(isize, f32)], col_taps: &[(isize, f32)], border: Border, out: &mut Plane) {
+    let (w, h) = (src.w, src.h);
     out.reshape(w, h);
-    out.data.par_chunks_mut(w).zip(src.data.par_chunks(w)).with_min_len(ROWS_PER_TASK).for_each_init(
-        || vec![0.0f32; w + 2 * pad],
-        |buf, (o, s)| {
-            buf[pad..pad + w].copy_from_slice(s);
-            for i in (0..pad).chain(pad + w..w + 2 * pad) {
-                buf[i] = s[border_index(i as isize - pad as isize, w, border)];
+    if w == 0 || h == 0 {
+        return;
+    }
+    let pad = col_taps.iter().map(|t| t.0.unsigned_abs()).max().unwrap_or(0);
+    out.data.par_chunks_mut(w * BAND_ROWS).enumerate().for_each_init(
+        || (Vec::new(), Vec::new()),
+        |(rows, buf), (band, o)| {
+            let y0 = band * BAND_ROWS;
+            let y1 = y0 + o.len() / w;
+            // Every row a tap of the band reaches, after the border mapping, is in [r0, r1).
+            let (r0, r1) = (y0.saturating_sub(pad), (y1 + pad).min(h));
+            rows.resize((r1 - r0) * w, 0.0);
+            for (r, dst) in (r0..r1).zip(rows.chunks_mut(w)) {
+                filter_row(&src.data[r * w..(r + 1) * w], row_taps, border, buf, dst);
             }
-            for (t, &(off, wt)) in taps.iter().enumerate() {
-                let start = (pad as isize + off) as usize;
-                let seg = &buf[start..start + w];
-                if t == 0 {
-                    o.iter_mut().zip(seg).for_each(|(d, v)| *d = wt * v);
-                } else {
-                    o.iter_mut().zip(seg).for_each(|(d, v)| *d += wt * v);
+            for (y, orow) in (y0..y1).zip(o.chunks_mut(w)) {
+                for (t, &(off, wt)) in col_taps.iter().enumerate() {
+                    let r = border_index(y as isize + off, h, border) - r0;
+                    let row = &rows[r * w..(r + 1) * w];
+                    if t == 0 {
+                        orow.iter_mut().zip(row).for_each(|(d, v)| *d = wt * v);
+                    } else {
+                        orow.iter_mut().zip(row).for_each(|(d, v)| *d += wt * v);
+                    }
                 }
             }
         },
     );
-}
-
-/// Correlation along columns with sparse taps (offset px, weight), written into `out`.
-fn filter_cols(src: &Plane, taps: &[(isize, f32)], border: Border, out: &mut Plane) {
-    let (w, h) = (src.w, src.h);
-    out.reshape(w, h);
-    out.data.par_chunks_mut(w).enumerate().with_min_len(ROWS_PER_TASK).for_each(|(y, o)| {
-        for (t, &(off, wt)) in taps.iter().enumerate() {
-            let yy = border_index(y as isize + off, h, border);
-            let row = &src.data[yy * w..(yy + 1) * w];
-            if t == 0 {
-                o.iter_mut().zip(row).for_each(|(d, v)| *d = wt * v);
-            } else {
-                o.iter_mut().zip(row).for_each(|(d, v)| *d += wt * v);
-            }
-        }
-    });
-}
-
-/// Separable correlation: rows then columns, `tmp` holding the intermediate.
-fn sep_filter(src: &Plane, row_taps: &[(isize, f32)], col_taps: &[(isize, f32)], border: Border, tmp: &mut Plane, out: &mut Plane) {
-    filter_rows(src, row_taps, border, tmp);
-    filter_cols(tmp, col_taps, border, out);
 }
 
 /// Normalised Gaussian taps of odd size `ksize` (OpenCV `getGaussianKernel`).
@@ -191,9 +202,9 @@ fn gaussian_ksize(sigma: f32) -> usize {
     k | 1
 }
 
-fn gaussian_blur(src: &Plane, ksize: usize, sigma: f32, tmp: &mut Plane, out: &mut Plane) {
+fn gaussian_blur(src: &Plane, ksize: usize, sigma: f32, out: &mut Plane) {
     let taps = gaussian_taps(ksize, sigma);
-    sep_filter(src, &taps, &taps, Border::Replicate, tmp, out);
+    sep_filter(src, &taps, &taps, Border::Replicate, out);
 }
 
 /// Derivative taps at scale s: (L(x+s) - L(x-s)) / (2s), a derivative per px.
@@ -211,19 +222,18 @@ fn smoothing_taps(s: usize) -> [(isize, f32); 3] {
 }
 
 /// d/dx at scale s (Scharr dilated to s), reflect-101 borders as OpenCV's sepFilter2D.
-fn dx(src: &Plane, s: usize, tmp: &mut Plane, out: &mut Plane) {
-    sep_filter(src, &derivative_taps(s), &smoothing_taps(s), Border::Reflect101, tmp, out);
+fn dx(src: &Plane, s: usize, out: &mut Plane) {
+    sep_filter(src, &derivative_taps(s), &smoothing_taps(s), Border::Reflect101, out);
 }
 
 /// d/dy at scale s.
-fn dy(src: &Plane, s: usize, tmp: &mut Plane, out: &mut Plane) {
-    sep_filter(src, &smoothing_taps(s), &derivative_taps(s), Border::Reflect101, tmp, out);
+fn dy(src: &Plane, s: usize, out: &mut Plane) {
+    sep_filter(src, &smoothing_taps(s), &derivative_taps(s), Border::Reflect101, out);
 }
 
 /// Reusable intermediate planes.
 #[derive(Default)]
 struct Scratch {
-    tmp: Plane,
     a: Plane,
     b: Plane,
     c: Plane,
@@ -266,8 +276,8 @@ fn contrast_factor(lx: &Plane, ly: &Plane) -> f32 {
 
 /// Perona–Malik g2 conductivity from the Scharr gradient of `smooth` (BMVC eq. 2), in `sc.c`.
 fn conductivity_g2(smooth: &Plane, k: f32, sc: &mut Scratch) {
-    dx(smooth, 1, &mut sc.tmp, &mut sc.a);
-    dy(smooth, 1, &mut sc.tmp, &mut sc.b);
+    dx(smooth, 1, &mut sc.a);
+    dy(smooth, 1, &mut sc.b);
     let inv_k2 = 1.0 / (k * k);
     sc.c.reshape(smooth.w, smooth.h);
     sc.c.data.par_iter_mut().zip(sc.a.data.par_iter().zip(sc.b.data.par_iter())).with_min_len(PIXELS_PER_TASK).for_each(|(c, (gx, gy))| {
@@ -323,24 +333,21 @@ fn downsample(src: &Plane) -> Plane {
     out
 }
 
-/// Derivatives at the level's scale and the scale-normalised Hessian determinant (eq. 8).
-fn derivatives(smooth: &Plane, s: usize, sc: &mut Scratch) -> (Plane, Plane, Plane) {
+/// First derivatives at the level's scale, and the scale-normalised Hessian determinant
+/// (eq. 8) in `sc.a`.
+fn derivatives(smooth: &Plane, s: usize, sc: &mut Scratch) -> (Plane, Plane) {
     let (mut lx, mut ly) = (Plane::default(), Plane::default());
-    dx(smooth, s, &mut sc.tmp, &mut lx);
-    dy(smooth, s, &mut sc.tmp, &mut ly);
-    dx(&lx, s, &mut sc.tmp, &mut sc.a);
-    dy(&lx, s, &mut sc.tmp, &mut sc.b);
-    dy(&ly, s, &mut sc.tmp, &mut sc.c);
+    dx(smooth, s, &mut lx);
+    dy(smooth, s, &mut ly);
+    dx(&lx, s, &mut sc.a);
+    dy(&lx, s, &mut sc.b);
+    dy(&ly, s, &mut sc.c);
     let norm = (s * s * s * s) as f32;
-    let mut det = Plane::default();
-    det.reshape(smooth.w, smooth.h);
-    let (lxx, lxy, lyy) = (&sc.a.data, &sc.b.data, &sc.c.data);
-    det.data.par_iter_mut().zip(lxx.par_iter().zip(lyy.par_iter().zip(lxy.par_iter()))).with_min_len(PIXELS_PER_TASK).for_each(
-        |(d, (xx, (yy, xy)))| {
-            *d = (xx * yy - xy * xy) * norm;
-        },
-    );
-    (lx, ly, det)
+    let (lxy, lyy) = (&sc.b.data, &sc.c.data);
+    sc.a.data.par_iter_mut().zip(lyy.par_iter().zip(lxy.par_iter())).with_min_len(PIXELS_PER_TASK).for_each(|(xx, (yy, xy))| {
+        *xx = (*xx * yy - xy * xy) * norm;
+    });
+    (lx, ly)
 }
 
 struct LevelSpec {
@@ -379,21 +386,22 @@ fn level_specs(w: usize, h: usize, octaves: u32, sublevels: u32) -> Vec<LevelSpe
 }
 
 /// Builds the evolution of `img` (f32 in [0, 1]) with `octaves` x `sublevels` levels (fewer
-/// octaves when the image gets too small).
-pub(crate) fn build(img: &Plane, octaves: u32, sublevels: u32) -> Vec<Level> {
+/// octaves when the image gets too small), with each level's response maxima above
+/// `threshold`.
+pub(crate) fn build(img: &Plane, octaves: u32, sublevels: u32, threshold: f32) -> Vec<Level> {
     let specs = level_specs(img.w, img.h, octaves, sublevels);
     let mut levels: Vec<Level> = Vec::with_capacity(specs.len());
     let mut sc = Scratch::default();
     let mut smooth = Plane::default();
-    gaussian_blur(img, 5, GRADIENT_SIGMA_PX, &mut sc.tmp, &mut smooth);
-    dx(&smooth, 1, &mut sc.tmp, &mut sc.a);
-    dy(&smooth, 1, &mut sc.tmp, &mut sc.b);
+    gaussian_blur(img, 5, GRADIENT_SIGMA_PX, &mut smooth);
+    dx(&smooth, 1, &mut sc.a);
+    dy(&smooth, 1, &mut sc.b);
     let mut k = contrast_factor(&sc.a, &sc.b);
     let mut scratch = Plane::default();
     for (i, spec) in specs.iter().enumerate() {
         let lt = match levels.last() {
             None => {
-                gaussian_blur(img, gaussian_ksize(BASE_SIGMA_PX), BASE_SIGMA_PX, &mut sc.tmp, &mut smooth);
+                gaussian_blur(img, gaussian_ksize(BASE_SIGMA_PX), BASE_SIGMA_PX, &mut smooth);
                 smooth.clone()
             }
             Some(prev) => {
@@ -403,7 +411,7 @@ pub(crate) fn build(img: &Plane, octaves: u32, sublevels: u32) -> Vec<Level> {
                 } else {
                     prev.lt.clone()
                 };
-                gaussian_blur(&lt, 5, GRADIENT_SIGMA_PX, &mut sc.tmp, &mut smooth);
+                gaussian_blur(&lt, 5, GRADIENT_SIGMA_PX, &mut smooth);
                 conductivity_g2(&smooth, k, &mut sc);
                 scratch.reshape(lt.w, lt.h);
                 for tau in fed_cycle_for_time(spec.time - specs[i - 1].time, TAU_MAX) {
@@ -414,17 +422,17 @@ pub(crate) fn build(img: &Plane, octaves: u32, sublevels: u32) -> Vec<Level> {
             }
         };
         debug_assert_eq!((lt.w, lt.h), (spec.w, spec.h));
-        let (lx, ly, ldet) = derivatives(&smooth, spec.sigma_size, &mut sc);
+        let (lx, ly) = derivatives(&smooth, spec.sigma_size, &mut sc);
+        let candidates = level_maxima(&sc.a, spec.border, spec.sigma_size, threshold);
         levels.push(Level {
             octave: spec.octave,
             sigma_px: spec.sigma_px,
             sigma_size: spec.sigma_size,
             ratio: (1u32 << spec.octave) as f32,
-            border: spec.border,
             lt,
             lx,
             ly,
-            ldet,
+            candidates,
         });
     }
     levels
@@ -448,10 +456,10 @@ mod tests {
     #[test]
     fn derivatives_of_a_ramp_are_its_slopes_at_every_scale() {
         let p = ramp(40, 30);
-        let (mut tmp, mut gx, mut gy) = (Plane::default(), Plane::default(), Plane::default());
+        let (mut gx, mut gy) = (Plane::default(), Plane::default());
         for s in 1..5 {
-            dx(&p, s, &mut tmp, &mut gx);
-            dy(&p, s, &mut tmp, &mut gy);
+            dx(&p, s, &mut gx);
+            dy(&p, s, &mut gy);
             // Away from the border (reflection flips the slope there).
             for y in 6..24 {
                 for x in 6..34 {
