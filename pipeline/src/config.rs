@@ -136,6 +136,12 @@ pub struct HypothesisConfig {
     pub reject_truncated_blobs: bool,
     /// Hypotheses whose means lie closer than this (m) are one spear: the best is kept.
     pub min_separation_m: f64,
+    /// How many of its three blobs a hypothesis may share with better accepted ones
+    /// (0: each blob serves one hypothesis). Neighbouring spears standing on nearly one
+    /// ray from a camera merge into one blob in that view; with the near-base refit
+    /// each still gets its own base from the other two views, so 1 lets both be found,
+    /// while ghosts built from two real spears' blobs still share two and are dropped.
+    pub max_shared_blobs: usize,
     /// Toe length from the blob's far end (its extent along the line from mu_h) instead
     /// of eq. 4.3's twice the centroid distance. Eq. 4.3 assumes the centroid is mid-toe;
     /// real toes are not uniform (the stem tapers, the head closes to a point, the
@@ -153,6 +159,28 @@ pub struct HypothesisConfig {
     /// Upper bound on blobs per camera considered for triples (largest first); bounds
     /// the cubic cost of triple enumeration on cluttered views.
     pub max_blobs_per_camera: usize,
+    /// Length (m) of the toe beyond the base whose pixels the lines are refit to before
+    /// the triple is evaluated (`hypotheses::refine_base`); 0 disables the refit. A toe
+    /// point at distance l beyond the base is the image of height h = l z / (d + l) on
+    /// the spear: 0.05 m is its lowest ~5 cm, where a bent spear (up to ~0.6 /m on the
+    /// rendered beds) is still straight and neighbouring spears' toes have not yet met.
+    pub base_refine_length_m: f64,
+    /// Half width (m) of the corridor about each line of the pixels used by the refit:
+    /// a 13 mm spear's half width plus a little of the initial estimate's error.
+    pub base_refine_halfwidth_m: f64,
+    /// How far (m) before the current base estimate, towards the camera, pixels count
+    /// for the refit.
+    pub base_refine_back_m: f64,
+    /// With the refit enabled, a triple is formed when its whole-toe triangle's longest
+    /// side is below this (m), and kept when the refit triangle's is below
+    /// `max_triangle_side_m`: a toe merged with a neighbour's gives a whole-toe line
+    /// 10-20 mm off the base, which the refit corrects.
+    pub max_unrefined_triangle_side_m: f64,
+    /// Refit passes (each re-centres the corridor on the new intersection).
+    pub base_refine_iterations: usize,
+    /// Fewest pixels a toe's near-base part needs for its refit (else its whole-toe
+    /// line is kept).
+    pub base_refine_min_px: usize,
 }
 
 impl Default for HypothesisConfig {
@@ -176,9 +204,16 @@ impl Default for HypothesisConfig {
             max_triangle_side_m: 0.02,
             reject_truncated_blobs: false,
             min_separation_m: 0.01,
+            max_shared_blobs: 1,
             toe_length_from_extent: true,
             triangulate_tip: true,
             max_blobs_per_camera: 64,
+            base_refine_length_m: 0.05,
+            base_refine_halfwidth_m: 0.008,
+            base_refine_back_m: 0.002,
+            max_unrefined_triangle_side_m: 0.04,
+            base_refine_iterations: 4,
+            base_refine_min_px: 60,
         }
     }
 }

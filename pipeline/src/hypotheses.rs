@@ -22,8 +22,12 @@
 //! from the camera's ground foot (toes are rays from it; see [`extract_blobs`]); blobs keep their camera (per-camera ground
 //! images, not only their sum), so triples are formed across cameras only; a toe must
 //! point away from its camera's ground foot point; blobs cut by the grid border are
-//! used for the position only (their length is wrong); overlapping accepted hypotheses are resolved
-//! greedily (best first, a blob is used once).
+//! used for the position only (their length is wrong); each triple's lines are refit to
+//! the toes' near-base parts only and re-intersected before it is evaluated
+//! ([`refine_base`]: a bent spear's whole-toe line misses its base, a neighbour merged
+//! into a toe tilts it); overlapping accepted hypotheses are resolved
+//! greedily (best first; a blob serves one hypothesis, or with `max_shared_blobs` a
+//! blob merged from two spears' toes in one view serves both).
 
 use crate::config::HypothesisConfig;
 use crate::ground::GroundGrid;
@@ -63,6 +67,9 @@ pub struct Blob {
     pub truncated: bool,
     /// Blob score S = |1 - (e + A / mu_A) / 2| (lower is better).
     pub score: f64,
+    /// The blob's pixel centres (m, rig ground frame), for the line refits near a
+    /// hypothesis's base (see [`refine_base`]).
+    pub pixels_m: Vec<Vector2<f64>>,
 }
 
 /// Why a hypothesis was not accepted.
@@ -402,6 +409,7 @@ fn measure_blob(
         extent_m,
         truncated,
         score,
+        pixels_m: px.iter().map(|p| grid.ground_from_pixel(p.0, p.1)).collect(),
     })
 }
 
@@ -463,7 +471,7 @@ pub fn find_hypotheses(
         idx.truncate(cfg.max_blobs_per_camera);
         per_camera[i] = idx;
     }
-    let margin = cfg.max_triangle_side_m;
+    let margin = cfg.max_unrefined_triangle_side_m.max(cfg.max_triangle_side_m);
     for &i0 in &per_camera[0] {
         for &i1 in &per_camera[1] {
             let (b0, b1) = (&out.blobs[i0], &out.blobs[i1]);
@@ -475,17 +483,120 @@ pub fn find_hypotheses(
                 let b2 = &out.blobs[i2];
                 let Some(b) = intersect_lines(&b0.centroid_m, &b0.direction, &b2.centroid_m, &b2.direction) else { continue };
                 let Some(c) = intersect_lines(&b1.centroid_m, &b1.direction, &b2.centroid_m, &b2.direction) else { continue };
-                let side = (a - b).norm().max((a - c).norm()).max((b - c).norm());
-                if side > cfg.max_triangle_side_m {
+                let side_limit = if refine_enabled(cfg) {
+                    cfg.max_unrefined_triangle_side_m.max(cfg.max_triangle_side_m)
+                } else {
+                    cfg.max_triangle_side_m
+                };
+                if longest_side(&[a, b, c]) > side_limit {
                     continue;
                 }
-                let h = evaluate([i0, i1, i2], [a, b, c], &out, cameras, grid, cfg);
+                let vertices = refine_base([b0, b1, b2], [a, b, c], cfg).unwrap_or([a, b, c]);
+                if longest_side(&vertices) > cfg.max_triangle_side_m {
+                    continue;
+                }
+                let h = evaluate([i0, i1, i2], vertices, [false; 3], &out, cameras, grid, cfg);
                 out.hypotheses.push(h);
             }
         }
     }
     suppress(&mut out.hypotheses, cfg);
+    // A blob serving two accepted hypotheses holds two spears' toes: its far end is the
+    // taller one's tip, so it gives both a line but neither a height.
+    let mut uses = vec![0usize; out.blobs.len()];
+    for h in out.hypotheses.iter().filter(|h| h.accepted()) {
+        for &b in &h.blobs {
+            uses[b] += 1;
+        }
+    }
+    for k in 0..out.hypotheses.len() {
+        let h = &out.hypotheses[k];
+        if !h.accepted() || h.blobs.iter().all(|&b| uses[b] < 2) {
+            continue;
+        }
+        let position_only = h.blobs.map(|b| uses[b] >= 2);
+        out.hypotheses[k] = evaluate(h.blobs, h.vertices_m, position_only, &out, cameras, grid, cfg);
+    }
     Ok(out)
+}
+
+/// Total-least-squares line (point, unit direction) through points; `None` when fewer
+/// than two or degenerate.
+#[must_use]
+pub fn tls_line(points: &[Vector2<f64>]) -> Option<(Vector2<f64>, Vector2<f64>)> {
+    if points.len() < 2 {
+        return None;
+    }
+    #[allow(clippy::cast_precision_loss)]
+    let n = points.len() as f64;
+    let c = points.iter().sum::<Vector2<f64>>() / n;
+    let m = points.iter().fold(Matrix2::zeros(), |acc, p| {
+        let d = p - c;
+        acc + d * d.transpose()
+    }) / n;
+    let eig = SymmetricEigen::new(m);
+    let i = if eig.eigenvalues[0] >= eig.eigenvalues[1] { 0 } else { 1 };
+    let d = Vector2::new(eig.eigenvectors[(0, i)], eig.eigenvectors[(1, i)]).try_normalize(1e-12)?;
+    (eig.eigenvalues[i] > 0.0).then_some((c, d))
+}
+
+/// Refits each blob's line to its pixels near the hypothesis's base only (the toe's
+/// ground-contact end, where a spear is straight and neighbouring toes separate) and
+/// re-intersects them: a bent spear's whole-toe line misses its base by a few mm, and a
+/// neighbour merged into the far part of a toe tilts the whole-toe line. The pixels used
+/// lie within `base_refine_halfwidth_m` of the line through the current mean along the
+/// current line's direction and between
+/// `base_refine_back_m` before the current mean and `base_refine_length_m` beyond it
+/// along the toe (a shorter spear standing in front, whose toe ends before this base,
+/// is left out); repeated `base_refine_iterations` times. A blob with fewer than
+/// `base_refine_min_px` such pixels keeps its line. `None` when disabled or when the
+/// refit lines do not intersect.
+#[must_use]
+pub fn refine_base(blobs: [&Blob; 3], vertices: [Vector2<f64>; 3], cfg: &HypothesisConfig) -> Option<[Vector2<f64>; 3]> {
+    if !refine_enabled(cfg) {
+        return None;
+    }
+    let mut lines: [(Vector2<f64>, Vector2<f64>); 3] = [0, 1, 2].map(|i| (blobs[i].centroid_m, blobs[i].direction));
+    let mut v = vertices;
+    let hw = cfg.base_refine_halfwidth_m.max(0.0);
+    for _ in 0..cfg.base_refine_iterations {
+        let mu = (v[0] + v[1] + v[2]) / 3.0;
+        for (line, b) in lines.iter_mut().zip(blobs) {
+            let d = line.1;
+            // The corridor runs through the current mean, not along the line: the mean
+            // is the three views' consensus, a merged toe's line can be 10 mm aside.
+            let p = mu;
+            let near: Vec<Vector2<f64>> = b
+                .pixels_m
+                .iter()
+                .filter(|q| {
+                    let s = (*q - mu).dot(&d);
+                    s >= -cfg.base_refine_back_m && s <= cfg.base_refine_length_m && (*q - p).perp(&d).abs() <= hw
+                })
+                .copied()
+                .collect();
+            if near.len() < cfg.base_refine_min_px.max(2) {
+                continue;
+            }
+            if let Some((c, nd)) = tls_line(&near) {
+                *line = (c, if nd.dot(&d) < 0.0 { -nd } else { nd });
+            }
+        }
+        v = [
+            intersect_lines(&lines[0].0, &lines[0].1, &lines[1].0, &lines[1].1)?,
+            intersect_lines(&lines[0].0, &lines[0].1, &lines[2].0, &lines[2].1)?,
+            intersect_lines(&lines[1].0, &lines[1].1, &lines[2].0, &lines[2].1)?,
+        ];
+    }
+    Some(v)
+}
+
+fn refine_enabled(cfg: &HypothesisConfig) -> bool {
+    cfg.base_refine_length_m > 0.0 && cfg.base_refine_iterations > 0
+}
+
+fn longest_side(v: &[Vector2<f64>; 3]) -> f64 {
+    (v[0] - v[1]).norm().max((v[0] - v[2]).norm()).max((v[1] - v[2]).norm())
 }
 
 fn near_grid(grid: &GroundGrid, p: &Vector2<f64>, margin: f64) -> bool {
@@ -495,6 +606,7 @@ fn near_grid(grid: &GroundGrid, p: &Vector2<f64>, margin: f64) -> bool {
 fn evaluate(
     idx: [usize; 3],
     vertices_m: [Vector2<f64>; 3],
+    position_only: [bool; 3],
     out: &HypothesisOutput,
     cameras: &[CameraGeometry],
     grid: &GroundGrid,
@@ -520,7 +632,7 @@ fn evaluate(
             if cfg.toe_length_from_extent { (b.centroid_m + b.direction * b.extent_m.1 - mean_m).norm() } else { 2.0 * from_base.norm() };
         heights_m[i] = height_from_toe(toe_lengths_m[i], (mean_m - geo.foot_m).norm(), geo.height_m);
         // A toe cut by the grid border still gives a line through the base, not a length.
-        if !b.truncated {
+        if !b.truncated && !position_only[i] {
             measured.push((toe_lengths_m[i], heights_m[i], i));
         }
     }
@@ -646,8 +758,10 @@ fn on_any_mask(masks: &[GrayImage], grid: &GroundGrid, p: &Vector2<f64>) -> bool
     false
 }
 
-/// Greedy suppression: best (lowest mean score plus triangle size) first; a blob serves
-/// one hypothesis, and means closer than `min_separation_m` are one spear.
+/// Greedy suppression: best (lowest mean score plus triangle size) first; a hypothesis
+/// may share at most `max_shared_blobs` of its blobs with better ones (toes of two
+/// spears on nearly one ray from a camera merge into one blob there), and means closer
+/// than `min_separation_m` are one spear.
 fn suppress(hyps: &mut [Hypothesis], cfg: &HypothesisConfig) {
     let mut order: Vec<usize> = (0..hyps.len()).filter(|&i| hyps[i].accepted()).collect();
     let key = |h: &Hypothesis| h.mean_score + h.covariance_m2.trace().sqrt() / cfg.max_triangle_side_m.max(1e-9);
@@ -656,7 +770,8 @@ fn suppress(hyps: &mut [Hypothesis], cfg: &HypothesisConfig) {
     let mut kept: Vec<Vector2<f64>> = Vec::new();
     for i in order {
         let h = &hyps[i];
-        let clash = h.blobs.iter().any(|b| used.contains(b)) || kept.iter().any(|k| (k - h.mean_m).norm() < cfg.min_separation_m);
+        let shared = h.blobs.iter().filter(|b| used.contains(b)).count();
+        let clash = shared > cfg.max_shared_blobs.min(2) || kept.iter().any(|k| (k - h.mean_m).norm() < cfg.min_separation_m);
         if clash {
             hyps[i].rejection = Some(Rejection::Suppressed);
         } else {
