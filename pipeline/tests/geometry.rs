@@ -177,3 +177,45 @@ fn triangulated_tip_of_a_leaning_spear_is_exact() {
     let o = Vector3::new(0.0, 0.0, 0.8);
     assert!(triangulate_tip(&[(o, Vector3::new(0.5, 0.0, 0.0)), (o + Vector3::new(0.0, 0.1, 0.0), Vector3::new(0.5, 0.1, 0.0))]).is_none());
 }
+
+/// Draws the toe of a spear bent sideways: the strip's centre line leaves the base along
+/// the ray from the camera foot and curves off it by `bend_m` at the far end
+/// (quadratically, as a constant-curvature stem projects).
+fn draw_bent_toe(img: &mut GrayImage, grid: &GroundGrid, cam: &CameraGeometry, base: Vector2<f64>, length_m: f64, bend_m: f64) {
+    let u = (base - cam.foot_m).normalize();
+    let n = Vector2::new(-u.y, u.x);
+    for row in 0..grid.height_px {
+        for col in 0..grid.width_px {
+            let p = grid.ground_from_pixel(f64::from(col) + 0.5, f64::from(row) + 0.5) - base;
+            let (s, t) = (p.dot(&u), p.dot(&n));
+            if s >= 0.0 && s <= length_m && (t - bend_m * (s / length_m).powi(2)).abs() <= 0.006 {
+                img.put_pixel(col, row, Luma([255]));
+            }
+        }
+    }
+}
+
+#[test]
+fn near_base_refit_finds_the_base_of_bent_toes() {
+    let calib = Calibration::nominal(1024, 768).unwrap();
+    let cams: Vec<CameraGeometry> = calib.cameras.iter().map(|c| CameraGeometry { foot_m: c.foot_m(), height_m: c.centre_m().z }).collect();
+    let grid = GroundGrid::new(&GroundConfig::default()).unwrap();
+    let base = Vector2::new(0.42, -0.05);
+    let ground: Vec<GrayImage> = cams
+        .iter()
+        .zip([0.02, 0.02, 0.02])
+        .map(|(cam, bend)| {
+            let mut img = GrayImage::new(grid.width_px, grid.height_px);
+            draw_bent_toe(&mut img, &grid, cam, base, 0.2, bend);
+            img
+        })
+        .collect();
+    let error = |cfg: &HypothesisConfig| {
+        let out = find_hypotheses(&ground, &cams, &grid, cfg).unwrap();
+        out.hypotheses.iter().map(|h| (h.mean_m - base).norm()).fold(f64::INFINITY, f64::min)
+    };
+    let whole = error(&HypothesisConfig { base_refine_length_m: 0.0, max_triangle_side_m: 0.04, ..HypothesisConfig::default() });
+    let refit = error(&HypothesisConfig::default());
+    assert!(whole > 0.002, "whole-toe lines {whole} m off");
+    assert!(refit < 0.001, "refit {refit} m off (whole-toe {whole} m)");
+}
