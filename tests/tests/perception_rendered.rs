@@ -15,8 +15,8 @@ const MATCH_RADIUS_M: f64 = 0.015;
 // Regression guard: set a margin below what the pipeline measured on this scenario.
 const REGRESSION_RECALL: f64 = 0.85;
 const REGRESSION_PRECISION: f64 = 0.90;
-const REGRESSION_LOC_RMSE_MM: f64 = 6.0;
-const REGRESSION_HEIGHT_RMSE_MM: f64 = 10.0;
+const REGRESSION_LOC_RMSE_MM: f64 = 2.6;
+const REGRESSION_HEIGHT_RMSE_MM: f64 = 9.0;
 
 struct Truth {
     base: [f64; 2],
@@ -139,9 +139,9 @@ fn render_perceive_score() -> Score {
 }
 
 /// What the pipeline reaches now, as a regression guard a little below the figures
-/// measured when it was written (recall 90.9 %, precision 100 %, localisation RMSE
-/// 4.8 mm, height RMSE 7.3 mm on 11 harvestable spears). The issue's bars are the
-/// ignored test below.
+/// measured (recall 90.9 %, precision 100 %, localisation RMSE 2.1 mm, height RMSE
+/// 7.5 mm on 11 harvestable spears, with the near-base line refit and shared blobs of
+/// clustered spears). The issue's bars are the test below.
 #[test]
 fn default_scenario_regression_bars() {
     let s = render_perceive_score();
@@ -152,10 +152,9 @@ fn default_scenario_regression_bars() {
     assert!(s.height_rmse_mm <= REGRESSION_HEIGHT_RMSE_MM, "height RMSE {:.2} mm", s.height_rmse_mm);
 }
 
-/// The first bars of issue #3. Not yet met on every figure (see the closing note of the
-/// issue); run with `cargo test -p e2e-tests --test perception_rendered -- --ignored --nocapture`.
+/// The first bars of issue #3; run with
+/// `cargo test -p e2e-tests --test perception_rendered -- --nocapture` to see the figures.
 #[test]
-#[ignore = "issue #3 bar localisation RMSE <= 3 mm not reached yet (4.8 mm: one clustered spear)"]
 fn default_scenario_meets_the_first_bars() {
     let s = render_perceive_score();
     assert!(s.harvestable > 0);
