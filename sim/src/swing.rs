@@ -32,8 +32,11 @@ const FLIGHT_TIMES_S: [f64; 9] = [0.10, 0.13, 0.16, 0.19, 0.22, 0.26, 0.30, 0.35
 pub const CUT_TIME_STEP_S: f64 = 0.005;
 /// Samples per segment for the joint-space (IK, rate, torque) check.
 const JOINT_SAMPLES: usize = 12;
-/// Sample period of the swept-volume check against known neighbours, s.
+/// Longest sample period of the swept-volume check against known neighbours, s.
 const SWEEP_SAMPLE_S: f64 = 0.002;
+/// Largest tool travel between two samples of the swept-volume check, m (at 3 m/s a
+/// 2 ms period would step 6 mm, enough to pass a thin spear between two samples).
+const SWEEP_MAX_STEP_M: f64 = 0.002;
 /// Margin added to the tool's boxes in the swept-volume check, m.
 const SWEEP_MARGIN_M: f64 = 0.003;
 
@@ -266,7 +269,9 @@ impl<'a> SwingPlanner<'a> {
             while k + 1 < segments.len() && segments[k].end_s() < t {
                 k += 1;
             }
-            let blade = self.robot.blade_from_platform(segments[k].state_at(t).position_m);
+            let state = segments[k].state_at(t);
+            let blade = self.robot.blade_from_platform(state.position_m);
+            let speed = (state.velocity_m_per_s - DVec3::X * self.rig.speed_m_per_s).length();
             // Rig-frame offset of world points at this instant.
             let shift = DVec3::X * (self.rig.start_x_m + self.rig.speed_m_per_s * t);
             for (i, (id, r, pts)) in near.iter().enumerate() {
@@ -281,7 +286,7 @@ impl<'a> SwingPlanner<'a> {
                     }
                 }
             }
-            t += SWEEP_SAMPLE_S;
+            t += SWEEP_SAMPLE_S.min(SWEEP_MAX_STEP_M / speed.max(1e-6));
         }
         near.iter().zip(&hit).filter(|(_, h)| **h).map(|(n, _)| n.0).collect()
     }
