@@ -116,6 +116,9 @@ pub struct Hypothesis {
     pub height_variance_m2: f64,
     /// The t statistic of the toe-length test.
     pub t: f64,
+    /// The tip triangulated from the toes' far ends (`triangulate_tip`), rig ground
+    /// frame, m: where a leaning spear reaches, for obstacle avoidance.
+    pub tip_m: Option<Vector3<f64>>,
     /// `None` when accepted.
     pub rejection: Option<Rejection>,
 }
@@ -702,6 +705,7 @@ fn evaluate(
         height_m,
         height_variance_m2,
         t,
+        tip_m: tip.map(|(p, _)| p),
         rejection,
     }
 }

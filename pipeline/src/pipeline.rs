@@ -145,6 +145,9 @@ pub struct StepOutput {
     pub tracks: Vec<TrackReport>,
     /// Targets decided in this step.
     pub new_targets: Vec<HarvestTarget>,
+    /// (track id, index into `hypotheses.hypotheses`, squared Mahalanobis distance) of
+    /// each association of this step.
+    pub associations: Vec<(u64, usize, f64)>,
     /// Per-stage timings.
     pub timings: StageTimings,
     /// Per-camera probability ground images (grid size).
@@ -359,7 +362,7 @@ impl Pipeline {
 
         // Stage 4b: tracking.
         let t = Instant::now();
-        let _diag = self.tracker.step(&hyp.hypotheses, &motion, &self.grid, &self.config.tracking)?;
+        let diag = self.tracker.step(&hyp.hypotheses, &motion, &self.grid, &self.config.tracking)?;
         timings.tracking_ms = ms(t);
 
         // Stage 5: decision.
@@ -393,6 +396,17 @@ impl Pipeline {
             })
             .collect();
         timings.total_ms = ms(t_all);
-        Ok(StepOutput { frame, t_s, hypotheses: hyp, motion, tracks, new_targets, timings, ground, colour_models: models })
+        Ok(StepOutput {
+            frame,
+            t_s,
+            hypotheses: hyp,
+            motion,
+            tracks,
+            new_targets,
+            associations: diag.associations,
+            timings,
+            ground,
+            colour_models: models,
+        })
     }
 }

@@ -20,6 +20,7 @@ fn hyp(x: f64, y: f64, h: f64, var_xy: f64, var_h: f64) -> Hypothesis {
         height_m: h,
         height_variance_m2: var_h,
         t: 0.0,
+        tip_m: None,
         rejection: None,
     }
 }

@@ -7,8 +7,9 @@
 //! and held back by the pipeline's latency (measured wall time of the step, or
 //! `run.pipeline_latency_s`) before the robot may use them.
 //!
-//! Obstacles for the robot are the pipeline's valid tracks, as upright cylinders of the
-//! track's estimated height.
+//! Obstacles for the robot are the pipeline's valid tracks, as cylinders of the track's
+//! estimated height from its base to its tip, leaning as the mean of its associated
+//! hypotheses' triangulated tips says.
 //!
 //! With a recording attached ([`PipelineTargets::record_to`]) every frame goes into an
 //! MCAP file: the three camera images and calibrations, the transforms world → rig →
@@ -34,6 +35,10 @@ pub const RECORD_JPEG_QUALITY: u8 = 90;
 
 /// Radius given to obstacles built from tracks (the pipeline estimates no diameter), m.
 pub const OBSTACLE_RADIUS_M: f32 = 0.007;
+
+/// Largest horizontal reach of a spear's tip from its base taken as a lean, m; a
+/// triangulated tip farther off is a mis-triangulation and is not used.
+pub const MAX_LEAN_REACH_M: f64 = 0.15;
 
 /// A harvest target as the pipeline issued it, in the world frame (by odometry).
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
@@ -111,6 +116,9 @@ pub struct PipelineTargets<'b> {
     pending: Vec<Target>,
     obstacles: Vec<Obstacle>,
     obstacle_of_track: BTreeMap<u64, usize>,
+    /// Per track: the sum of its associated hypotheses' (tip − base) in x, y (m) and
+    /// their count; the mean is the spear's lean, which makes its obstacle reach over.
+    lean_of_track: BTreeMap<u64, ([f64; 2], u32)>,
     overlay_at: Vec<u64>,
     log: PerceptionLog,
     recorder: Option<(std::path::PathBuf, Recorder<std::io::BufWriter<std::fs::File>>)>,
@@ -147,6 +155,7 @@ impl<'b> PipelineTargets<'b> {
             pending: Vec::new(),
             obstacles: Vec::new(),
             obstacle_of_track: BTreeMap::new(),
+            lean_of_track: BTreeMap::new(),
             overlay_at: overlay_frames,
             log: PerceptionLog::default(),
             recorder: None,
@@ -324,8 +333,22 @@ impl TargetSource for PipelineTargets<'_> {
                 available_s: issued.available_s,
             });
         }
+        for &(track_id, hi, _) in &step.associations {
+            let Some(hyp) = step.hypotheses.hypotheses.get(hi) else { continue };
+            let Some(tip) = hyp.tip_m else { continue };
+            let d = [tip.x - hyp.mean_m.x, tip.y - hyp.mean_m.y];
+            // A tip more than a spear's length from its base is a mis-triangulation.
+            if d.iter().all(|v| v.is_finite()) && d[0].hypot(d[1]) < MAX_LEAN_REACH_M {
+                let e = self.lean_of_track.entry(track_id).or_insert(([0.0; 2], 0));
+                e.0[0] += d[0];
+                e.0[1] += d[1];
+                e.1 += 1;
+            }
+        }
         for tr in step.tracks.iter().filter(|tr| tr.valid) {
             let xy = self.to_world(t, tr.state[0], tr.state[1]);
+            // The odometry is a translation, so the lean is the same in both frames.
+            let lean = self.lean_of_track.get(&tr.track_id).map_or([0.0; 2], |(s, n)| [s[0] / f64::from(*n), s[1] / f64::from(*n)]);
             let h = tr.state[2];
             if !(xy[0].is_finite() && xy[1].is_finite() && h.is_finite()) {
                 continue;
@@ -335,7 +358,7 @@ impl TargetSource for PipelineTargets<'_> {
             let o = Obstacle {
                 id: (tr.track_id & u64::from(u32::MAX)) as u32,
                 base_m: Vec3::new(xy[0] as f32, xy[1] as f32, 0.0),
-                tip_m: Vec3::new(xy[0] as f32, xy[1] as f32, h.max(0.0) as f32),
+                tip_m: Vec3::new((xy[0] + lean[0]) as f32, (xy[1] + lean[1]) as f32, h.max(0.0) as f32),
                 radius_m: OBSTACLE_RADIUS_M,
             };
             match self.obstacle_of_track.get(&tr.track_id) {
