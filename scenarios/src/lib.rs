@@ -4,6 +4,17 @@
 //! crates that own each section: `[bed]` into [`scenes::BedParams`], `[lighting]` and
 //! `[cameras]` into the renderer's, `[tractor]` into [`scenes::TractorParams`].
 
+/// `println!` for the commands' summaries that does not panic when stdout is closed
+/// (`harvest-twin ... | head`): the results are in files already, so a summary line
+/// that cannot be written is dropped.
+#[macro_export]
+macro_rules! outln {
+    ($($arg:tt)*) => {{
+        use std::io::Write as _;
+        let _ = writeln!(std::io::stdout(), $($arg)*);
+    }};
+}
+
 pub mod bench_cmd;
 pub mod closed_loop;
 pub mod dataset;

@@ -209,7 +209,7 @@ fn run() -> Result<()> {
                 frames: a.frames,
                 progress: !a.quiet,
             })?;
-            println!(
+            scenarios::outln!(
                 "rendered {} frames of `{}` on {} in {:.1} s (median {:.1} ms per three-camera frame set incl. readback) -> {}",
                 summary.frames,
                 sc.name,
@@ -225,7 +225,7 @@ fn run() -> Result<()> {
                 sc.run.seed = seed;
             }
             let r = scenarios::run_cmd::run_recorded(&sc, a.perception, &a.out, !a.quiet, a.record.as_deref())?;
-            println!(
+            scenarios::outln!(
                 "`{}` seed {} ({}): success {:.1} % ({} of {}), collateral {:.1} %, harvested damage {:.1} %, {:.2} spears/s; recall {:.1} %, precision {:.1} %; real-time factor {:.2}; economic bar {}",
                 r.scenario,
                 r.seed,
@@ -241,9 +241,9 @@ fn run() -> Result<()> {
                 r.timing.real_time_factor,
                 if r.economic_bar_cleared { "cleared" } else { "not cleared" },
             );
-            println!("report: {}", a.out.join("report.html").display());
+            scenarios::outln!("report: {}", a.out.join("report.html").display());
             if let Some(path) = &a.record {
-                println!("recording: {}", path.display());
+                scenarios::outln!("recording: {}", path.display());
             }
             if !r.gates_failed.is_empty() {
                 for g in &r.gates_failed {
@@ -271,7 +271,7 @@ fn run() -> Result<()> {
                 progress: !a.quiet,
                 limit: None,
             })?;
-            println!(
+            scenarios::outln!(
                 "dataset: {} samples written, {} already there, {:.1} s ({:.2} samples/s) -> {}",
                 s.written,
                 s.skipped,
@@ -290,7 +290,7 @@ fn run() -> Result<()> {
                 max_runs: a.max_runs,
                 progress: !a.quiet,
             })?;
-            println!(
+            scenarios::outln!(
                 "sweep {}: {} runs done, {} skipped (already recorded), {} failed, of {} in shard {}/{}; {:.1} bed-metres in {:.1} s = {:.1} simulated bed-metres per wall-minute ({jobs} jobs) -> {}",
                 a.sweep.display(),
                 s.done,
@@ -308,7 +308,7 @@ fn run() -> Result<()> {
         }
         Command::SweepMerge(a) => {
             let s = scenarios::sweep::merge(&a.out, &a.dirs)?;
-            println!(
+            scenarios::outln!(
                 "sweep-merge: {} of {} runs recorded ({} missing, {} duplicates dropped, {} failed) -> {}",
                 s.recorded,
                 s.planned,
@@ -323,19 +323,24 @@ fn run() -> Result<()> {
             let sc = Scenario::load(&scenario)?;
             let res = if resolution.is_empty() { vec![(640, 480), (1024, 768), (2048, 1536)] } else { resolution };
             let (adapter, rows) = scenarios::bench_cmd::render_bench(&sc, &res, frames.max(1))?;
-            println!(
+            scenarios::outln!(
                 "render benchmark on {adapter}, {} spears, {} frame sets each (ms per three-camera frame set, readback included)",
                 rows.first().map_or(0, |r| r.spears),
                 frames
             );
-            println!(
+            scenarios::outln!(
                 "{:>11} {:>14} {:>10} {:>10} {:>10} {:>26}",
-                "resolution", "outputs", "median_ms", "min_ms", "cpu_ms", "encode/raster/readback_ms"
+                "resolution",
+                "outputs",
+                "median_ms",
+                "min_ms",
+                "cpu_ms",
+                "encode/raster/readback_ms"
             );
             for r in &rows {
                 let cpu = r.cpu_ms.map_or_else(|| "-".to_owned(), |c| format!("{c:.1}"));
                 let split = format!("{:.1}/{:.1}/{:.1}", r.split_ms[0], r.split_ms[1], r.split_ms[2]);
-                println!(
+                scenarios::outln!(
                     "{:>11} {:>14} {:>10.1} {:>10.1} {:>10} {:>26}",
                     format!("{}x{}", r.width, r.height),
                     r.outputs,
@@ -345,7 +350,7 @@ fn run() -> Result<()> {
                     split
                 );
             }
-            println!("{}", serde_json::to_string(&rows)?);
+            scenarios::outln!("{}", serde_json::to_string(&rows)?);
         }
     }
     Ok(())

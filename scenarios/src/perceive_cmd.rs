@@ -49,7 +49,7 @@ pub fn run(a: &PerceiveArgs) -> Result<()> {
     opts.progress = !a.quiet;
     let report = pipeline::offline::perceive_folder(&opts).with_context(|| format!("perceive {}", a.images.display()))?;
     let t = &report.tracks.timing_ms;
-    println!(
+    scenarios::outln!(
         "perceived {}/{} frames: {} targets, {} valid tracks, median {:.1} ms per timestep -> {}",
         report.frames_ok,
         report.frames_total,
@@ -59,7 +59,7 @@ pub fn run(a: &PerceiveArgs) -> Result<()> {
         report.tracks_path.display()
     );
     for (name, ms) in &t.per_stage_median {
-        println!("  {name:18} {ms:8.2} ms");
+        scenarios::outln!("  {name:18} {ms:8.2} ms");
     }
     if !report.failures.is_empty() {
         for (i, e) in &report.failures {
