@@ -320,12 +320,15 @@ fn make_albedo(p: &BedParams, soil: &Heightfield, clods: &[Blob], stones: &[Blob
     // Rows in parallel: every texel is a pure function of its position and the seed.
     lin.par_chunks_mut(width).enumerate().for_each(|(j, row)| {
         let y = lo.y + (j as f32 + 0.5) * MACRO_TEXEL_M;
+        // Colour variation at 5 cm, moisture patches at 30 cm, speckle at 4 mm.
+        let mut v_row = noise::FbmRow::new(nseed, y / 0.05, 3);
+        let mut patch_row = noise::ValueRow::new(nseed ^ 0x77, y / 0.3);
+        let mut speck_row = noise::ValueRow::new(nseed ^ 0x99, y / 0.004);
         for (i, px) in row.iter_mut().enumerate() {
             let x = lo.x + (i as f32 + 0.5) * MACRO_TEXEL_M;
-            // Colour variation at 5 cm, moisture patches at 30 cm, speckle at 4 mm.
-            let v = noise::fbm(nseed, x / 0.05, y / 0.05, 3);
-            let patch = noise::value(nseed ^ 0x77, x / 0.3, y / 0.3);
-            let speck = noise::value(nseed ^ 0x99, x / 0.004, y / 0.004) - 0.5;
+            let v = v_row.at(x / 0.05);
+            let patch = patch_row.at(x / 0.3);
+            let speck = speck_row.at(x / 0.004) - 0.5;
             let k = (1.0 + s.albedo_variation * (1.2 * v + 0.8 * speck)) * (wet + 0.3 * s.moisture * patch);
             let warm = 1.0 + 0.1 * v;
             *px = [s.albedo_rgb[0] * k * warm, s.albedo_rgb[1] * k, s.albedo_rgb[2] * k / warm];

@@ -18,10 +18,18 @@ fn smooth(t: f32) -> f32 {
     t * t * (3.0 - 2.0 * t)
 }
 
+/// `floor` as an integer, for |v| < 2^31. `f32::floor` is a libm call on the x86-64
+/// baseline (no SSE4.1 `roundps`), and was the largest single cost of bed generation.
+#[inline]
+fn floor_i32(v: f32) -> i32 {
+    let t = v as i32;
+    t - i32::from((t as f32) > v)
+}
+
 /// Smooth value noise in [0, 1) with unit feature size.
 pub(crate) fn value(seed: u32, x: f32, y: f32) -> f32 {
-    let (xf, yf) = (x.floor(), y.floor());
-    let (xi, yi) = (xf as i32, yf as i32);
+    let (xi, yi) = (floor_i32(x), floor_i32(y));
+    let (xf, yf) = (xi as f32, yi as f32);
     let (tx, ty) = (smooth(x - xf), smooth(y - yf));
     let a = hash2(seed, xi, yi);
     let b = hash2(seed, xi + 1, yi);
@@ -43,4 +51,99 @@ pub(crate) fn fbm(seed: u32, x: f32, y: f32, octaves: u32) -> f32 {
         freq *= 2.0;
     }
     sum / norm
+}
+
+/// [`value`] along one row (fixed y, x increasing in small steps): the four corner
+/// hashes are kept until x enters the next lattice cell, so a texture whose texels are
+/// smaller than the noise's features hashes once per cell instead of four times per
+/// texel. Gives exactly the values of [`value`].
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct ValueRow {
+    seed: u32,
+    yi: i32,
+    ty: f32,
+    xi: i32,
+    corners: [f32; 4],
+}
+
+impl ValueRow {
+    pub(crate) fn new(seed: u32, y: f32) -> Self {
+        let yi = floor_i32(y);
+        Self { seed, yi, ty: smooth(y - yi as f32), xi: i32::MIN, corners: [0.0; 4] }
+    }
+
+    #[inline]
+    pub(crate) fn at(&mut self, x: f32) -> f32 {
+        let xi = floor_i32(x);
+        if xi != self.xi || self.xi == i32::MIN {
+            let (s, yi) = (self.seed, self.yi);
+            self.corners = [hash2(s, xi, yi), hash2(s, xi + 1, yi), hash2(s, xi, yi + 1), hash2(s, xi + 1, yi + 1)];
+            self.xi = xi;
+        }
+        let tx = smooth(x - xi as f32);
+        let [a, b, c, d] = self.corners;
+        let ab = a + (b - a) * tx;
+        let cd = c + (d - c) * tx;
+        ab + (cd - ab) * self.ty
+    }
+}
+
+/// [`fbm`] along one row, each octave a [`ValueRow`]; exactly the values of [`fbm`].
+#[derive(Debug, Clone)]
+pub(crate) struct FbmRow {
+    octaves: Vec<(ValueRow, f32)>,
+}
+
+impl FbmRow {
+    pub(crate) fn new(seed: u32, y: f32, octaves: u32) -> Self {
+        let mut freq = 1.0f32;
+        let octaves = (0..octaves)
+            .map(|o| {
+                let r = (ValueRow::new(seed.wrapping_add(o * 7919), y * freq), freq);
+                freq *= 2.0;
+                r
+            })
+            .collect();
+        Self { octaves }
+    }
+
+    #[inline]
+    pub(crate) fn at(&mut self, x: f32) -> f32 {
+        let (mut sum, mut amp, mut norm) = (0.0, 1.0, 0.0);
+        for (row, freq) in &mut self.octaves {
+            sum += amp * (row.at(x * *freq) - 0.5);
+            norm += amp;
+            amp *= 0.5;
+        }
+        sum / norm
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::{FbmRow, ValueRow, fbm, floor_i32, value};
+
+    #[test]
+    fn row_evaluators_give_exactly_the_point_values() {
+        for (seed, y) in [(7u32, -3.21f32), (99, 0.0), (12345, 17.77)] {
+            let mut v = ValueRow::new(seed, y);
+            let mut f = FbmRow::new(seed, y, 4);
+            for i in -500..500 {
+                let x = i as f32 * 0.037;
+                assert_eq!(v.at(x).to_bits(), value(seed, x, y).to_bits(), "value at ({x}, {y})");
+                assert_eq!(f.at(x).to_bits(), fbm(seed, x, y, 4).to_bits(), "fbm at ({x}, {y})");
+            }
+        }
+    }
+
+    #[test]
+    fn floor_i32_is_floor() {
+        for v in [-3.5f32, -3.0, -2.999, -0.5, -0.0, 0.0, 0.25, 1.0, 1.999_999, 2.0, 123_456.7, -98_765.4] {
+            assert_eq!(floor_i32(v), v.floor() as i32, "{v}");
+        }
+        for k in -100_000..100_000 {
+            let v = k as f32 * 0.013_7;
+            assert_eq!(floor_i32(v), v.floor() as i32, "{v}");
+        }
+    }
 }
