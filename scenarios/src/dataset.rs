@@ -594,27 +594,46 @@ fn blur_rgb(rgb: &mut [u8], w: usize, h: usize, sigma: f32) {
 }
 
 /// One pass of a separable filter over an RGB f32 image, along x or along y, with
-/// clamped borders; `k` is the normalised kernel (odd length, centred).
+/// clamped borders; `k` is the normalised kernel (odd length, centred). Written as one
+/// multiply-add of a shifted row per tap (rows in parallel), which the compiler
+/// vectorises; the clamped taps are only evaluated in the border columns.
 fn convolve_1d(src: &[f32], w: usize, h: usize, k: &[f32], along_x: bool) -> Vec<f32> {
     use rayon::prelude::*;
-    let r = (k.len() / 2) as i64;
+    let r = k.len() / 2;
+    let w3 = w * 3;
     let mut out = vec![0.0f32; src.len()];
-    out.par_chunks_mut(w * 3).enumerate().for_each(|(y, row)| {
-        for x in 0..w {
-            for c in 0..3 {
-                row[x * 3 + c] = k
-                    .iter()
-                    .enumerate()
-                    .map(|(j, kv)| {
-                        let o = j as i64 - r;
-                        let (xx, yy) = if along_x {
-                            ((x as i64 + o).clamp(0, w as i64 - 1) as usize, y)
-                        } else {
-                            (x, (y as i64 + o).clamp(0, h as i64 - 1) as usize)
-                        };
-                        kv * src[(yy * w + xx) * 3 + c]
-                    })
-                    .sum();
+    out.par_chunks_mut(w3).enumerate().for_each(|(y, row)| {
+        if along_x {
+            let s = &src[y * w3..(y + 1) * w3];
+            // Interior: output columns r..w-r read columns x-r..=x+r without clamping.
+            if w > 2 * r {
+                let (lo, hi) = (r * 3, (w - r) * 3);
+                for (j, &kv) in k.iter().enumerate() {
+                    let shifted = &s[lo + j * 3 - r * 3..hi + j * 3 - r * 3];
+                    for (o, v) in row[lo..hi].iter_mut().zip(shifted) {
+                        *o += kv * v;
+                    }
+                }
+            }
+            // Borders (and images narrower than the kernel): clamped taps.
+            for x in (0..w).filter(|&x| x < r || x + r >= w) {
+                for c in 0..3 {
+                    row[x * 3 + c] = k
+                        .iter()
+                        .enumerate()
+                        .map(|(j, kv)| {
+                            let xx = (x + j).saturating_sub(r).min(w - 1);
+                            kv * s[xx * 3 + c]
+                        })
+                        .sum();
+                }
+            }
+        } else {
+            for (j, &kv) in k.iter().enumerate() {
+                let yy = (y + j).saturating_sub(r).min(h - 1);
+                for (o, v) in row.iter_mut().zip(&src[yy * w3..(yy + 1) * w3]) {
+                    *o += kv * v;
+                }
             }
         }
     });
@@ -935,7 +954,47 @@ pub fn finalise(cfg: &DatasetConfig, out: &Path) -> Result<()> {
 #[cfg(test)]
 mod tests {
     #![allow(clippy::unwrap_used)]
-    use super::{blur_rgb, instance_runs};
+    use super::{blur_rgb, convolve_1d, instance_runs};
+
+    #[test]
+    fn the_row_wise_blur_equals_a_direct_clamped_convolution() {
+        // Direct reference: every tap clamped, one output value at a time.
+        fn direct(src: &[f32], w: usize, h: usize, k: &[f32], along_x: bool) -> Vec<f32> {
+            let r = (k.len() / 2) as i64;
+            let mut out = vec![0.0f32; src.len()];
+            for y in 0..h {
+                for x in 0..w {
+                    for c in 0..3 {
+                        out[(y * w + x) * 3 + c] = k
+                            .iter()
+                            .enumerate()
+                            .map(|(j, kv)| {
+                                let o = j as i64 - r;
+                                let (xx, yy) = if along_x {
+                                    ((x as i64 + o).clamp(0, w as i64 - 1) as usize, y)
+                                } else {
+                                    (x, (y as i64 + o).clamp(0, h as i64 - 1) as usize)
+                                };
+                                kv * src[(yy * w + xx) * 3 + c]
+                            })
+                            .sum();
+                    }
+                }
+            }
+            out
+        }
+        let k = [0.05f32, 0.1, 0.2, 0.3, 0.2, 0.1, 0.05];
+        // A kernel wider than the image as well as a normal one.
+        for (w, h) in [(37usize, 23usize), (5, 4)] {
+            let src: Vec<f32> = (0..w * h * 3).map(|i| ((i * 7919) % 251) as f32).collect();
+            for along_x in [true, false] {
+                let a = convolve_1d(&src, w, h, &k, along_x);
+                let b = direct(&src, w, h, &k, along_x);
+                let worst = a.iter().zip(&b).map(|(p, q)| (p - q).abs()).fold(0.0f32, f32::max);
+                assert!(worst < 1e-3, "{w}x{h} along_x {along_x}: {worst}");
+            }
+        }
+    }
 
     #[test]
     fn blur_keeps_flat_images_flat_and_spreads_an_impulse_symmetrically() {
