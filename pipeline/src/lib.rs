@@ -11,7 +11,8 @@
 //! 4. [`flow`] + [`tracking`] — U_k from pyramidal LK, Kalman filter per track;
 //! 5. [`decision`] — harvest targets, cut point 2 cm above ground.
 //!
-//! For the extrinsic calibration (DESIGN §5.1), [`akaze`] detects and describes features.
+//! For the extrinsic calibration (DESIGN §5.1), [`akaze`] detects and describes features and
+//! [`online_calib`] runs Algorithm 1 (essential matrices, bundle adjustment, ground plane).
 //!
 //! [`Pipeline`] runs them per timestep; [`offline`] runs a folder of frames
 //! (`harvest-twin perceive`). All thresholds are in [`config::PipelineConfig`].
@@ -24,6 +25,7 @@ pub mod flow;
 pub mod ground;
 pub mod hypotheses;
 pub mod offline;
+pub mod online_calib;
 pub mod overlay;
 pub mod pipeline;
 pub mod probability;

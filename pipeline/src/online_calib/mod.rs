@@ -1,0 +1,865 @@
+//! Online extrinsic calibration (thesis §4.1.1, Algorithm 1; DESIGN §5.1): three grey
+//! images of one timestep and the nominal rig calibration in, refined `rig_from_camera`
+//! poses in the rig ground frame out.
+//!
+//! Algorithm 1, line by line:
+//! 1. CLAHE per image (kornia-imgproc `clahe`), then the N strongest AKAZE features
+//!    ([`crate::akaze`], threshold [`OnlineCalibConfig::akaze`]; OpenCV's 0.001 finds too
+//!    few corners on rendered soil, so the default is 0.0002);
+//! 2. brute-force Hamming matching between the spatial pairs cam0–cam1, cam1–cam2,
+//!    cam0–cam2 with Lowe's ratio test and a cross-check;
+//! 3. per pair, the 5-point essential matrix in RANSAC (kornia-3d `ransac_essential_5pt`,
+//!    Sampson distance in px), decomposed (kornia-3d `decompose_essential`) and
+//!    disambiguated by cheirality; the relative rotations and baseline directions of
+//!    cam1 and cam2 to cam0 start from the prior's cam0 pose and the prior's baseline
+//!    lengths, and a pair whose essential rotation departs from the prior by more than
+//!    [`OnlineCalibConfig::max_prior_rotation_deg`] is a [`OnlineCalibError::InconsistentWithPrior`];
+//! 4. tracks are the connected components of the pairwise inlier matches (one feature per
+//!    view); each is triangulated by DLT;
+//! 5. bundle adjustment of the poses (cam0 fixed: the gauge) and the points with a Huber
+//!    loss on undistorted normalised coordinates (kornia-3d `bundle_adjust_schur`; K and
+//!    the distortion are known and fixed, so one unit pinhole serves the three cameras);
+//!    observations beyond [`OnlineCalibConfig::outlier_px`] are dropped and the
+//!    adjustment re-run;
+//! 6. the monocular scale from the known bar baseline ‖c₂ − c₀‖; the ground plane
+//!    z = ax + by + c fitted to the points by RANSAC and least squares on its inliers
+//!    (spears and clutter are off the plane); T_G rotates the plane normal onto z and puts
+//!    the plane at z = 0; yaw and the horizontal origin, which the ground cannot observe,
+//!    are those of the prior (a least-squares fit of the camera centres' x, y to the
+//!    prior's).
+//!
+//! Hand-written here (nalgebra): DLT triangulation, cheirality selection (kornia's
+//! `triangulate_matched_points` applies parallax and midpoint-gap gates tuned for SLAM that
+//! would drop the short-baseline ground points), the plane fit and T_G, and the inverse of
+//! the Brown–Conrady model. Degenerate input returns a typed [`OnlineCalibError`]; the
+//! caller then keeps its previous calibration.
+
+pub mod geometry;
+
+use crate::akaze::{self, AkazeConfig, Descriptor};
+use crate::calib::{CalibError, Calibration, Camera};
+use geometry::{CamFromWorld, PlaneFit};
+use image::GrayImage;
+use kornia_3d::ba::{BaObservation, BaParams};
+use kornia_3d::camera::PinholeCamera;
+use kornia_3d::pose::{Pose3d, RansacParams};
+use kornia_3d::ransac::RobustKernelKind;
+use kornia_algebra::{Mat3F64, Vec2F64, Vec3F64};
+use nalgebra::{Matrix3, Matrix4, Point2, Vector2, Vector3};
+use serde::{Deserialize, Serialize};
+use std::time::Instant;
+
+/// The spatial camera pairs of one timestep, in report order.
+pub const PAIRS: [(usize, usize); 3] = [(0, 1), (1, 2), (0, 2)];
+
+/// Parameters of the online calibration.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct OnlineCalibConfig {
+    /// AKAZE detector; `max_keypoints` is the thesis's N = 200 strongest per image.
+    pub akaze: AkazeConfig,
+    /// CLAHE clip limit (OpenCV convention: multiple of the mean histogram bin).
+    pub clahe_clip_limit: f64,
+    /// CLAHE tiles per side.
+    pub clahe_tiles: usize,
+    /// A grey image whose standard deviation is below this (grey levels) is blank.
+    pub min_image_std: f64,
+    /// Fewest features per image.
+    pub min_features: usize,
+    /// Lowe's ratio: best Hamming distance < ratio × second best.
+    pub ratio: f32,
+    /// Fewest cross-checked matches per pair.
+    pub min_matches: usize,
+    /// Sampson distance (px) of an essential-matrix inlier.
+    pub ransac_threshold_px: f64,
+    /// RANSAC iteration cap (adaptive below it).
+    pub ransac_iterations: usize,
+    /// Fewest essential inliers per pair.
+    pub min_inliers: usize,
+    /// Largest rotation (deg) between a pair's essential-matrix rotation and the prior's.
+    pub max_prior_rotation_deg: f64,
+    /// Reprojection error (px) above which a freshly triangulated observation is dropped.
+    pub initial_gate_px: f64,
+    /// Reprojection error (px) above which an observation is dropped after adjustment.
+    pub outlier_px: f64,
+    /// Huber knee of the bundle adjustment (px).
+    pub huber_px: f64,
+    /// Levenberg–Marquardt iterations per adjustment.
+    pub ba_iterations: usize,
+    /// Fewest tracks (points seen in ≥ 2 views).
+    pub min_tracks: usize,
+    /// The camera-bar distance between cam0's and cam2's centres (m); `None` takes it from the prior.
+    pub baseline_m: Option<f64>,
+    /// Ground-plane inlier distance (m).
+    pub plane_inlier_m: f64,
+    /// Ground-plane RANSAC samples.
+    pub plane_iterations: usize,
+    /// Fewest ground-plane inliers.
+    pub min_plane_inliers: usize,
+    /// Seed of both RANSACs (results are deterministic).
+    pub seed: u64,
+}
+
+impl Default for OnlineCalibConfig {
+    fn default() -> Self {
+        Self {
+            akaze: AkazeConfig { threshold: 0.0002, ..AkazeConfig::default() },
+            clahe_clip_limit: 2.0,
+            clahe_tiles: 8,
+            min_image_std: 2.0,
+            min_features: 30,
+            ratio: 0.8,
+            min_matches: 20,
+            ransac_threshold_px: 1.0,
+            ransac_iterations: 2000,
+            min_inliers: 15,
+            max_prior_rotation_deg: 5.0,
+            initial_gate_px: 10.0,
+            outlier_px: 2.0,
+            huber_px: 1.0,
+            ba_iterations: 30,
+            min_tracks: 20,
+            baseline_m: None,
+            plane_inlier_m: 0.005,
+            plane_iterations: 300,
+            min_plane_inliers: 15,
+            seed: 1,
+        }
+    }
+}
+
+/// Why a calibration update was not produced (the caller keeps its previous calibration).
+#[derive(Debug, thiserror::Error)]
+pub enum OnlineCalibError {
+    /// A parameter is out of range.
+    #[error("online calibration config: {0}")]
+    Config(String),
+    /// The prior does not have three cameras or an image does not match its camera.
+    #[error("input: {0}")]
+    Input(String),
+    /// An image has no texture.
+    #[error("camera {camera}: image is blank (grey-level std {std:.2})")]
+    BlankImage {
+        /// Camera index.
+        camera: usize,
+        /// Standard deviation of the grey levels.
+        std: f64,
+    },
+    /// AKAZE failed.
+    #[error("camera {camera}: {source}")]
+    Features {
+        /// Camera index.
+        camera: usize,
+        /// The detector's error.
+        source: akaze::AkazeError,
+    },
+    /// Too few features in an image.
+    #[error("camera {camera}: {found} features, need {required}")]
+    TooFewFeatures {
+        /// Camera index.
+        camera: usize,
+        /// Features found.
+        found: usize,
+        /// Minimum.
+        required: usize,
+    },
+    /// Too few matches (or essential inliers) between two cameras.
+    #[error("cameras {a}-{b}: {found} {what}, need {required}")]
+    TooFewMatches {
+        /// First camera.
+        a: usize,
+        /// Second camera.
+        b: usize,
+        /// "matches" or "essential inliers".
+        what: &'static str,
+        /// Count found.
+        found: usize,
+        /// Minimum.
+        required: usize,
+    },
+    /// The essential matrix's rotation disagrees with the prior.
+    #[error("cameras {a}-{b}: essential-matrix rotation is {rotation_deg:.2} deg from the prior's")]
+    InconsistentWithPrior {
+        /// First camera.
+        a: usize,
+        /// Second camera.
+        b: usize,
+        /// Rotation between the two estimates.
+        rotation_deg: f64,
+    },
+    /// Too few tracks survive triangulation and gating.
+    #[error("{found} tracks, need {required}")]
+    TooFewTracks {
+        /// Tracks.
+        found: usize,
+        /// Minimum.
+        required: usize,
+    },
+    /// The bundle adjustment failed.
+    #[error("bundle adjustment: {0}")]
+    BundleAdjustment(String),
+    /// No ground plane among the points.
+    #[error("ground plane: {found} inliers, need {required}")]
+    GroundPlane {
+        /// Inliers.
+        found: usize,
+        /// Minimum.
+        required: usize,
+    },
+    /// The refined poses do not form a valid calibration.
+    #[error(transparent)]
+    Calibration(#[from] CalibError),
+}
+
+/// Figures of one update (thesis table 4.4).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct CalibReport {
+    /// Views adjusted.
+    pub views: usize,
+    /// Tracks (3D points) adjusted.
+    pub tracks: usize,
+    /// Observations (2D residuals) adjusted.
+    pub residuals: usize,
+    /// Reprojection RMSE before adjustment (px).
+    pub rmse_initial_px: f64,
+    /// Reprojection RMSE after adjustment (px).
+    pub rmse_final_px: f64,
+    /// Wall time of the update (s).
+    pub time_s: f64,
+    /// AKAZE features per image.
+    pub features_per_image: Vec<usize>,
+    /// Cross-checked ratio-test matches per pair ([`PAIRS`] order).
+    pub matches_per_pair: Vec<usize>,
+    /// Essential-matrix inliers per pair.
+    pub inliers_per_pair: Vec<usize>,
+    /// Bundle-adjustment iterations (all passes).
+    pub ba_iterations: usize,
+    /// Ground-plane inliers.
+    pub plane_inliers: usize,
+    /// Scale applied to the adjusted reconstruction to match the known baseline.
+    pub scale: f64,
+}
+
+/// Features of one image: distorted pixel positions, normalised undistorted coordinates
+/// and descriptors.
+struct Features {
+    px: Vec<Point2<f64>>,
+    desc: Vec<Descriptor>,
+}
+
+fn check_config(cfg: &OnlineCalibConfig) -> Result<(), OnlineCalibError> {
+    cfg.akaze.validate().map_err(|e| OnlineCalibError::Config(e.to_string()))?;
+    let positive = [
+        ("clahe_clip_limit", cfg.clahe_clip_limit),
+        ("ransac_threshold_px", cfg.ransac_threshold_px),
+        ("initial_gate_px", cfg.initial_gate_px),
+        ("outlier_px", cfg.outlier_px),
+        ("huber_px", cfg.huber_px),
+        ("plane_inlier_m", cfg.plane_inlier_m),
+        ("max_prior_rotation_deg", cfg.max_prior_rotation_deg),
+    ];
+    for (name, v) in positive {
+        if !(v.is_finite() && v > 0.0) {
+            return Err(OnlineCalibError::Config(format!("{name} = {v} must be finite and > 0")));
+        }
+    }
+    if !(cfg.ratio > 0.0 && cfg.ratio <= 1.0) {
+        return Err(OnlineCalibError::Config(format!("ratio = {} must be in (0, 1]", cfg.ratio)));
+    }
+    if cfg.clahe_tiles == 0 || cfg.ransac_iterations == 0 || cfg.plane_iterations == 0 {
+        return Err(OnlineCalibError::Config("clahe_tiles, ransac_iterations and plane_iterations must be > 0".into()));
+    }
+    if cfg.min_inliers < 5 || cfg.min_tracks < 6 || cfg.min_plane_inliers < 3 {
+        return Err(OnlineCalibError::Config("min_inliers >= 5, min_tracks >= 6, min_plane_inliers >= 3".into()));
+    }
+    if let Some(b) = cfg.baseline_m
+        && !(b.is_finite() && b > 0.0)
+    {
+        return Err(OnlineCalibError::Config(format!("baseline_m = {b} must be finite and > 0")));
+    }
+    Ok(())
+}
+
+/// CLAHE (kornia-imgproc) of a grey image.
+///
+/// # Errors
+/// [`OnlineCalibError::Input`] when kornia rejects the size or the parameters.
+pub fn clahe(img: &GrayImage, clip_limit: f64, tiles: usize) -> Result<GrayImage, OnlineCalibError> {
+    use kornia_image::{Image, ImageSize};
+    let size = ImageSize { width: img.width() as usize, height: img.height() as usize };
+    let bad = |e: kornia_image::ImageError| OnlineCalibError::Input(format!("CLAHE: {e}"));
+    let src = Image::<u8, 1>::new(size, img.as_raw().clone()).map_err(bad)?;
+    let mut dst = Image::<u8, 1>::from_size_val(size, 0).map_err(bad)?;
+    kornia_imgproc::clahe::clahe(&src, &mut dst, clip_limit, (tiles, tiles)).map_err(bad)?;
+    GrayImage::from_raw(img.width(), img.height(), dst.into_vec()).ok_or_else(|| OnlineCalibError::Input("CLAHE output size".into()))
+}
+
+fn grey_std(img: &GrayImage) -> f64 {
+    let n = img.as_raw().len().max(1) as f64;
+    let mean = img.as_raw().iter().map(|&v| f64::from(v)).sum::<f64>() / n;
+    (img.as_raw().iter().map(|&v| (f64::from(v) - mean).powi(2)).sum::<f64>() / n).sqrt()
+}
+
+/// Brute-force Hamming matches from `a` to `b` passing the ratio test and the cross-check
+/// (b's best match in `a` is the same feature).
+#[must_use]
+pub fn match_descriptors(a: &[Descriptor], b: &[Descriptor], ratio: f32) -> Vec<(usize, usize)> {
+    let best_two = |q: &Descriptor, set: &[Descriptor]| {
+        let (mut i1, mut d1, mut d2) = (usize::MAX, u32::MAX, u32::MAX);
+        for (i, d) in set.iter().enumerate() {
+            let h = akaze::hamming(q, d);
+            if h < d1 {
+                (d2, d1, i1) = (d1, h, i);
+            } else if h < d2 {
+                d2 = h;
+            }
+        }
+        (i1, d1, d2)
+    };
+    let back: Vec<usize> = b.iter().map(|q| best_two(q, a).0).collect();
+    a.iter()
+        .enumerate()
+        .filter_map(|(i, q)| {
+            let (j, d1, d2) = best_two(q, b);
+            let passes = j != usize::MAX && (d2 == u32::MAX || (d1 as f32) < ratio * d2 as f32);
+            (passes && back[j] == i).then_some((i, j))
+        })
+        .collect()
+}
+
+/// One update from three grey images (cam0, cam1, cam2 of one timestep) and the prior
+/// calibration (nominal or previous poses, known K and distortion).
+///
+/// # Errors
+/// See [`OnlineCalibError`]; on any error the caller keeps its previous calibration.
+pub fn calibrate(
+    images: [&GrayImage; 3],
+    prior: &Calibration,
+    cfg: &OnlineCalibConfig,
+) -> Result<(Calibration, CalibReport), OnlineCalibError> {
+    let start = Instant::now();
+    check_config(cfg)?;
+    check_prior(prior)?;
+    let mut feats = Vec::with_capacity(3);
+    for (i, img) in images.iter().enumerate() {
+        let cam = &prior.cameras[i];
+        if (img.width(), img.height()) != (cam.width, cam.height) {
+            return Err(OnlineCalibError::Input(format!(
+                "image {i} is {}x{}, camera {} is {}x{}",
+                img.width(),
+                img.height(),
+                cam.name,
+                cam.width,
+                cam.height
+            )));
+        }
+        let std = grey_std(img);
+        if std < cfg.min_image_std {
+            return Err(OnlineCalibError::BlankImage { camera: i, std });
+        }
+        let eq = clahe(img, cfg.clahe_clip_limit, cfg.clahe_tiles)?;
+        let (kps, desc) = akaze::detect_and_describe(&eq, &cfg.akaze).map_err(|source| OnlineCalibError::Features { camera: i, source })?;
+        if kps.len() < cfg.min_features {
+            return Err(OnlineCalibError::TooFewFeatures { camera: i, found: kps.len(), required: cfg.min_features });
+        }
+        let px = kps.iter().map(|k| Point2::new(f64::from(k.x_px), f64::from(k.y_px))).collect();
+        feats.push(Features { px, desc });
+    }
+    let mut matches: [Vec<(usize, usize)>; 3] = Default::default();
+    for (p, &(a, b)) in PAIRS.iter().enumerate() {
+        matches[p] = match_descriptors(&feats[a].desc, &feats[b].desc, cfg.ratio);
+    }
+    let px: [Vec<Point2<f64>>; 3] =
+        feats.into_iter().map(|f| f.px).collect::<Vec<_>>().try_into().map_err(|_| OnlineCalibError::Input("three images".into()))?;
+    let (calib, mut report) = calibrate_from_matches(&px, &matches, prior, cfg)?;
+    report.time_s = start.elapsed().as_secs_f64();
+    Ok((calib, report))
+}
+
+fn check_prior(prior: &Calibration) -> Result<(), OnlineCalibError> {
+    if prior.cameras.len() != 3 {
+        return Err(OnlineCalibError::Input(format!("the prior has {} cameras, the calibration needs 3", prior.cameras.len())));
+    }
+    Ok(())
+}
+
+fn normalise(cam: &Camera, p: &Point2<f64>) -> Vector2<f64> {
+    let k = &cam.k;
+    let y = (p.y - k[(1, 2)]) / k[(1, 1)];
+    let x = (p.x - k[(0, 2)] - k[(0, 1)] * y) / k[(0, 0)];
+    let (xu, yu) = geometry::undistort_normalised(&cam.distortion, x, y);
+    Vector2::new(xu, yu)
+}
+
+fn to_kornia_mat(m: &Matrix3<f64>) -> Mat3F64 {
+    let mut a = [0.0; 9];
+    a.copy_from_slice(m.as_slice());
+    Mat3F64::from_cols_array(&a)
+}
+
+fn from_kornia_mat(m: &Mat3F64) -> Matrix3<f64> {
+    let a: [f64; 9] = (*m).into();
+    Matrix3::from_column_slice(&a)
+}
+
+/// Pixel-scaled squared error of one observation (px²): the normalised residual times fx, fy.
+fn sq_err_px(cam: &Camera, pose: &CamFromWorld, p: &Vector3<f64>, x: &Vector2<f64>) -> Option<f64> {
+    geometry::residual(pose, p, x).map(|r| (r.x * cam.k[(0, 0)]).powi(2) + (r.y * cam.k[(1, 1)]).powi(2))
+}
+
+struct Track {
+    point: Vector3<f64>,
+    obs: Vec<(usize, Vector2<f64>)>,
+}
+
+fn rmse_px(cams: &[Camera], poses: &[CamFromWorld], tracks: &[Track]) -> (f64, usize) {
+    let (mut se, mut n) = (0.0, 0usize);
+    for t in tracks {
+        for (c, x) in &t.obs {
+            if let Some(e) = sq_err_px(&cams[*c], &poses[*c], &t.point, x) {
+                se += e;
+                n += 1;
+            }
+        }
+    }
+    ((se / n.max(1) as f64).sqrt(), n)
+}
+
+/// The chain from step 3 on, for features already detected and matched: `px` are the
+/// (distorted) keypoint positions of each camera, `matches` the index pairs of each of
+/// [`PAIRS`]. [`calibrate`] calls it after AKAZE and matching; it also serves synthetic
+/// correspondences.
+///
+/// # Errors
+/// See [`OnlineCalibError`].
+pub fn calibrate_from_matches(
+    px: &[Vec<Point2<f64>>; 3],
+    matches: &[Vec<(usize, usize)>; 3],
+    prior: &Calibration,
+    cfg: &OnlineCalibConfig,
+) -> Result<(Calibration, CalibReport), OnlineCalibError> {
+    let start = Instant::now();
+    check_config(cfg)?;
+    check_prior(prior)?;
+    let cams = &prior.cameras;
+    let norm: Vec<Vec<Vector2<f64>>> = (0..3).map(|c| px[c].iter().map(|p| normalise(&cams[c], p)).collect()).collect();
+    let prior_poses: Vec<CamFromWorld> = cams.iter().map(|c| CamFromWorld::from_world_from_camera(&c.rig_from_camera)).collect();
+
+    // Step 3: 5-point essential matrix in RANSAC per pair, cheirality, prior check.
+    let mut inliers: [Vec<(usize, usize)>; 3] = Default::default();
+    let mut relative: [(Matrix3<f64>, Vector3<f64>); 3] = [(Matrix3::identity(), Vector3::zeros()); 3];
+    for (p, &(a, b)) in PAIRS.iter().enumerate() {
+        let m = &matches[p];
+        if m.len() < cfg.min_matches {
+            return Err(OnlineCalibError::TooFewMatches { a, b, what: "matches", found: m.len(), required: cfg.min_matches });
+        }
+        // Undistorted pixels: K times the normalised coordinates.
+        let upx = |c: usize, x: &Vector2<f64>| {
+            let h = cams[c].k * Vector3::new(x.x, x.y, 1.0);
+            Vec2F64::new(h.x / h.z, h.y / h.z)
+        };
+        let x1: Vec<Vec2F64> = m.iter().map(|&(i, _)| upx(a, &norm[a][i])).collect();
+        let x2: Vec<Vec2F64> = m.iter().map(|&(_, j)| upx(b, &norm[b][j])).collect();
+        let params = RansacParams {
+            max_iterations: cfg.ransac_iterations,
+            threshold: cfg.ransac_threshold_px,
+            min_inliers: cfg.min_inliers,
+            random_seed: Some(cfg.seed),
+            refit: false,
+        };
+        let fit = kornia_3d::pose::ransac_essential_5pt(&x1, &x2, &to_kornia_mat(&cams[a].k), &to_kornia_mat(&cams[b].k), &params)
+            .map_err(|_| OnlineCalibError::TooFewMatches { a, b, what: "essential inliers", found: 0, required: cfg.min_inliers })?;
+        inliers[p] = m.iter().zip(&fit.inliers).filter(|(_, ok)| **ok).map(|(ij, _)| *ij).collect();
+        if inliers[p].len() < cfg.min_inliers {
+            return Err(OnlineCalibError::TooFewMatches {
+                a,
+                b,
+                what: "essential inliers",
+                found: inliers[p].len(),
+                required: cfg.min_inliers,
+            });
+        }
+        let cands = kornia_3d::pose::decompose_essential(&fit.model).ok_or_else(|| OnlineCalibError::TooFewMatches {
+            a,
+            b,
+            what: "essential inliers",
+            found: 0,
+            required: cfg.min_inliers,
+        })?;
+        let cands: [(Matrix3<f64>, Vector3<f64>); 4] = cands.map(|(r, t)| (from_kornia_mat(&r), Vector3::new(t.x, t.y, t.z)));
+        let n1: Vec<Vector2<f64>> = inliers[p].iter().map(|&(i, _)| norm[a][i]).collect();
+        let n2: Vec<Vector2<f64>> = inliers[p].iter().map(|&(_, j)| norm[b][j]).collect();
+        let (r, t, _) = geometry::select_by_cheirality(&cands, &n1, &n2);
+        let r_prior = prior_poses[b].r * prior_poses[a].r.transpose();
+        let rotation_deg = geometry::rotation_angle_rad(&(r * r_prior.transpose())).to_degrees();
+        if rotation_deg > cfg.max_prior_rotation_deg {
+            return Err(OnlineCalibError::InconsistentWithPrior { a, b, rotation_deg });
+        }
+        relative[p] = (geometry::nearest_rotation(&r), t.normalize());
+    }
+
+    // Initial poses: cam0 from the prior, cam1 and cam2 from the essential matrices with
+    // the prior's baseline lengths.
+    let mut poses = prior_poses.clone();
+    for (p, b) in [(0usize, 1usize), (2, 2)] {
+        let (r, t_dir) = relative[p];
+        let t_prior = prior_poses[b].t - prior_poses[b].r * prior_poses[0].r.transpose() * prior_poses[0].t;
+        poses[b] = CamFromWorld { r: r * poses[0].r, t: r * poses[0].t + t_dir * t_prior.norm() };
+    }
+
+    // Step 4: tracks = connected components of the inlier matches, one feature per view.
+    let offset = [0, norm[0].len(), norm[0].len() + norm[1].len()];
+    let total = offset[2] + norm[2].len();
+    let mut parent: Vec<usize> = (0..total).collect();
+    fn find(parent: &mut [usize], mut i: usize) -> usize {
+        while parent[i] != i {
+            parent[i] = parent[parent[i]];
+            i = parent[i];
+        }
+        i
+    }
+    for (p, &(a, b)) in PAIRS.iter().enumerate() {
+        for &(i, j) in &inliers[p] {
+            let (ra, rb) = (find(&mut parent, offset[a] + i), find(&mut parent, offset[b] + j));
+            parent[ra] = rb;
+        }
+    }
+    let mut members: std::collections::BTreeMap<usize, Vec<usize>> = std::collections::BTreeMap::new();
+    for n in 0..total {
+        let r = find(&mut parent, n);
+        members.entry(r).or_default().push(n);
+    }
+    let cam_of = |n: usize| {
+        if n >= offset[2] {
+            2
+        } else if n >= offset[1] {
+            1
+        } else {
+            0
+        }
+    };
+    let gate_sq = cfg.initial_gate_px * cfg.initial_gate_px;
+    let mut tracks = Vec::new();
+    for nodes in members.values() {
+        if nodes.len() < 2 {
+            continue;
+        }
+        let mut seen = [false; 3];
+        if nodes.iter().any(|&n| std::mem::replace(&mut seen[cam_of(n)], true)) {
+            continue; // two features of one view: an inconsistent track
+        }
+        let obs: Vec<(usize, Vector2<f64>)> = nodes.iter().map(|&n| (cam_of(n), norm[cam_of(n)][n - offset[cam_of(n)]])).collect();
+        let Some(point) = geometry::triangulate(&poses, &obs) else { continue };
+        let ok = obs.iter().all(|(c, x)| sq_err_px(&cams[*c], &poses[*c], &point, x).is_some_and(|e| e < gate_sq));
+        if ok {
+            tracks.push(Track { point, obs });
+        }
+    }
+    if tracks.len() < cfg.min_tracks {
+        return Err(OnlineCalibError::TooFewTracks { found: tracks.len(), required: cfg.min_tracks });
+    }
+    let (rmse_initial_px, _) = rmse_px(cams, &poses, &tracks);
+
+    // Step 5: bundle adjustment, outlier removal, once more.
+    let mean_f = cams.iter().map(|c| 0.5 * (c.k[(0, 0)] + c.k[(1, 1)])).sum::<f64>() / 3.0;
+    let mut ba_iterations = 0;
+    for pass in 0..3 {
+        ba_iterations += bundle_adjust(&mut poses, &mut tracks, cfg, mean_f)?;
+        let before: usize = tracks.iter().map(|t| t.obs.len()).sum();
+        let limit_sq = cfg.outlier_px * cfg.outlier_px;
+        for t in &mut tracks {
+            let point = t.point;
+            t.obs.retain(|(c, x)| sq_err_px(&cams[*c], &poses[*c], &point, x).is_some_and(|e| e <= limit_sq));
+        }
+        tracks.retain(|t| t.obs.len() >= 2);
+        let after: usize = tracks.iter().map(|t| t.obs.len()).sum();
+        if tracks.len() < cfg.min_tracks {
+            return Err(OnlineCalibError::TooFewTracks { found: tracks.len(), required: cfg.min_tracks });
+        }
+        if after == before || pass == 2 {
+            break;
+        }
+    }
+    let (rmse_final_px, residuals) = rmse_px(cams, &poses, &tracks);
+
+    // Step 6: scale from the bar baseline, ground plane, T_G, yaw and origin from the prior.
+    let c0 = poses[0].centre();
+    let baseline_m = cfg.baseline_m.unwrap_or_else(|| (prior_poses[2].centre() - prior_poses[0].centre()).norm());
+    let scale = baseline_m / (poses[2].centre() - c0).norm().max(1e-12);
+    for pose in &mut poses {
+        let c = c0 + (pose.centre() - c0) * scale;
+        pose.t = -(pose.r * c);
+    }
+    for t in &mut tracks {
+        t.point = c0 + (t.point - c0) * scale;
+    }
+    let points: Vec<Vector3<f64>> = tracks.iter().map(|t| t.point).collect();
+    let plane: PlaneFit = geometry::fit_ground_plane(&points, cfg.plane_inlier_m, cfg.plane_iterations, cfg.seed)
+        .ok_or(OnlineCalibError::GroundPlane { found: 0, required: cfg.min_plane_inliers })?;
+    if plane.inliers < cfg.min_plane_inliers {
+        return Err(OnlineCalibError::GroundPlane { found: plane.inliers, required: cfg.min_plane_inliers });
+    }
+    let n = plane.normal();
+    let r_g = geometry::rotation_between(&n, &Vector3::z());
+    let d = plane.c * n.z; // n·p = d on the plane
+    let level = |p: &Vector3<f64>| r_g * p - Vector3::new(0.0, 0.0, d);
+    let from: Vec<Vector2<f64>> = poses.iter().map(|p| level(&p.centre()).xy()).collect();
+    let to: Vec<Vector2<f64>> = prior_poses.iter().map(|p| p.centre().xy()).collect();
+    let (yaw, shift) = geometry::fit_yaw_shift(&from, &to);
+    let r_yaw = nalgebra::Rotation3::from_axis_angle(&Vector3::z_axis(), yaw).into_inner();
+    let mut t_g = Matrix4::identity();
+    t_g.fixed_view_mut::<3, 3>(0, 0).copy_from(&(r_yaw * r_g));
+    let offset_m = Vector3::new(shift.x, shift.y, 0.0) - r_yaw * Vector3::new(0.0, 0.0, d);
+    t_g.fixed_view_mut::<3, 1>(0, 3).copy_from(&offset_m);
+
+    let mut out = Vec::with_capacity(3);
+    for (cam, pose) in cams.iter().zip(&poses) {
+        let m = t_g * pose.world_from_camera();
+        out.push(Camera::new(cam.name.clone(), cam.width, cam.height, cam.k, cam.distortion, m)?);
+    }
+    let report = CalibReport {
+        views: 3,
+        tracks: tracks.len(),
+        residuals,
+        rmse_initial_px,
+        rmse_final_px,
+        time_s: start.elapsed().as_secs_f64(),
+        features_per_image: px.iter().map(Vec::len).collect(),
+        matches_per_pair: matches.iter().map(Vec::len).collect(),
+        inliers_per_pair: inliers.iter().map(Vec::len).collect(),
+        ba_iterations,
+        plane_inliers: plane.inliers,
+        scale,
+    };
+    Ok((Calibration { cameras: out }, report))
+}
+
+/// kornia-3d's Schur bundle adjustment on normalised coordinates (unit pinhole), cam0 fixed.
+fn bundle_adjust(
+    poses: &mut [CamFromWorld],
+    tracks: &mut [Track],
+    cfg: &OnlineCalibConfig,
+    mean_f: f64,
+) -> Result<usize, OnlineCalibError> {
+    let kposes: Vec<Pose3d> = poses.iter().map(|p| Pose3d::new(to_kornia_mat(&p.r), Vec3F64::new(p.t.x, p.t.y, p.t.z))).collect();
+    let points: Vec<Vec3F64> = tracks.iter().map(|t| Vec3F64::new(t.point.x, t.point.y, t.point.z)).collect();
+    let mut obs = Vec::new();
+    for (i, t) in tracks.iter().enumerate() {
+        for (c, x) in &t.obs {
+            obs.push(BaObservation {
+                pose_idx: *c,
+                point_idx: i,
+                pixel: [x.x as f32, x.y as f32],
+                fixed_pose: *c == 0,
+                ..BaObservation::default()
+            });
+        }
+    }
+    let camera = PinholeCamera { fx: 1.0, fy: 1.0, cx: 0.0, cy: 0.0, k1: 0.0, k2: 0.0, p1: 0.0, p2: 0.0 };
+    let knee = cfg.huber_px / mean_f;
+    let params = BaParams {
+        max_iterations: cfg.ba_iterations,
+        robust: RobustKernelKind::Huber,
+        robust_scale_sq: (knee * knee) as f32,
+        cost_tolerance: 1e-10,
+        ..BaParams::default()
+    };
+    let res = kornia_3d::ba_schur::bundle_adjust_schur(&kposes, &points, &obs, &camera, &params)
+        .map_err(|e| OnlineCalibError::BundleAdjustment(e.to_string()))?;
+    for (p, k) in poses.iter_mut().zip(&res.poses) {
+        *p = CamFromWorld {
+            r: geometry::nearest_rotation(&from_kornia_mat(&k.rotation)),
+            t: Vector3::new(k.translation.x, k.translation.y, k.translation.z),
+        };
+    }
+    for (t, k) in tracks.iter_mut().zip(&res.points) {
+        t.point = Vector3::new(k.x, k.y, k.z);
+    }
+    Ok(res.iterations)
+}
+
+/// Differences between two calibrations of the same rig, in the quantities Algorithm 1 is
+/// scored on (DESIGN §5.1): the largest over camera pairs of the relative rotation (deg)
+/// and relative translation (m) errors, and the largest over cameras of the height error
+/// above the ground (m) and of the angle between the ground normals seen from the camera (deg).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct PoseErrors {
+    /// Largest relative-rotation error between camera pairs (deg).
+    pub relative_rotation_deg: f64,
+    /// Largest relative-translation error between camera pairs (m).
+    pub relative_translation_m: f64,
+    /// Largest camera-height error (m).
+    pub height_m: f64,
+    /// Largest error of the ground normal in camera coordinates (deg).
+    pub normal_deg: f64,
+}
+
+/// Compares `est` with `truth` camera by camera (same order).
+#[must_use]
+pub fn pose_errors(est: &Calibration, truth: &Calibration) -> PoseErrors {
+    let parts = |m: &Matrix4<f64>| (m.fixed_view::<3, 3>(0, 0).into_owned(), Vector3::new(m[(0, 3)], m[(1, 3)], m[(2, 3)]));
+    let mut e = PoseErrors { relative_rotation_deg: 0.0, relative_translation_m: 0.0, height_m: 0.0, normal_deg: 0.0 };
+    let n = est.cameras.len().min(truth.cameras.len());
+    for i in 0..n {
+        let (ri, ci) = parts(&est.cameras[i].rig_from_camera);
+        let (ti, di) = parts(&truth.cameras[i].rig_from_camera);
+        e.height_m = e.height_m.max((ci.z - di.z).abs());
+        let (ni, mi) = (ri.transpose() * Vector3::z(), ti.transpose() * Vector3::z());
+        e.normal_deg = e.normal_deg.max(ni.angle(&mi).to_degrees());
+        for j in i + 1..n {
+            let (rj, cj) = parts(&est.cameras[j].rig_from_camera);
+            let (tj, dj) = parts(&truth.cameras[j].rig_from_camera);
+            let rot = geometry::rotation_angle_rad(&((ri.transpose() * rj).transpose() * (ti.transpose() * tj))).to_degrees();
+            e.relative_rotation_deg = e.relative_rotation_deg.max(rot);
+            let trans = (ri.transpose() * (cj - ci) - ti.transpose() * (dj - di)).norm();
+            e.relative_translation_m = e.relative_translation_m.max(trans);
+        }
+    }
+    e
+}
+
+/// Perturbs each camera of `calib` by a rotation of `angle_rad` about a per-camera axis and
+/// a shift of `shift_m` along a per-camera direction (deterministic in `seed`): a prior for
+/// tests, benches and sweeps of the calibration.
+///
+/// # Errors
+/// [`CalibError`] when a perturbed camera no longer sees the ground.
+pub fn perturb(calib: &Calibration, angle_rad: f64, shift_m: f64, seed: u64) -> Result<Calibration, CalibError> {
+    let mut rng = geometry::XorShift(seed | 1);
+    let mut unit = || {
+        let v = Vector3::new(rng.below(2001) as f64 - 1000.0, rng.below(2001) as f64 - 1000.0, rng.below(2001) as f64 - 1000.0);
+        if v.norm() < 1.0 { Vector3::x() } else { v.normalize() }
+    };
+    let mut cameras = Vec::with_capacity(calib.cameras.len());
+    for cam in &calib.cameras {
+        let axis = nalgebra::Unit::new_normalize(unit());
+        let dr = nalgebra::Rotation3::from_axis_angle(&axis, angle_rad).into_inner();
+        let shift = unit() * shift_m;
+        let mut m = cam.rig_from_camera;
+        let r = dr * m.fixed_view::<3, 3>(0, 0).into_owned();
+        m.fixed_view_mut::<3, 3>(0, 0).copy_from(&r);
+        for k in 0..3 {
+            m[(k, 3)] += shift[k];
+        }
+        cameras.push(Camera::new(cam.name.clone(), cam.width, cam.height, cam.k, cam.distortion, m)?);
+    }
+    Ok(Calibration { cameras })
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used, clippy::expect_used)]
+    use super::*;
+    use crate::calib::Distortion;
+
+    /// The nominal rig with a mildly distorting lens on each camera.
+    fn rig() -> Calibration {
+        let mut c = Calibration::nominal(1024, 768).unwrap();
+        for cam in &mut c.cameras {
+            cam.distortion = Distortion { k1: -0.08, k2: 0.02, p1: 0.0005, p2: -0.0003, k3: 0.0 };
+        }
+        c
+    }
+
+    /// Ground points on z = 0 and "spear" points above it, projected into the three views.
+    fn synthetic(truth: &Calibration) -> ([Vec<Point2<f64>>; 3], [Vec<(usize, usize)>; 3], usize) {
+        let mut rng = geometry::XorShift(99);
+        let mut pts = Vec::new();
+        for i in 0..500 {
+            let x = 0.15 + rng.below(10_000) as f64 / 10_000.0 * 0.8;
+            let y = -0.5 + rng.below(10_000) as f64 / 10_000.0;
+            let z = if i % 10 == 0 { 0.03 + rng.below(100) as f64 / 100.0 * 0.2 } else { 0.0 };
+            pts.push(Vector3::new(x, y, z));
+        }
+        let mut px: [Vec<Point2<f64>>; 3] = Default::default();
+        let mut ids: [Vec<usize>; 3] = Default::default();
+        for (c, cam) in truth.cameras.iter().enumerate() {
+            for (i, p) in pts.iter().enumerate() {
+                if let Some(q) = cam.project(p)
+                    && q.x > 5.0
+                    && q.y > 5.0
+                    && q.x < f64::from(cam.width) - 5.0
+                    && q.y < f64::from(cam.height) - 5.0
+                {
+                    px[c].push(q);
+                    ids[c].push(i);
+                }
+            }
+        }
+        let mut matches: [Vec<(usize, usize)>; 3] = Default::default();
+        for (p, &(a, b)) in PAIRS.iter().enumerate() {
+            for (ia, id) in ids[a].iter().enumerate() {
+                if let Some(ib) = ids[b].iter().position(|j| j == id) {
+                    matches[p].push((ia, ib));
+                }
+            }
+        }
+        (px, matches, pts.len())
+    }
+
+    #[test]
+    fn synthetic_three_views_recover_the_true_poses_exactly() {
+        let truth = rig();
+        let (px, matches, _) = synthetic(&truth);
+        let prior = perturb(&truth, 1f64.to_radians(), 0.01, 5).unwrap();
+        let before = pose_errors(&prior, &truth);
+        let cfg = OnlineCalibConfig {
+            baseline_m: Some((truth.cameras[2].centre_m() - truth.cameras[0].centre_m()).norm()),
+            ..OnlineCalibConfig::default()
+        };
+        let (est, report) = calibrate_from_matches(&px, &matches, &prior, &cfg).unwrap();
+        let e = pose_errors(&est, &truth);
+        println!("prior {before:?}\nestimate {e:?}\n{report:?}");
+        assert!(before.relative_rotation_deg > 0.5, "the prior is perturbed");
+        assert!(e.relative_rotation_deg < 1e-4, "{e:?}");
+        assert!(e.relative_translation_m < 1e-6, "{e:?}");
+        assert!(e.height_m < 1e-6, "{e:?}");
+        assert!(e.normal_deg < 1e-4, "{e:?}");
+        assert!(report.rmse_final_px < 1e-3, "{report:?}");
+        assert!(report.rmse_initial_px >= report.rmse_final_px);
+        assert_eq!(report.views, 3);
+        assert!(report.tracks > 200);
+    }
+
+    #[test]
+    fn too_few_matches_is_a_typed_error() {
+        let truth = rig();
+        let (px, mut matches, _) = synthetic(&truth);
+        matches[1].truncate(5);
+        let err = calibrate_from_matches(&px, &matches, &truth, &OnlineCalibConfig::default()).unwrap_err();
+        assert!(matches!(err, OnlineCalibError::TooFewMatches { a: 1, b: 2, .. }), "{err}");
+    }
+
+    #[test]
+    fn blank_images_are_a_typed_error() {
+        let truth = rig();
+        let img = GrayImage::from_pixel(1024, 768, image::Luma([90]));
+        let err = calibrate([&img, &img, &img], &truth, &OnlineCalibConfig::default()).unwrap_err();
+        assert!(matches!(err, OnlineCalibError::BlankImage { camera: 0, .. }), "{err}");
+    }
+
+    #[test]
+    fn clahe_equalises_a_low_contrast_ramp() {
+        // A ramp over 40 grey levels: CLAHE must stretch it and keep its order.
+        let img = GrayImage::from_fn(128, 128, |x, _| image::Luma([100 + (x * 40 / 128) as u8]));
+        let out = clahe(&img, 40.0, 1).unwrap();
+        let row: Vec<u8> = (0..128).map(|x| out.get_pixel(x, 64).0[0]).collect();
+        assert!(row.windows(2).all(|w| w[0] <= w[1]), "{row:?}");
+        assert!(row[127] - row[0] > 200, "{row:?}");
+    }
+
+    #[test]
+    fn matching_keeps_only_mutual_unambiguous_pairs() {
+        let mut a = vec![[0u8; akaze::DESCRIPTOR_BYTES]; 3];
+        a[1][0] = 0xff;
+        a[2][5] = 0xff;
+        let mut b = a.clone();
+        b[0][10] = 0x01; // one bit from a[0]
+        let m = match_descriptors(&a, &b, 0.8);
+        assert_eq!(m, vec![(0, 0), (1, 1), (2, 2)]);
+        // A duplicate in b makes a[2] ambiguous: the ratio test drops it.
+        b.push(b[2]);
+        let m = match_descriptors(&a, &b, 0.8);
+        assert_eq!(m, vec![(0, 0), (1, 1)]);
+    }
+}
