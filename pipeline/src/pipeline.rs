@@ -218,6 +218,26 @@ impl Pipeline {
         })
     }
 
+    /// Replaces the calibration (e.g. an update of [`crate::online_calib`]): rebuilds the
+    /// warp maps and the camera geometry, keeps the tracks, the flow history and the frame
+    /// count. On error the pipeline keeps its previous calibration unchanged.
+    ///
+    /// # Errors
+    /// [`PipelineError::CameraCount`], [`PipelineError::Ground`] (region not in view).
+    pub fn set_calibration(&mut self, calibration: &Calibration) -> Result<(), PipelineError> {
+        if calibration.cameras.len() != 3 {
+            return Err(PipelineError::CameraCount(calibration.cameras.len()));
+        }
+        let warp = calibration.cameras.par_iter().map(|c| GroundWarpMap::new(c, &self.grid)).collect::<Result<Vec<_>, _>>()?;
+        let flow_warp =
+            calibration.cameras.par_iter().map(|c| GroundWarpMap::new_full_image(c, &self.flow_grid)).collect::<Result<Vec<_>, _>>()?;
+        self.geometry = calibration.cameras.iter().map(|c| CameraGeometry { foot_m: c.foot_m(), height_m: c.centre_m().z }).collect();
+        self.cameras.clone_from(&calibration.cameras);
+        self.warp = warp;
+        self.flow_warp = flow_warp;
+        Ok(())
+    }
+
     /// The configuration.
     #[must_use]
     pub fn config(&self) -> &PipelineConfig {

@@ -6,6 +6,7 @@ use anyhow::{Context, Result};
 use clap::{Parser, Subcommand};
 use scenarios::Scenario;
 
+mod calibrate_cmd;
 mod perceive_cmd;
 
 #[derive(Parser)]
@@ -31,6 +32,10 @@ enum Command {
     /// Run the perception pipeline over a folder of frames (e.g. OUT/frames of `render`):
     /// OUT/tracks.json with harvest targets, tracks and stage timings, and overlays.
     Perceive(perceive_cmd::PerceiveArgs),
+    /// Calibrate the three cameras' extrinsics from the images of one frame (online
+    /// calibration, DESIGN §5.1) starting from a prior calibration: OUT/calibration.toml
+    /// and OUT/report.json (views, tracks, residuals, RMSE before/after, time).
+    Calibrate(calibrate_cmd::CalibrateArgs),
     /// Generate a domain-randomised synthetic dataset: COCO instance masks and
     /// keypoints, RGB/depth pairs, and a manifest of every drawn parameter.
     Dataset(DatasetArgs),
@@ -253,6 +258,7 @@ fn run() -> Result<()> {
             }
         }
         Command::Perceive(a) => perceive_cmd::run(&a)?,
+        Command::Calibrate(a) => calibrate_cmd::run(&a)?,
         Command::Dataset(a) => {
             let mut cfg = scenarios::dataset::DatasetConfig::load(&a.config)?;
             if let Some(n) = a.samples {

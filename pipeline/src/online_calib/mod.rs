@@ -68,6 +68,14 @@ pub struct OnlineCalibConfig {
     pub min_features: usize,
     /// Lowe's ratio: best Hamming distance < ratio × second best.
     pub ratio: f32,
+    /// Guided matching: search radius (px) around the position the prior predicts for a
+    /// feature in the other view (its ray meets the nominal ground z = 0 and is projected);
+    /// `None`: brute force over the whole image. It must cover the prior's error (a
+    /// degree of rotation moves the prediction by about 9 px at 1024x768).
+    pub guide_radius_px: Option<f64>,
+    /// Largest Hamming distance (bits of 486) of a match that has no second candidate
+    /// in its search radius to run the ratio test against.
+    pub max_hamming_bits: u32,
     /// Fewest cross-checked matches per pair.
     pub min_matches: usize,
     /// Sampson distance (px) of an essential-matrix inlier.
@@ -76,7 +84,8 @@ pub struct OnlineCalibConfig {
     pub ransac_iterations: usize,
     /// Fewest essential inliers per pair.
     pub min_inliers: usize,
-    /// Largest rotation (deg) between a pair's essential-matrix rotation and the prior's.
+    /// Largest rotation (deg) between a pair's essential-matrix rotation and the prior's for
+    /// the essential matrix to start the adjustment (beyond it the prior's relative pose does).
     pub max_prior_rotation_deg: f64,
     /// Reprojection error (px) above which a freshly triangulated observation is dropped.
     pub initial_gate_px: f64,
@@ -103,12 +112,14 @@ pub struct OnlineCalibConfig {
 impl Default for OnlineCalibConfig {
     fn default() -> Self {
         Self {
-            akaze: AkazeConfig { threshold: 0.0002, ..AkazeConfig::default() },
+            akaze: AkazeConfig { threshold: 0.0002, max_keypoints: 2000, ..AkazeConfig::default() },
             clahe_clip_limit: 2.0,
             clahe_tiles: 8,
             min_image_std: 2.0,
             min_features: 30,
             ratio: 0.8,
+            guide_radius_px: Some(40.0),
+            max_hamming_bits: 120,
             min_matches: 20,
             ransac_threshold_px: 1.0,
             ransac_iterations: 2000,
@@ -177,16 +188,6 @@ pub enum OnlineCalibError {
         /// Minimum.
         required: usize,
     },
-    /// The essential matrix's rotation disagrees with the prior.
-    #[error("cameras {a}-{b}: essential-matrix rotation is {rotation_deg:.2} deg from the prior's")]
-    InconsistentWithPrior {
-        /// First camera.
-        a: usize,
-        /// Second camera.
-        b: usize,
-        /// Rotation between the two estimates.
-        rotation_deg: f64,
-    },
     /// Too few tracks survive triangulation and gating.
     #[error("{found} tracks, need {required}")]
     TooFewTracks {
@@ -232,6 +233,10 @@ pub struct CalibReport {
     pub matches_per_pair: Vec<usize>,
     /// Essential-matrix inliers per pair.
     pub inliers_per_pair: Vec<usize>,
+    /// Per pair, whether the essential matrix's relative pose started the adjustment
+    /// (false: its rotation was more than `max_prior_rotation_deg` from the prior's, the
+    /// planar ambiguity, and the prior's relative pose started it).
+    pub essential_used_per_pair: Vec<bool>,
     /// Bundle-adjustment iterations (all passes).
     pub ba_iterations: usize,
     /// Ground-plane inliers.
@@ -276,6 +281,11 @@ fn check_config(cfg: &OnlineCalibConfig) -> Result<(), OnlineCalibError> {
         && !(b.is_finite() && b > 0.0)
     {
         return Err(OnlineCalibError::Config(format!("baseline_m = {b} must be finite and > 0")));
+    }
+    if let Some(r) = cfg.guide_radius_px
+        && !(r.is_finite() && r > 0.0)
+    {
+        return Err(OnlineCalibError::Config(format!("guide_radius_px = {r} must be finite and > 0")));
     }
     Ok(())
 }
@@ -327,6 +337,108 @@ pub fn match_descriptors(a: &[Descriptor], b: &[Descriptor], ratio: f32) -> Vec<
         .collect()
 }
 
+/// Where the prior expects the feature at pixel `q` of camera `from` in camera `to`: its
+/// ray meets the nominal ground z = 0 and is projected (the scene is mostly ground).
+#[must_use]
+pub fn predict_via_ground(from: &Camera, to: &Camera, q: &Point2<f64>) -> Option<Point2<f64>> {
+    let n = normalise(from, q);
+    let m = &from.rig_from_camera;
+    let r = m.fixed_view::<3, 3>(0, 0);
+    let c = Vector3::new(m[(0, 3)], m[(1, 3)], m[(2, 3)]);
+    let d = r * Vector3::new(n.x, n.y, 1.0);
+    if d.z >= -1e-9 {
+        return None;
+    }
+    let p = c + d * (-c.z / d.z);
+    to.project(&p).filter(|x| x.x >= 0.0 && x.y >= 0.0 && x.x < f64::from(to.width) && x.y < f64::from(to.height))
+}
+
+/// Predicted positions for guided matching: `a_in_b[i]` is where feature i of view a is
+/// expected in view b, `b_in_a[j]` the converse; `a_px`, `b_px` the features' positions.
+pub struct Guide<'a> {
+    /// Predictions of a's features in b (px).
+    pub a_in_b: &'a [Option<Point2<f64>>],
+    /// Predictions of b's features in a (px).
+    pub b_in_a: &'a [Option<Point2<f64>>],
+    /// a's feature positions (px).
+    pub a_px: &'a [Point2<f64>],
+    /// b's feature positions (px).
+    pub b_px: &'a [Point2<f64>],
+    /// Search radius (px).
+    pub radius_px: f64,
+}
+
+/// Features bucketed on a grid of `cell_px` cells for radius queries.
+struct Buckets {
+    cell_px: f64,
+    cols: usize,
+    rows: usize,
+    cells: Vec<Vec<usize>>,
+}
+
+impl Buckets {
+    fn new(px: &[Point2<f64>], cell_px: f64) -> Self {
+        let max_x = px.iter().map(|p| p.x).fold(0.0, f64::max);
+        let max_y = px.iter().map(|p| p.y).fold(0.0, f64::max);
+        let cols = (max_x / cell_px) as usize + 1;
+        let rows = (max_y / cell_px) as usize + 1;
+        let mut cells = vec![Vec::new(); cols * rows];
+        for (i, p) in px.iter().enumerate() {
+            if p.x >= 0.0 && p.y >= 0.0 {
+                cells[(p.y / cell_px) as usize * cols + (p.x / cell_px) as usize].push(i);
+            }
+        }
+        Self { cell_px, cols, rows, cells }
+    }
+
+    /// Indices of the features within `radius` of `q`.
+    fn near<'s>(&'s self, px: &'s [Point2<f64>], q: Point2<f64>, radius: f64) -> impl Iterator<Item = usize> + 's {
+        let lo = |v: f64| ((v - radius) / self.cell_px).floor().max(0.0) as usize;
+        let (c0, r0) = (lo(q.x), lo(q.y));
+        let c1 = (((q.x + radius) / self.cell_px).floor().max(0.0) as usize).min(self.cols - 1);
+        let r1 = (((q.y + radius) / self.cell_px).floor().max(0.0) as usize).min(self.rows - 1);
+        (r0..=r1)
+            .flat_map(move |r| (c0..=c1).map(move |c| r * self.cols + c))
+            .filter(|&k| k < self.cells.len())
+            .flat_map(move |k| self.cells[k].iter().copied())
+            .filter(move |&j| (px[j] - q).norm_squared() <= radius * radius)
+    }
+}
+
+/// Guided Hamming matching: each feature is compared only with the other view's features
+/// within [`Guide::radius_px`] of its predicted position; the best passes the ratio test
+/// against the second best in that radius (or, alone there, `max_hamming_bits`), and
+/// the match is kept when it is mutual (the same pair wins in both directions).
+#[must_use]
+pub fn match_guided(a: &[Descriptor], b: &[Descriptor], guide: &Guide<'_>, ratio: f32, max_hamming_bits: u32) -> Vec<(usize, usize)> {
+    let radius = guide.radius_px;
+    let best = |q: &Descriptor, pred: Option<Point2<f64>>, set: &[Descriptor], px: &[Point2<f64>], buckets: &Buckets| {
+        let pred = pred?;
+        let (mut i1, mut d1, mut d2) = (usize::MAX, u32::MAX, u32::MAX);
+        for j in buckets.near(px, pred, radius) {
+            let h = akaze::hamming(q, &set[j]);
+            if h < d1 {
+                (d2, d1, i1) = (d1, h, j);
+            } else if h < d2 {
+                d2 = h;
+            }
+        }
+        let passes = i1 != usize::MAX && d1 <= max_hamming_bits && (d2 == u32::MAX || (d1 as f32) < ratio * d2 as f32);
+        passes.then_some(i1)
+    };
+    let cell = radius.max(8.0);
+    let (ba, bb) = (Buckets::new(guide.a_px, cell), Buckets::new(guide.b_px, cell));
+    let back: Vec<Option<usize>> =
+        b.iter().enumerate().map(|(j, q)| best(q, guide.b_in_a.get(j).copied().flatten(), a, guide.a_px, &ba)).collect();
+    a.iter()
+        .enumerate()
+        .filter_map(|(i, q)| {
+            let j = best(q, guide.a_in_b.get(i).copied().flatten(), b, guide.b_px, &bb)?;
+            (back[j] == Some(i)).then_some((i, j))
+        })
+        .collect()
+}
+
 /// One update from three grey images (cam0, cam1, cam2 of one timestep) and the prior
 /// calibration (nominal or previous poses, known K and distortion).
 ///
@@ -367,7 +479,16 @@ pub fn calibrate(
     }
     let mut matches: [Vec<(usize, usize)>; 3] = Default::default();
     for (p, &(a, b)) in PAIRS.iter().enumerate() {
-        matches[p] = match_descriptors(&feats[a].desc, &feats[b].desc, cfg.ratio);
+        matches[p] = match cfg.guide_radius_px {
+            Some(radius_px) => {
+                let (ca, cb) = (&prior.cameras[a], &prior.cameras[b]);
+                let ab: Vec<Option<Point2<f64>>> = feats[a].px.iter().map(|q| predict_via_ground(ca, cb, q)).collect();
+                let ba: Vec<Option<Point2<f64>>> = feats[b].px.iter().map(|q| predict_via_ground(cb, ca, q)).collect();
+                let guide = Guide { a_in_b: &ab, b_in_a: &ba, a_px: &feats[a].px, b_px: &feats[b].px, radius_px };
+                match_guided(&feats[a].desc, &feats[b].desc, &guide, cfg.ratio, cfg.max_hamming_bits)
+            }
+            None => match_descriptors(&feats[a].desc, &feats[b].desc, cfg.ratio),
+        };
     }
     let px: [Vec<Point2<f64>>; 3] =
         feats.into_iter().map(|f| f.px).collect::<Vec<_>>().try_into().map_err(|_| OnlineCalibError::Input("three images".into()))?;
@@ -448,6 +569,7 @@ pub fn calibrate_from_matches(
     // Step 3: 5-point essential matrix in RANSAC per pair, cheirality, prior check.
     let mut inliers: [Vec<(usize, usize)>; 3] = Default::default();
     let mut relative: [(Matrix3<f64>, Vector3<f64>); 3] = [(Matrix3::identity(), Vector3::zeros()); 3];
+    let mut essential_used = [false; 3];
     for (p, &(a, b)) in PAIRS.iter().enumerate() {
         let m = &matches[p];
         if m.len() < cfg.min_matches {
@@ -492,10 +614,16 @@ pub fn calibrate_from_matches(
         let (r, t, _) = geometry::select_by_cheirality(&cands, &n1, &n2);
         let r_prior = prior_poses[b].r * prior_poses[a].r.transpose();
         let rotation_deg = geometry::rotation_angle_rad(&(r * r_prior.transpose())).to_degrees();
-        if rotation_deg > cfg.max_prior_rotation_deg {
-            return Err(OnlineCalibError::InconsistentWithPrior { a, b, rotation_deg });
-        }
-        relative[p] = (geometry::nearest_rotation(&r), t.normalize());
+        // A mostly planar scene leaves the 5-point solution two-fold ambiguous (the twisted
+        // pair of a homography): a rotation far from the prior's is that ambiguity, and the
+        // prior's relative pose starts the adjustment instead (the inliers still hold).
+        essential_used[p] = rotation_deg <= cfg.max_prior_rotation_deg;
+        relative[p] = if essential_used[p] {
+            (geometry::nearest_rotation(&r), t.normalize())
+        } else {
+            let t_prior = prior_poses[b].t - r_prior * prior_poses[a].t;
+            (r_prior, t_prior.normalize())
+        };
     }
 
     // Initial poses: cam0 from the prior, cam1 and cam2 from the essential matrices with
@@ -627,6 +755,7 @@ pub fn calibrate_from_matches(
         features_per_image: px.iter().map(Vec::len).collect(),
         matches_per_pair: matches.iter().map(Vec::len).collect(),
         inliers_per_pair: inliers.iter().map(Vec::len).collect(),
+        essential_used_per_pair: essential_used.to_vec(),
         ba_iterations,
         plane_inliers: plane.inliers,
         scale,
@@ -819,6 +948,42 @@ mod tests {
         assert!(report.rmse_initial_px >= report.rmse_final_px);
         assert_eq!(report.views, 3);
         assert!(report.tracks > 200);
+    }
+
+    /// Keypoint noise of σ = 0.1 px (sum of 12 uniforms) and half the matches of each pair:
+    /// the estimate stays inside the bounds. The errors grow faster than the noise:
+    /// at σ = 0.5 px the same test measures 0.30 deg, 2.1 mm, 5.2 mm, 0.23 deg, which is the
+    /// size of the errors on rendered soil (one timestep, ~250 tracks).
+    #[test]
+    fn synthetic_noise_of_a_tenth_of_a_pixel_stays_inside_the_bounds() {
+        let truth = rig();
+        let (mut px, mut matches, _) = synthetic(&truth);
+        let mut rng = geometry::XorShift(1234);
+        let sigma = 0.1;
+        let mut gauss = || (0..12).map(|_| rng.below(1_000_001) as f64 / 1e6).sum::<f64>() - 6.0;
+        for view in &mut px {
+            for q in view.iter_mut() {
+                q.x += sigma * gauss();
+                q.y += sigma * gauss();
+            }
+        }
+        for (p, m) in matches.iter_mut().enumerate() {
+            let keep = m.len() / 2;
+            m.truncate(keep.max(if p == 2 { 60 } else { 120 }).min(m.len()));
+        }
+        let prior = perturb(&truth, 1f64.to_radians(), 0.01, 5).unwrap();
+        let cfg = OnlineCalibConfig {
+            baseline_m: Some((truth.cameras[2].centre_m() - truth.cameras[0].centre_m()).norm()),
+            ..OnlineCalibConfig::default()
+        };
+        let (est, report) = calibrate_from_matches(&px, &matches, &prior, &cfg).unwrap();
+        let e = pose_errors(&est, &truth);
+        println!("noisy estimate {e:?}\n{report:?}");
+        assert!(e.relative_rotation_deg < 0.1, "{e:?}");
+        assert!(e.relative_translation_m < 0.002, "{e:?}");
+        assert!(e.height_m < 0.002, "{e:?}");
+        assert!(e.normal_deg < 0.1, "{e:?}");
+        assert!(report.rmse_final_px < 0.2, "{report:?}");
     }
 
     #[test]

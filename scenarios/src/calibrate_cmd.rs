@@ -1,0 +1,133 @@
+//! `harvest-twin calibrate`: one online extrinsic calibration update
+//! ([`pipeline::online_calib`], DESIGN §5.1) from the three images of one frame folder
+//! and a prior calibration: OUT/calibration.toml (the format [`pipeline::calib`] reads)
+//! and OUT/report.json (thesis table 4.4: views, tracks, residuals, RMSE before and after
+//! the bundle adjustment, time, features per image, matches per pair).
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result, bail};
+use pipeline::calib::Calibration;
+use pipeline::online_calib::{self, CalibReport, OnlineCalibConfig};
+use serde::Serialize;
+
+/// Arguments of `harvest-twin calibrate`.
+#[derive(clap::Args)]
+pub struct CalibrateArgs {
+    /// Folder of frame folders `NNNNNN/cam0.png, cam1.png, cam2.png` (OUT/frames of
+    /// `harvest-twin render`; a render output folder holding `frames/` is accepted too).
+    #[arg(long)]
+    pub images: PathBuf,
+    /// Prior calibration TOML (nominal or previous poses, the known K and distortion).
+    /// Its `[rig] baseline_m`, when present, is the camera-bar baseline that fixes the scale.
+    #[arg(long)]
+    pub prior: PathBuf,
+    /// Output folder: calibration.toml and report.json.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Frame index to calibrate from (default: the first frame folder).
+    #[arg(long)]
+    pub frame: Option<u64>,
+    /// Calibration parameters (TOML of `pipeline::online_calib::OnlineCalibConfig`;
+    /// unknown keys are errors).
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+}
+
+/// `report.json`.
+#[derive(Debug, Serialize)]
+struct ReportJson<'a> {
+    frame: u64,
+    images: Vec<String>,
+    prior: String,
+    #[serde(flatten)]
+    report: &'a CalibReport,
+}
+
+/// The camera-bar baseline `[rig] baseline_m` of a calibration file, if it has one.
+///
+/// # Errors
+/// The key is present but not a positive number.
+pub fn rig_baseline_m(path: &Path, text: &str) -> Result<Option<f64>> {
+    let doc: toml::Table = toml::from_str(text).with_context(|| format!("{}: not valid TOML", path.display()))?;
+    let Some(rig) = doc.get("rig") else { return Ok(None) };
+    let Some(v) = rig.get("baseline_m") else { return Ok(None) };
+    let b = v.as_float().or_else(|| v.as_integer().map(|i| i as f64));
+    match b {
+        Some(b) if b.is_finite() && b > 0.0 => Ok(Some(b)),
+        _ => bail!("{}: rig.baseline_m = {v} must be a positive number (metres)", path.display()),
+    }
+}
+
+fn load_grey(path: &Path) -> Result<image::GrayImage> {
+    Ok(image::open(path).with_context(|| format!("cannot read image {}", path.display()))?.to_luma8())
+}
+
+/// Runs the command; prints a summary.
+///
+/// # Errors
+/// Unreadable or malformed inputs (the error names the file or key), and a calibration
+/// that fails (e.g. blank images, too few matches: the prior stays the calibration).
+pub fn run(a: &CalibrateArgs) -> Result<()> {
+    let prior_text = std::fs::read_to_string(&a.prior).with_context(|| format!("cannot read prior {}", a.prior.display()))?;
+    let prior = Calibration::from_toml_str(&prior_text).with_context(|| format!("prior {}", a.prior.display()))?;
+    let mut cfg = match &a.config {
+        Some(p) => {
+            let text = std::fs::read_to_string(p).with_context(|| format!("cannot read config {}", p.display()))?;
+            toml::from_str::<OnlineCalibConfig>(&text).with_context(|| format!("config {}", p.display()))?
+        }
+        None => OnlineCalibConfig::default(),
+    };
+    if cfg.baseline_m.is_none() {
+        cfg.baseline_m = rig_baseline_m(&a.prior, &prior_text)?;
+    }
+    let frames_dir = if a.images.join("frames").is_dir() { a.images.join("frames") } else { a.images.clone() };
+    let frames = pipeline::offline::list_frames(&frames_dir).with_context(|| format!("images {}", frames_dir.display()))?;
+    let (index, dir) = match a.frame {
+        Some(f) => {
+            frames.iter().find(|(i, _)| *i == f).cloned().with_context(|| format!("{}: no frame folder {f:06}", frames_dir.display()))?
+        }
+        None => frames.first().cloned().with_context(|| format!("{}: no frame folders (NNNNNN/cam0.png ...)", frames_dir.display()))?,
+    };
+    let paths: Vec<PathBuf> = prior.cameras.iter().map(|c| dir.join(format!("{}.png", c.name))).collect();
+    let images = paths.iter().map(|p| load_grey(p)).collect::<Result<Vec<_>>>()?;
+    let [i0, i1, i2] = images.as_slice() else {
+        bail!("prior {}: {} cameras, the calibration needs 3", a.prior.display(), prior.cameras.len());
+    };
+    let (calib, report) = online_calib::calibrate([i0, i1, i2], &prior, &cfg)
+        .with_context(|| format!("calibrating frame {index:06} of {} (the prior stays the calibration)", frames_dir.display()))?;
+    std::fs::create_dir_all(&a.out).with_context(|| format!("cannot create {}", a.out.display()))?;
+    let mut toml = format!(
+        "# Online extrinsic calibration (harvest-twin calibrate) of frame {index:06} of {}, prior {}.\n# Rig frame = ground frame: z normal to the fitted ground plane, yaw and origin from the prior.\n\n",
+        frames_dir.display(),
+        a.prior.display()
+    );
+    if let Some(b) = cfg.baseline_m {
+        toml.push_str(&format!("[rig]\nbaseline_m = {b}\n\n"));
+    }
+    toml.push_str(&calib.to_toml_string());
+    let calib_path = a.out.join("calibration.toml");
+    std::fs::write(&calib_path, toml).with_context(|| format!("cannot write {}", calib_path.display()))?;
+    let doc = ReportJson {
+        frame: index,
+        images: paths.iter().map(|p| p.display().to_string()).collect(),
+        prior: a.prior.display().to_string(),
+        report: &report,
+    };
+    let report_path = a.out.join("report.json");
+    let json = serde_json::to_string_pretty(&doc).context("serialising report.json")?;
+    std::fs::write(&report_path, json).with_context(|| format!("cannot write {}", report_path.display()))?;
+    println!(
+        "calibrated frame {index:06}: {} views, {} tracks, {} residuals, RMSE {:.3} -> {:.3} px, {:.1} ms; features {:?}, matches {:?} -> {}",
+        report.views,
+        report.tracks,
+        report.residuals,
+        report.rmse_initial_px,
+        report.rmse_final_px,
+        report.time_s * 1e3,
+        report.features_per_image,
+        report.matches_per_pair,
+        a.out.display()
+    );
+    Ok(())
+}
