@@ -114,6 +114,7 @@ pub struct PipelineTargets<'b> {
     overlay_at: Vec<u64>,
     log: PerceptionLog,
     recorder: Option<(std::path::PathBuf, Recorder<std::io::BufWriter<std::fs::File>>)>,
+    online: Option<crate::online_calibration::OnlineCalibrator>,
 }
 
 impl<'b> PipelineTargets<'b> {
@@ -131,7 +132,8 @@ impl<'b> PipelineTargets<'b> {
             .context("building the true calibration of the rendered cameras")?;
         let config: PipelineConfig = scenario.pipeline.clone();
         let cut_height_m = config.decision.cut_height_m;
-        let pipeline = Pipeline::new(&calibration, config).context("scenario [pipeline]")?;
+        let online = crate::online_calibration::OnlineCalibrator::new(scenario, &calibration)?;
+        let pipeline = Pipeline::new(online.as_ref().map_or(&calibration, |o| o.current()), config).context("scenario [pipeline]")?;
         Ok(Self {
             bed,
             renderer,
@@ -150,7 +152,14 @@ impl<'b> PipelineTargets<'b> {
             overlay_at: overlay_frames,
             log: PerceptionLog::default(),
             recorder: None,
+            online,
         })
+    }
+
+    /// The online calibration of a `run.calibration = "online"` run (its attempts so far).
+    #[must_use]
+    pub fn online_calibration(&self) -> Option<&crate::online_calibration::OnlineCalibrator> {
+        self.online.as_ref()
     }
 
     /// Records every frame into the MCAP file `path` (created or replaced).
@@ -297,6 +306,9 @@ impl TargetSource for PipelineTargets<'_> {
                 RgbImage::from_raw(c.width, c.height, c.rgb).ok_or_else(|| SimError::Source(format!("camera {}: short image", c.name)))
             })
             .collect::<Result<_, _>>()?;
+        if let Some(online) = &mut self.online {
+            online.observe(frame, &images, &mut self.pipeline);
+        }
         let refs: Vec<&RgbImage> = images.iter().collect();
         let step = match self.pipeline.step(&refs, view.t_s) {
             Ok(s) => s,

@@ -9,6 +9,7 @@ pub mod closed_loop;
 pub mod dataset;
 pub mod gate;
 pub mod mcap_out;
+pub mod online_calibration;
 pub mod perception_score;
 pub mod progress;
 pub mod render_cmd;

@@ -26,11 +26,29 @@ pub struct RunParams {
     pub pipeline_latency_s: Option<f64>,
     /// The calibration the pipeline runs with (closed loop).
     pub calibration: CalibrationSource,
+    /// `calibration = "online"`: rotation of each camera of the starting prior away from
+    /// its true mount, radians (about a seeded axis per camera).
+    pub calibration_error_rad: f64,
+    /// `calibration = "online"`: shift of each camera of the starting prior away from its
+    /// true mount, metres (along a seeded direction per camera).
+    pub calibration_error_m: f64,
+    /// `calibration = "online"`: calibration updates per second of simulated time (one
+    /// every round(camera_rate_hz / rate) frames, the first at frame 0).
+    pub calibration_rate_hz: f64,
 }
 
 impl Default for RunParams {
     fn default() -> Self {
-        Self { seed: 1, camera_rate_hz: 30.0, duration_s: None, pipeline_latency_s: None, calibration: CalibrationSource::True }
+        Self {
+            seed: 1,
+            camera_rate_hz: 30.0,
+            duration_s: None,
+            pipeline_latency_s: None,
+            calibration: CalibrationSource::True,
+            calibration_error_rad: 0.017_453_292_519_943_295,
+            calibration_error_m: 0.01,
+            calibration_rate_hz: 1.0,
+        }
     }
 }
 
@@ -41,6 +59,11 @@ pub enum CalibrationSource {
     /// The renderer's true intrinsics and camera mounts.
     #[default]
     True,
+    /// The true mounts perturbed by `run.calibration_error_rad` / `run.calibration_error_m`,
+    /// refined by the online extrinsic calibration ([`pipeline::online_calib`]) every
+    /// `1 / run.calibration_rate_hz` s of simulated time; a failed update keeps the
+    /// previous calibration.
+    Online,
 }
 
 /// A scenario: the bed, the light, the cameras, the tractor and the run.
@@ -205,6 +228,19 @@ impl Scenario {
             && !(0.0..10.0).contains(&l)
         {
             return Err(format!("invalid value for `run.pipeline_latency_s`: {l} (must be in [0, 10) s)"));
+        }
+        let r = &self.run;
+        if !(r.calibration_error_rad.is_finite() && (0.0..0.2).contains(&r.calibration_error_rad)) {
+            return Err(format!("invalid value for `run.calibration_error_rad`: {} (must be in [0, 0.2) rad)", r.calibration_error_rad));
+        }
+        if !(r.calibration_error_m.is_finite() && (0.0..0.1).contains(&r.calibration_error_m)) {
+            return Err(format!("invalid value for `run.calibration_error_m`: {} (must be in [0, 0.1) m)", r.calibration_error_m));
+        }
+        if !(r.calibration_rate_hz.is_finite() && r.calibration_rate_hz > 0.0 && r.calibration_rate_hz <= f64::from(r.camera_rate_hz)) {
+            return Err(format!(
+                "invalid value for `run.calibration_rate_hz`: {} (must be in (0, run.camera_rate_hz] Hz)",
+                r.calibration_rate_hz
+            ));
         }
         if let Some(d) = self.run.duration_s
             && !(d > 0.0 && d.is_finite())

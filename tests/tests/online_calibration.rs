@@ -237,3 +237,40 @@ fn blank_rendered_images_are_a_typed_error() {
     let err = online_calib::calibrate([&blank, &blank, &blank], &nominal, &OnlineCalibConfig::default()).unwrap_err();
     assert!(matches!(err, OnlineCalibError::BlankImage { camera: 0, .. }), "{err}");
 }
+
+/// `run.calibration = "online"` in the closed loop's perception source: the pipeline
+/// starts from the perturbed prior, updates at 10 Hz replace its calibration, and the
+/// calibration it ends with is closer to the renderer's truth than the prior it started
+/// from.
+#[test]
+fn online_calibration_in_the_closed_loop_replaces_the_pipelines_calibration() {
+    use sim::oracle::TargetSource;
+    let mut sc = flat(scenarios::Scenario::load(&root().join("scenarios/default.toml")).unwrap());
+    sc.run.calibration = scenarios::scenario::CalibrationSource::Online;
+    sc.run.calibration_rate_hz = 10.0;
+    let bed = scenes::generate(&sc.bed, sc.run.seed).unwrap();
+    let truth = Calibration::from_toml_str(&scenarios::render_cmd::calibration_toml(&sc, &bed)).unwrap();
+    let mut source = scenarios::closed_loop::PipelineTargets::new(&sc, &bed, Vec::new()).unwrap();
+    let start = source.online_calibration().unwrap().current().clone();
+    let before = online_calib::pose_errors(&start, &truth);
+    for frame in 0..7u32 {
+        let t_s = 0.6 + f64::from(frame) / f64::from(sc.run.camera_rate_hz);
+        let view = sim::world::WorldView {
+            t_s,
+            world_from_rig: sc.tractor.world_from_rig(t_s as f32),
+            pieces: Vec::new(),
+            spears: &[],
+            platform_rig_m: glam::DVec3::ZERO,
+        };
+        source.observe(&view).unwrap();
+    }
+    let online = source.online_calibration().unwrap();
+    println!("{:#?}", online.updates);
+    assert_eq!(online.updates.iter().map(|u| u.frame).collect::<Vec<_>>(), vec![0, 3, 6]);
+    assert!(online.updates.iter().all(|u| u.error.is_none()), "{:?}", online.updates);
+    let after = online_calib::pose_errors(online.current(), &truth);
+    println!("start {before:?}\nend {after:?}");
+    assert!(after.relative_rotation_deg < 0.5 * before.relative_rotation_deg, "{before:?} -> {after:?}");
+    assert!(after.relative_translation_m < 0.5 * before.relative_translation_m, "{before:?} -> {after:?}");
+    assert!(after.normal_deg < 0.5 * before.normal_deg, "{before:?} -> {after:?}");
+}

@@ -439,17 +439,21 @@ pub fn match_guided(a: &[Descriptor], b: &[Descriptor], guide: &Guide<'_>, ratio
         .collect()
 }
 
-/// One update from three grey images (cam0, cam1, cam2 of one timestep) and the prior
-/// calibration (nominal or previous poses, known K and distortion).
+/// Keypoints and matches of one timestep (steps 1 and 2 of Algorithm 1).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Correspondences {
+    /// Distorted keypoint positions per camera (px).
+    pub px: [Vec<Point2<f64>>; 3],
+    /// Index pairs per camera pair ([`PAIRS`] order).
+    pub matches: [Vec<(usize, usize)>; 3],
+}
+
+/// Steps 1 and 2: CLAHE, AKAZE and (guided or brute-force) matching of the three images.
 ///
 /// # Errors
-/// See [`OnlineCalibError`]; on any error the caller keeps its previous calibration.
-pub fn calibrate(
-    images: [&GrayImage; 3],
-    prior: &Calibration,
-    cfg: &OnlineCalibConfig,
-) -> Result<(Calibration, CalibReport), OnlineCalibError> {
-    let start = Instant::now();
+/// [`OnlineCalibError::Input`] (sizes), [`OnlineCalibError::BlankImage`],
+/// [`OnlineCalibError::Features`], [`OnlineCalibError::TooFewFeatures`], [`OnlineCalibError::Config`].
+pub fn correspondences(images: [&GrayImage; 3], prior: &Calibration, cfg: &OnlineCalibConfig) -> Result<Correspondences, OnlineCalibError> {
     check_config(cfg)?;
     check_prior(prior)?;
     let mut feats = Vec::with_capacity(3);
@@ -492,7 +496,23 @@ pub fn calibrate(
     }
     let px: [Vec<Point2<f64>>; 3] =
         feats.into_iter().map(|f| f.px).collect::<Vec<_>>().try_into().map_err(|_| OnlineCalibError::Input("three images".into()))?;
-    let (calib, mut report) = calibrate_from_matches(&px, &matches, prior, cfg)?;
+    Ok(Correspondences { px, matches })
+}
+
+/// One update from three grey images (cam0, cam1, cam2 of one timestep) and the prior
+/// calibration (nominal or previous poses, known K and distortion): [`correspondences`]
+/// then [`calibrate_from_matches`]. `time_s` of the report covers both.
+///
+/// # Errors
+/// See [`OnlineCalibError`]; on any error the caller keeps its previous calibration.
+pub fn calibrate(
+    images: [&GrayImage; 3],
+    prior: &Calibration,
+    cfg: &OnlineCalibConfig,
+) -> Result<(Calibration, CalibReport), OnlineCalibError> {
+    let start = Instant::now();
+    let c = correspondences(images, prior, cfg)?;
+    let (calib, mut report) = calibrate_from_matches(&c.px, &c.matches, prior, cfg)?;
     report.time_s = start.elapsed().as_secs_f64();
     Ok((calib, report))
 }

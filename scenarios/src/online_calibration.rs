@@ -1,0 +1,150 @@
+//! `run.calibration = "online"`: the closed loop's pipeline starts from the true camera
+//! mounts perturbed by `run.calibration_error_rad` / `run.calibration_error_m` and the
+//! online extrinsic calibration ([`pipeline::online_calib`], DESIGN §5.1) refines it at
+//! `run.calibration_rate_hz` beside the per-timestep pipeline. Each update starts from the
+//! current calibration; a successful one replaces the pipeline's calibration
+//! ([`pipeline::Pipeline::set_calibration`]), a failed one is logged and the previous
+//! calibration stays. The closed loop's time is simulated, so the update runs in the
+//! frame's step and costs no simulated time.
+
+use image::RgbImage;
+use pipeline::calib::Calibration;
+use pipeline::online_calib::{self, OnlineCalibConfig};
+use pipeline::{Pipeline, PipelineError};
+
+use crate::Scenario;
+use crate::scenario::CalibrationSource;
+
+/// One calibration attempt of a run.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct CalibrationUpdate {
+    /// Frame index.
+    pub frame: u64,
+    /// Final reprojection RMSE (px) of a successful update.
+    pub rmse_final_px: Option<f64>,
+    /// Tracks of a successful update.
+    pub tracks: Option<usize>,
+    /// Why an update failed (the previous calibration stayed).
+    pub error: Option<String>,
+}
+
+/// The online calibration of a closed-loop run.
+#[derive(Debug)]
+pub struct OnlineCalibrator {
+    cfg: OnlineCalibConfig,
+    period_frames: u64,
+    current: Calibration,
+    /// Every attempt, in frame order.
+    pub updates: Vec<CalibrationUpdate>,
+}
+
+impl OnlineCalibrator {
+    /// `None` unless `run.calibration = "online"`; otherwise the perturbed starting prior of
+    /// `truth` (seeded by `run.seed`). The bar baseline that fixes the scale is the true
+    /// rig's (a mechanical constant).
+    ///
+    /// # Errors
+    /// A perturbation that leaves a camera without the ground in view.
+    pub fn new(scenario: &Scenario, truth: &Calibration) -> anyhow::Result<Option<Self>> {
+        let run = &scenario.run;
+        if run.calibration != CalibrationSource::Online {
+            return Ok(None);
+        }
+        let current = online_calib::perturb(truth, run.calibration_error_rad, run.calibration_error_m, run.seed)
+            .map_err(|e| anyhow::anyhow!("run.calibration_error_rad / run.calibration_error_m: {e}"))?;
+        let baseline_m = match truth.cameras.as_slice() {
+            [first, .., last] => Some((last.centre_m() - first.centre_m()).norm()),
+            _ => None,
+        };
+        let cfg = OnlineCalibConfig { baseline_m, seed: run.seed, ..OnlineCalibConfig::default() };
+        #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
+        let period_frames = (f64::from(run.camera_rate_hz) / run.calibration_rate_hz).round().max(1.0) as u64;
+        Ok(Some(Self { cfg, period_frames, current, updates: Vec::new() }))
+    }
+
+    /// The calibration the pipeline runs with now.
+    #[must_use]
+    pub fn current(&self) -> &Calibration {
+        &self.current
+    }
+
+    /// Frames between two updates.
+    #[must_use]
+    pub fn period_frames(&self) -> u64 {
+        self.period_frames
+    }
+
+    /// On update frames, calibrates from `images` (cam0..cam2) and swaps the pipeline's
+    /// calibration on success; otherwise does nothing.
+    pub fn observe(&mut self, frame: u64, images: &[RgbImage], pipeline: &mut Pipeline) {
+        if frame % self.period_frames != 0 {
+            return;
+        }
+        let update = match self.update(images, pipeline) {
+            Ok((rmse, tracks)) => CalibrationUpdate { frame, rmse_final_px: Some(rmse), tracks: Some(tracks), error: None },
+            Err(e) => CalibrationUpdate { frame, rmse_final_px: None, tracks: None, error: Some(e) },
+        };
+        self.updates.push(update);
+    }
+
+    fn update(&mut self, images: &[RgbImage], pipeline: &mut Pipeline) -> Result<(f64, usize), String> {
+        let grey: Vec<image::GrayImage> = images.iter().map(image::imageops::grayscale).collect();
+        let [a, b, c] = grey.as_slice() else {
+            return Err(format!("{} images, the calibration needs 3", grey.len()));
+        };
+        let (calib, report) = online_calib::calibrate([a, b, c], &self.current, &self.cfg).map_err(|e| e.to_string())?;
+        pipeline.set_calibration(&calib).map_err(|e: PipelineError| e.to_string())?;
+        self.current = calib;
+        Ok((report.rmse_final_px, report.tracks))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used, clippy::expect_used)]
+    use super::*;
+
+    fn online_scenario() -> Scenario {
+        let mut sc = Scenario::default();
+        sc.run.calibration = CalibrationSource::Online;
+        sc.run.calibration_rate_hz = 10.0;
+        sc
+    }
+
+    #[test]
+    fn the_starting_prior_is_the_truth_perturbed_by_the_configured_error() {
+        let sc = online_scenario();
+        let truth = Calibration::nominal(sc.cameras.width, sc.cameras.height).unwrap();
+        let o = OnlineCalibrator::new(&sc, &truth).unwrap().unwrap();
+        assert_eq!(o.period_frames(), 3);
+        for (est, tru) in o.current().cameras.iter().zip(&truth.cameras) {
+            let shift_m = (est.centre_m() - tru.centre_m()).norm();
+            assert!((shift_m - sc.run.calibration_error_m).abs() < 1e-12, "{shift_m}");
+            let r = est.rig_from_camera.fixed_view::<3, 3>(0, 0).transpose() * tru.rig_from_camera.fixed_view::<3, 3>(0, 0);
+            let angle = ((r.trace() - 1.0) / 2.0).clamp(-1.0, 1.0).acos();
+            assert!((angle - sc.run.calibration_error_rad).abs() < 1e-9, "{angle}");
+        }
+        let mut off = sc.clone();
+        off.run.calibration = CalibrationSource::True;
+        assert!(OnlineCalibrator::new(&off, &truth).unwrap().is_none());
+    }
+
+    #[test]
+    fn a_failed_update_keeps_the_previous_calibration() {
+        let sc = online_scenario();
+        let truth = Calibration::nominal(sc.cameras.width, sc.cameras.height).unwrap();
+        let mut o = OnlineCalibrator::new(&sc, &truth).unwrap().unwrap();
+        let start = o.current().clone();
+        let mut pipeline = Pipeline::new(&start, pipeline::PipelineConfig::default()).unwrap();
+        let blank = vec![RgbImage::from_pixel(sc.cameras.width, sc.cameras.height, image::Rgb([70, 50, 40])); 3];
+        o.observe(1, &blank, &mut pipeline); // not an update frame
+        assert!(o.updates.is_empty());
+        o.observe(3, &blank, &mut pipeline);
+        assert_eq!(o.updates.len(), 1);
+        let u = &o.updates[0];
+        assert!(u.error.as_deref().is_some_and(|e| e.contains("blank")), "{u:?}");
+        assert_eq!(u.rmse_final_px, None);
+        assert_eq!(o.current(), &start);
+        assert_eq!(pipeline.cameras(), start.cameras.as_slice());
+    }
+}
