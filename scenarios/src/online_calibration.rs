@@ -77,7 +77,7 @@ impl OnlineCalibrator {
     /// On update frames, calibrates from `images` (cam0..cam2) and swaps the pipeline's
     /// calibration on success; otherwise does nothing.
     pub fn observe(&mut self, frame: u64, images: &[RgbImage], pipeline: &mut Pipeline) {
-        if frame % self.period_frames != 0 {
+        if !frame.is_multiple_of(self.period_frames) {
             return;
         }
         let update = match self.update(images, pipeline) {

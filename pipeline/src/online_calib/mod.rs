@@ -1,38 +1,54 @@
 //! Online extrinsic calibration (thesis §4.1.1, Algorithm 1; DESIGN §5.1): three grey
-//! images of one timestep and the nominal rig calibration in, refined `rig_from_camera`
-//! poses in the rig ground frame out.
+//! images of one timestep and a prior calibration (nominal or previous poses, known K and
+//! distortion) in, refined `rig_from_camera` poses in the rig ground frame out, with the
+//! figures of thesis table 4.4 ([`CalibReport`]).
 //!
-//! Algorithm 1, line by line:
-//! 1. CLAHE per image (kornia-imgproc `clahe`), then the N strongest AKAZE features
-//!    ([`crate::akaze`], threshold [`OnlineCalibConfig::akaze`]; OpenCV's 0.001 finds too
-//!    few corners on rendered soil, so the default is 0.0002);
-//! 2. brute-force Hamming matching between the spatial pairs cam0–cam1, cam1–cam2,
-//!    cam0–cam2 with Lowe's ratio test and a cross-check;
+//! Algorithm 1, line by line, and where this differs:
+//! 1. CLAHE per image (kornia-imgproc `clahe`), then the strongest AKAZE features
+//!    ([`crate::akaze`]). The thesis keeps 200; here the default is up to 2000 above a
+//!    threshold of 0.0002 (OpenCV's 0.001 finds too few corners on rendered soil): with
+//!    200 per image, 10–20 % of them match between views 0.45 m apart, too few for the
+//!    geometry ([`OnlineCalibConfig::akaze`] restores the thesis's N);
+//! 2. Hamming matching between the spatial pairs cam0–cam1, cam1–cam2, cam0–cam2 with
+//!    Lowe's ratio test and a cross-check. By default it is guided by the prior even at the
+//!    first timestep ([`match_guided`]): a feature is compared only with the features
+//!    within [`OnlineCalibConfig::guide_radius_px`] of where its ray, met with the nominal
+//!    ground z = 0, projects in the other view; brute force ([`match_descriptors`]) when
+//!    the radius is `None`. Temporal matching to the next timestep is not done: every
+//!    update uses one timestep;
 //! 3. per pair, the 5-point essential matrix in RANSAC (kornia-3d `ransac_essential_5pt`,
-//!    Sampson distance in px), decomposed (kornia-3d `decompose_essential`) and
-//!    disambiguated by cheirality; the relative rotations and baseline directions of
-//!    cam1 and cam2 to cam0 start from the prior's cam0 pose and the prior's baseline
-//!    lengths, and a pair whose essential rotation departs from the prior by more than
-//!    [`OnlineCalibConfig::max_prior_rotation_deg`] is a [`OnlineCalibError::InconsistentWithPrior`];
+//!    Sampson distance in px, seeded), decomposed (kornia-3d `decompose_essential`) and
+//!    disambiguated by cheirality. The scene is mostly ground, where the 5-point solution
+//!    is two-fold ambiguous: a rotation more than [`OnlineCalibConfig::max_prior_rotation_deg`]
+//!    from the prior's is that ambiguity, and the prior's relative pose starts the
+//!    adjustment instead ([`CalibReport::essential_used_per_pair`]). cam1 and cam2 start
+//!    from cam0's prior pose and the prior's baseline lengths;
 //! 4. tracks are the connected components of the pairwise inlier matches (one feature per
-//!    view); each is triangulated by DLT;
+//!    view); each is triangulated by DLT and gated at [`OnlineCalibConfig::initial_gate_px`];
 //! 5. bundle adjustment of the poses (cam0 fixed: the gauge) and the points with a Huber
 //!    loss on undistorted normalised coordinates (kornia-3d `bundle_adjust_schur`; K and
 //!    the distortion are known and fixed, so one unit pinhole serves the three cameras);
 //!    observations beyond [`OnlineCalibConfig::outlier_px`] are dropped and the
-//!    adjustment re-run;
-//! 6. the monocular scale from the known bar baseline ‖c₂ − c₀‖; the ground plane
+//!    adjustment re-run (at most three passes);
+//! 6. the monocular scale from the known bar baseline ‖c₂ − c₀‖
+//!    ([`OnlineCalibConfig::baseline_m`], else the prior's); the ground plane
 //!    z = ax + by + c fitted to the points by RANSAC and least squares on its inliers
 //!    (spears and clutter are off the plane); T_G rotates the plane normal onto z and puts
 //!    the plane at z = 0; yaw and the horizontal origin, which the ground cannot observe,
 //!    are those of the prior (a least-squares fit of the camera centres' x, y to the
 //!    prior's).
 //!
+//! Accuracy: exact correspondences give the poses to 1e-5 deg; keypoint noise of 0.1 px
+//! stays inside 0.1 deg / 2 mm; on rendered soil (1024x768, one timestep, ~200–290
+//! tracks, keypoint error about 0.5 px) the errors are 0.13–0.37 deg between cameras,
+//! 2–6 mm, 1–8 mm in height and 0.1–0.35 deg in the ground normal (tests/tests/online_calibration.rs).
+//!
 //! Hand-written here (nalgebra): DLT triangulation, cheirality selection (kornia's
 //! `triangulate_matched_points` applies parallax and midpoint-gap gates tuned for SLAM that
-//! would drop the short-baseline ground points), the plane fit and T_G, and the inverse of
-//! the Brown–Conrady model. Degenerate input returns a typed [`OnlineCalibError`]; the
-//! caller then keeps its previous calibration.
+//! would drop the short-baseline ground points), guided matching, the plane fit and T_G,
+//! and the inverse of the Brown–Conrady model. Degenerate input (blank images, too few
+//! features, matches, inliers, tracks or plane points) returns a typed
+//! [`OnlineCalibError`]; the caller then keeps its previous calibration.
 
 pub mod geometry;
 
@@ -621,7 +637,7 @@ pub fn calibrate_from_matches(
                 required: cfg.min_inliers,
             });
         }
-        let cands = kornia_3d::pose::decompose_essential(&fit.model).ok_or_else(|| OnlineCalibError::TooFewMatches {
+        let cands = kornia_3d::pose::decompose_essential(&fit.model).ok_or(OnlineCalibError::TooFewMatches {
             a,
             b,
             what: "essential inliers",
@@ -911,7 +927,7 @@ mod tests {
     }
 
     /// Ground points on z = 0 and "spear" points above it, projected into the three views.
-    fn synthetic(truth: &Calibration) -> ([Vec<Point2<f64>>; 3], [Vec<(usize, usize)>; 3], usize) {
+    fn synthetic(truth: &Calibration) -> (Correspondences, usize) {
         let mut rng = geometry::XorShift(99);
         let mut pts = Vec::new();
         for i in 0..500 {
@@ -943,13 +959,13 @@ mod tests {
                 }
             }
         }
-        (px, matches, pts.len())
+        (Correspondences { px, matches }, pts.len())
     }
 
     #[test]
     fn synthetic_three_views_recover_the_true_poses_exactly() {
         let truth = rig();
-        let (px, matches, _) = synthetic(&truth);
+        let (Correspondences { px, matches }, _) = synthetic(&truth);
         let prior = perturb(&truth, 1f64.to_radians(), 0.01, 5).unwrap();
         let before = pose_errors(&prior, &truth);
         let cfg = OnlineCalibConfig {
@@ -977,7 +993,7 @@ mod tests {
     #[test]
     fn synthetic_noise_of_a_tenth_of_a_pixel_stays_inside_the_bounds() {
         let truth = rig();
-        let (mut px, mut matches, _) = synthetic(&truth);
+        let (Correspondences { mut px, mut matches }, _) = synthetic(&truth);
         let mut rng = geometry::XorShift(1234);
         let sigma = 0.1;
         let mut gauss = || (0..12).map(|_| rng.below(1_000_001) as f64 / 1e6).sum::<f64>() - 6.0;
@@ -1009,7 +1025,7 @@ mod tests {
     #[test]
     fn too_few_matches_is_a_typed_error() {
         let truth = rig();
-        let (px, mut matches, _) = synthetic(&truth);
+        let (Correspondences { px, mut matches }, _) = synthetic(&truth);
         matches[1].truncate(5);
         let err = calibrate_from_matches(&px, &matches, &truth, &OnlineCalibConfig::default()).unwrap_err();
         assert!(matches!(err, OnlineCalibError::TooFewMatches { a: 1, b: 2, .. }), "{err}");
