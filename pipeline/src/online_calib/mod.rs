@@ -42,6 +42,11 @@
 //! stays inside 0.1 deg / 2 mm; on rendered soil (1024x768, one timestep, ~200–290
 //! tracks, keypoint error about 0.5 px) the errors are 0.13–0.37 deg between cameras,
 //! 2–6 mm, 1–8 mm in height and 0.1–0.35 deg in the ground normal (tests/tests/online_calibration.rs).
+//! The adjustment is at its minimum there (re-running it moves nothing): a mostly planar
+//! scene seen from a 0.9 m bar is this sensitive to keypoint noise (exact synthetic
+//! ground points with 0.5 px noise, ~490 three-view tracks: up to 0.14 deg, 2.2 mm,
+//! 2.9 mm). More observations per update (several timesteps, higher resolution) are the
+//! lever; a single timestep does not reach 0.1 deg / 2 mm.
 //!
 //! Hand-written here (nalgebra): DLT triangulation, cheirality selection (kornia's
 //! `triangulate_matched_points` applies parallax and midpoint-gap gates tuned for SLAM that
