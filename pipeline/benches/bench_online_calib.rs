@@ -11,6 +11,13 @@
 //! 1 deg and 10 mm per camera. With `CALIB_BENCH_FRAME=<dir>` and
 //! `CALIB_BENCH_PRIOR=<calibration.toml>` the three images `<dir>/cam{0,1,2}.png` (e.g. a
 //! frame of `harvest-twin render`) and that prior are used instead, at their own size.
+//!
+//! Measured on 2 cores shared with other work (load ~3): 1024x768 calibrate 487 ms
+//! (correspondences 439 ms, calibrate_from_matches 15 ms; 2000 features per image, 688
+//! tracks); 2048x1536 calibrate 1.59 s (calibrate_from_matches 18 ms). CLAHE + AKAZE of the
+//! three images is the cost (AKAZE alone ~54 ms per 1024x768 image unloaded, see
+//! bench_akaze); the geometry, what the thesis's 0.053 s measured, is within the 50 ms goal,
+//! the whole update is not.
 #![allow(clippy::unwrap_used, clippy::expect_used, missing_docs)]
 
 use criterion::{Criterion, criterion_group, criterion_main};
