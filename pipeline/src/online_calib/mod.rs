@@ -376,6 +376,7 @@ pub fn predict_via_ground(from: &Camera, to: &Camera, q: &Point2<f64>) -> Option
 
 /// Predicted positions for guided matching: `a_in_b[i]` is where feature i of view a is
 /// expected in view b, `b_in_a[j]` the converse; `a_px`, `b_px` the features' positions.
+#[derive(Debug, Clone, Copy)]
 pub struct Guide<'a> {
     /// Predictions of a's features in b (px).
     pub a_in_b: &'a [Option<Point2<f64>>],
@@ -781,9 +782,17 @@ pub fn calibrate_from_matches(
     let offset_m = Vector3::new(shift.x, shift.y, 0.0) - r_yaw * Vector3::new(0.0, 0.0, d);
     t_g.fixed_view_mut::<3, 1>(0, 3).copy_from(&offset_m);
 
+    if !(scale.is_finite() && rmse_initial_px.is_finite() && rmse_final_px.is_finite() && t_g.iter().all(|v| v.is_finite())) {
+        return Err(OnlineCalibError::BundleAdjustment(format!(
+            "non-finite result (scale {scale}, RMSE {rmse_initial_px} -> {rmse_final_px} px)"
+        )));
+    }
     let mut out = Vec::with_capacity(3);
     for (cam, pose) in cams.iter().zip(&poses) {
         let m = t_g * pose.world_from_camera();
+        if !m.iter().all(|v| v.is_finite()) {
+            return Err(OnlineCalibError::BundleAdjustment(format!("non-finite pose of {}", cam.name)));
+        }
         out.push(Camera::new(cam.name.clone(), cam.width, cam.height, cam.k, cam.distortion, m)?);
     }
     let report = CalibReport {
@@ -836,6 +845,13 @@ fn bundle_adjust(
     };
     let res = kornia_3d::ba_schur::bundle_adjust_schur(&kposes, &points, &obs, &camera, &params)
         .map_err(|e| OnlineCalibError::BundleAdjustment(e.to_string()))?;
+    let finite = res.poses.iter().all(|k| {
+        let (r, t): ([f64; 9], _) = (k.rotation.into(), k.translation);
+        r.iter().all(|v| v.is_finite()) && t.x.is_finite() && t.y.is_finite() && t.z.is_finite()
+    }) && res.points.iter().all(|k| k.x.is_finite() && k.y.is_finite() && k.z.is_finite());
+    if !finite || res.poses.len() != poses.len() || res.points.len() != tracks.len() {
+        return Err(OnlineCalibError::BundleAdjustment("the solver returned non-finite or missing poses or points".into()));
+    }
     for (p, k) in poses.iter_mut().zip(&res.poses) {
         *p = CamFromWorld {
             r: geometry::nearest_rotation(&from_kornia_mat(&k.rotation)),
@@ -1052,6 +1068,44 @@ mod tests {
         let row: Vec<u8> = (0..128).map(|x| out.get_pixel(x, 64).0[0]).collect();
         assert!(row.windows(2).all(|w| w[0] <= w[1]), "{row:?}");
         assert!(row[127] - row[0] > 200, "{row:?}");
+    }
+
+    #[test]
+    fn the_ground_prediction_maps_a_ground_point_onto_its_projection() {
+        let c = rig();
+        for &(x, y) in &[(0.5, 0.0), (0.4, -0.2), (0.7, 0.25)] {
+            let p = Vector3::new(x, y, 0.0);
+            let (qa, qb) = (c.cameras[0].project(&p).unwrap(), c.cameras[2].project(&p).unwrap());
+            let pred = predict_via_ground(&c.cameras[0], &c.cameras[2], &qa).unwrap();
+            assert!((pred - qb).norm() < 1e-6, "{pred} vs {qb}");
+        }
+        // A ray above the horizon meets no ground.
+        assert_eq!(predict_via_ground(&c.cameras[0], &c.cameras[2], &Point2::new(512.0, -5000.0)), None);
+    }
+
+    #[test]
+    fn guided_matching_searches_only_near_the_prediction() {
+        // Two features in a, each with an identical twin in b: one near its predicted
+        // position, one far away. Brute force finds every query ambiguous; the guide finds
+        // the near twin only.
+        let mut a = vec![[0u8; akaze::DESCRIPTOR_BYTES]; 2];
+        a[0][0] = 0xff;
+        a[1][7] = 0xff;
+        let b = vec![a[0], a[1], a[0], a[1]];
+        assert!(match_descriptors(&a, &b, 0.8).is_empty());
+        let a_px = [Point2::new(100.0, 100.0), Point2::new(300.0, 200.0)];
+        let b_px = [Point2::new(110.0, 95.0), Point2::new(600.0, 400.0), Point2::new(700.0, 50.0), Point2::new(290.0, 210.0)];
+        // The prior's prediction: a shift of (+12, -4) px from a to b and back.
+        let a_in_b: Vec<Option<Point2<f64>>> = a_px.iter().map(|p| Some(Point2::new(p.x + 12.0, p.y - 4.0))).collect();
+        let b_in_a: Vec<Option<Point2<f64>>> = b_px.iter().map(|p| Some(Point2::new(p.x - 12.0, p.y + 4.0))).collect();
+        let guide = Guide { a_in_b: &a_in_b, b_in_a: &b_in_a, a_px: &a_px, b_px: &b_px, radius_px: 30.0 };
+        assert_eq!(match_guided(&a, &b, &guide, 0.8, 120), vec![(0, 0), (1, 3)]);
+        // A radius that does not reach the twins finds nothing; no prediction, nothing.
+        let tight = Guide { radius_px: 2.0, ..guide };
+        assert!(match_guided(&a, &b, &tight, 0.8, 120).is_empty());
+        let none = vec![None; 2];
+        let blind = Guide { a_in_b: &none, ..guide };
+        assert!(match_guided(&a, &b, &blind, 0.8, 120).is_empty());
     }
 
     #[test]
