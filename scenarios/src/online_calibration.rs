@@ -28,11 +28,35 @@ pub struct CalibrationUpdate {
     pub error: Option<String>,
 }
 
+/// `report.json`'s `calibration`: where the pipeline's calibration came from and, for
+/// an online one, every attempt and the pose errors against the renderer's true mounts.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct CalibrationSummary {
+    /// `true` (the renderer's calibration) or `online`.
+    pub source: String,
+    /// Every attempt, in frame order (empty for `true`).
+    pub updates: Vec<CalibrationUpdate>,
+    /// Errors of the starting prior against the true mounts (null for `true`).
+    pub error_initial: Option<online_calib::PoseErrors>,
+    /// Errors of the calibration the run ended with (null for `true`).
+    pub error_final: Option<online_calib::PoseErrors>,
+}
+
+impl CalibrationSummary {
+    /// The summary of a run with the true calibration.
+    #[must_use]
+    pub fn truth() -> Self {
+        Self { source: "true".into(), updates: Vec::new(), error_initial: None, error_final: None }
+    }
+}
+
 /// The online calibration of a closed-loop run.
 #[derive(Debug)]
 pub struct OnlineCalibrator {
     cfg: OnlineCalibConfig,
     period_frames: u64,
+    truth: Calibration,
+    initial: Calibration,
     current: Calibration,
     /// Every attempt, in frame order.
     pub updates: Vec<CalibrationUpdate>,
@@ -59,7 +83,18 @@ impl OnlineCalibrator {
         let cfg = OnlineCalibConfig { baseline_m, seed: run.seed, ..OnlineCalibConfig::default() };
         #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
         let period_frames = (f64::from(run.camera_rate_hz) / run.calibration_rate_hz).round().max(1.0) as u64;
-        Ok(Some(Self { cfg, period_frames, current, updates: Vec::new() }))
+        Ok(Some(Self { cfg, period_frames, truth: truth.clone(), initial: current.clone(), current, updates: Vec::new() }))
+    }
+
+    /// The attempts so far and the starting and current pose errors against the truth.
+    #[must_use]
+    pub fn summary(&self) -> CalibrationSummary {
+        CalibrationSummary {
+            source: "online".into(),
+            updates: self.updates.clone(),
+            error_initial: Some(online_calib::pose_errors(&self.initial, &self.truth)),
+            error_final: Some(online_calib::pose_errors(&self.current, &self.truth)),
+        }
     }
 
     /// The calibration the pipeline runs with now.

@@ -59,6 +59,9 @@ pub struct Report {
     /// Timing (wall-clock figures: the only part of the report that differs between
     /// two runs of the same scenario and seed, with a fixed `run.pipeline_latency_s`).
     pub timing: Timing,
+    /// The pipeline's calibration: `true`, or `online` with its attempts and its pose
+    /// errors against the true mounts (`run.calibration`); `none` for the oracle.
+    pub calibration: crate::online_calibration::CalibrationSummary,
     /// > 85 % success, <= 5 % collateral, <= 5 % harvested damage.
     pub economic_bar_cleared: bool,
     /// The scenario's `[gate]` checks that failed (empty: passed or no gate).
@@ -197,6 +200,7 @@ pub fn simulate_recorded(scenario: &Scenario, perception: Perception, progress: 
     };
     let wall = Instant::now();
     let mut on_progress = |f: f64| bar.set_position((f * 1000.0) as u64);
+    let mut calibration = crate::online_calibration::CalibrationSummary::truth();
     let (outcome, targets, tracks, latencies, log, adapter) = match perception {
         Perception::Oracle => {
             let mut source = OracleTargets::new(&bed, &scenario.tractor, &scenario.oracle, seed);
@@ -207,6 +211,7 @@ pub fn simulate_recorded(scenario: &Scenario, perception: Perception, progress: 
                 .map(|t| Estimate { xy_m: [f64::from(t.cut_point_m.x), f64::from(t.cut_point_m.y)], height_m: f64::from(t.height_m) })
                 .collect();
             let lat = vec![scenario.oracle.latency_s * 1e3; targets.len()];
+            calibration.source = "none".into();
             (outcome, targets, Vec::new(), lat, PerceptionLog::default(), None)
         }
         Perception::Pipeline => {
@@ -219,6 +224,9 @@ pub fn simulate_recorded(scenario: &Scenario, perception: Perception, progress: 
             let adapter = source.adapter_name().to_owned();
             let outcome = sim::runner::run(&config, &mut source, &mut on_progress).context("running the closed loop")?;
             source.finish_recording()?;
+            if let Some(online) = source.online_calibration() {
+                calibration = online.summary();
+            }
             let log = source.into_log();
             let targets: Vec<Estimate> = log.targets.iter().map(|t| Estimate { xy_m: t.xy_m, height_m: t.height_m }).collect();
             let tracks: Vec<Estimate> = log.tracks.values().map(|t| Estimate { xy_m: t.xy_m, height_m: t.height_m }).collect();
@@ -286,6 +294,7 @@ pub fn simulate_recorded(scenario: &Scenario, perception: Perception, progress: 
             pipeline_stage_ms_median: stage_ms,
             adapter,
         },
+        calibration,
         economic_bar_cleared: s.economic_bar_cleared,
         gates_failed: Vec::new(),
         fates,

@@ -238,6 +238,22 @@ figure {{ margin: 0 0 1em; }} figcaption {{ color: #555; font-size: 0.9em; }}
     s.push_str(&row("false tracks", format!("{} of {} valid tracks", p.false_tracks, p.valid_tracks)));
     s.push_str(&row("latency median / p99", format!("{:.1} / {:.1} ms", p.latency_ms_median, p.latency_ms_p99)));
     s.push_str(&row("frames (failed)", format!("{} ({})", p.frames, p.frames_failed)));
+    let c = &r.calibration;
+    s.push_str(&row("calibration", esc(&c.source)));
+    if let (Some(a), Some(b)) = (&c.error_initial, &c.error_final) {
+        let ok = c.updates.iter().filter(|u| u.error.is_none()).count();
+        s.push_str(&row("&nbsp;&nbsp;updates (failed)", format!("{} ({})", c.updates.len(), c.updates.len() - ok)));
+        s.push_str(&row(
+            "&nbsp;&nbsp;rotation error, start → end",
+            format!("{:.2}° → {:.2}°", a.relative_rotation_deg, b.relative_rotation_deg),
+        ));
+        s.push_str(&row(
+            "&nbsp;&nbsp;translation error, start → end",
+            format!("{:.1} → {:.1} mm", 1e3 * a.relative_translation_m, 1e3 * b.relative_translation_m),
+        ));
+        s.push_str(&row("&nbsp;&nbsp;height error, start → end", format!("{:.1} → {:.1} mm", 1e3 * a.height_m, 1e3 * b.height_m)));
+        s.push_str(&row("&nbsp;&nbsp;ground-normal error, start → end", format!("{:.2}° → {:.2}°", a.normal_deg, b.normal_deg)));
+    }
     s.push_str("</table></div><div><h2>Timing</h2><table>\n");
     if let Some(v) = t.render_ms_median {
         s.push_str(&row("render, median", format!("{v:.1} ms per three-camera frame")));

@@ -112,7 +112,7 @@ fn the_same_seed_gives_the_same_closed_loop_report() {
 /// Every shipped scenario loads and runs a short pass in the closed loop.
 #[test]
 fn every_shipped_scenario_runs_a_short_closed_loop_pass() {
-    let names = ["default", "in_lab", "on_farm", "night", "bumpy", "fast", "dense"];
+    let names = ["default", "in_lab", "on_farm", "night", "bumpy", "fast", "dense", "online_calibration"];
     for name in names {
         let mut sc = scenario(name, 0.8);
         sc.run.pipeline_latency_s = Some(0.02);
@@ -123,6 +123,22 @@ fn every_shipped_scenario_runs_a_short_closed_loop_pass() {
         );
         assert_eq!(r.scenario, name);
         assert_eq!(r.perception.frames_failed, 0, "{name}");
+        // The calibration the pipeline ran with is reported; an online one with its updates
+        // (at 2 Hz over the run) and its errors against the true mounts.
+        let c = &r.calibration;
+        if sc.run.calibration == scenarios::scenario::CalibrationSource::Online {
+            assert_eq!(c.source, "online");
+            assert!(c.updates.len() as f64 >= (outcome.sim_s * sc.run.calibration_rate_hz).floor(), "{name}: {:?}", c.updates);
+            let (a, b) = (c.error_initial.unwrap(), c.error_final.unwrap());
+            // The prior is the configured perturbation of every camera.
+            assert!(a.relative_rotation_deg > 0.5 * sc.run.calibration_error_rad.to_degrees(), "{name}: {a:?}");
+            assert!(
+                b.relative_rotation_deg < a.relative_rotation_deg && b.relative_translation_m < a.relative_translation_m,
+                "{name}: {a:?} -> {b:?}"
+            );
+        } else {
+            assert_eq!((c.source.as_str(), c.updates.len(), c.error_final), ("true", 0, None), "{name}");
+        }
         // One frame per camera period over the simulated time.
         let expected = (outcome.sim_s * f64::from(sc.run.camera_rate_hz)).floor() as u64;
         assert!(r.perception.frames.abs_diff(expected) <= 1, "{name}: {} frames for {} s", r.perception.frames, outcome.sim_s);

@@ -270,6 +270,10 @@ fn online_calibration_in_the_closed_loop_replaces_the_pipelines_calibration() {
     assert!(online.updates.iter().all(|u| u.error.is_none()), "{:?}", online.updates);
     let after = online_calib::pose_errors(online.current(), &truth);
     println!("start {before:?}\nend {after:?}");
+    // report.json's summary says the same.
+    let summary = online.summary();
+    assert_eq!((summary.source.as_str(), summary.updates.len()), ("online", 3));
+    assert_eq!((summary.error_initial, summary.error_final), (Some(before), Some(after)));
     assert!(after.relative_rotation_deg < 0.5 * before.relative_rotation_deg, "{before:?} -> {after:?}");
     assert!(after.relative_translation_m < 0.5 * before.relative_translation_m, "{before:?} -> {after:?}");
     assert!(after.normal_deg < 0.5 * before.normal_deg, "{before:?} -> {after:?}");
