@@ -771,132 +771,167 @@ pub fn run(opts: &DatasetRun<'_>) -> Result<DatasetSummary> {
     let mut renderer = Renderer::new(&cfg.scene.cameras, 3)?;
     let bar = crate::progress::bar(opts.progress, todo.len() as u64, "samples");
     let mut written = 0;
-    for &index in todo.iter().take(opts.limit.unwrap_or(usize::MAX)) {
-        let seed = sample_seed(cfg.seed, index);
-        let params = draw(cfg, seed);
-        let sc = sample_scenario(cfg, &params);
-        let bed = scenes::generate(&sc.bed, seed).with_context(|| format!("sample {index}: generating the bed"))?;
-        renderer.set_camera_params(&sc.cameras)?;
-        renderer.load_bed(&bed);
-        let mounts = &bed.enclosure.rig.cameras;
-        let rig_from_cameras: Vec<Affine3A> = mounts
-            .iter()
-            .zip(&params.camera_drift_rad)
-            .map(|(m, d)| {
-                let base = m.rig_from_camera();
-                let drift = Quat::from_scaled_axis(Vec3::from_array(*d));
-                Affine3A::from_mat3_translation(glam::Mat3::from_quat(drift) * glam::Mat3::from(base.matrix3), base.translation.into())
-            })
-            .collect();
-        let names: Vec<String> = mounts.iter().map(|c| c.name.clone()).collect();
-        let world_from_rig = Affine3A::from_rotation_translation(
-            Quat::from_rotation_y(params.rig_pitch_rad) * Quat::from_rotation_x(params.rig_roll_rad),
-            Vec3::new(params.rig_x_m, 0.0, params.rig_heave_m),
-        );
-        let mut images = renderer.render(world_from_rig, &rig_from_cameras, &names, &sc.lighting, Outputs::ALL, seed)?;
-        let split = split_of(&cfg.split, seed).to_owned();
-        let mut files = Vec::new();
-        let mut coco = SampleCoco { images: Vec::new(), annotations: Vec::new() };
-        let mut next_ann = (index as u64) * 100_000 + 1;
-        {
-            use rayon::prelude::*;
-            images.par_iter_mut().for_each(|img| blur_rgb(&mut img.rgb, img.width as usize, img.height as usize, params.blur_px));
-        }
-        // PNG jobs: (relative path, samples, colour type); encoded in parallel below.
-        let mut jobs: Vec<(String, Vec<u8>, image::ExtendedColorType, u32, u32)> = Vec::new();
-        let mut links: Vec<(String, String)> = Vec::new();
-        for (ci, img) in images.iter().enumerate() {
-            let stem = format!("{index:06}_{}", img.name);
-            let rgb_rel = format!("coco/images/{stem}.png");
-            let depth_rgb_rel = format!("depth/rgb/{stem}.png");
-            if cfg.formats.coco || cfg.formats.depth {
-                let first = if cfg.formats.coco { &rgb_rel } else { &depth_rgb_rel };
-                jobs.push((first.clone(), img.rgb.clone(), image::ExtendedColorType::Rgb8, img.width, img.height));
-                files.push(first.clone());
-                if cfg.formats.coco && cfg.formats.depth {
-                    links.push((rgb_rel.clone(), depth_rgb_rel.clone()));
-                    files.push(depth_rgb_rel.clone());
+    let todo: Vec<usize> = todo.into_iter().take(opts.limit.unwrap_or(usize::MAX)).collect();
+    // The next sample's bed is generated on a second thread while this one renders and
+    // encodes (the render and the encoders leave about half a core idle).
+    let (beds_tx, beds_rx) = std::sync::mpsc::sync_channel::<Result<(usize, u64, SampleParams, Scenario, scenes::Bed)>>(1);
+    std::thread::scope(|scope| -> Result<()> {
+        scope.spawn(|| {
+            for &index in &todo {
+                let seed = sample_seed(cfg.seed, index);
+                let params = draw(cfg, seed);
+                let sc = sample_scenario(cfg, &params);
+                let bed = scenes::generate(&sc.bed, seed).with_context(|| format!("sample {index}: generating the bed"));
+                // A closed channel means the writer stopped (an error): nothing more to do.
+                if beds_tx.send(bed.map(|b| (index, seed, params, sc, b))).is_err() {
+                    break;
                 }
             }
-            if cfg.formats.coco {
-                if let Some(ids) = &img.id {
-                    let id_rel = format!("coco/ids/{stem}.png");
-                    jobs.push((id_rel.clone(), crate::render_cmd::id16_png(ids), image::ExtendedColorType::L16, img.width, img.height));
-                    files.push(id_rel);
-                }
-                let image_id = (index as u64) * 10 + ci as u64 + 1;
-                coco.annotations.extend(annotate(img, &bed, image_id, &mut next_ann));
-                coco.images.push(CocoImage {
-                    id: image_id,
-                    file_name: format!("images/{stem}.png"),
-                    width: img.width,
-                    height: img.height,
-                    sample: index,
-                    split: split.clone(),
-                    camera: CocoCamera {
-                        name: img.name.clone(),
-                        k: img.intrinsics.matrix(),
-                        distortion: img.distortion,
-                        world_from_camera: rows4(&img.world_from_camera),
-                    },
-                });
-            }
-            if cfg.formats.depth
-                && let Some(d) = &img.depth_m
-            {
-                let d_rel = format!("depth/depth/{stem}.png");
-                jobs.push((d_rel.clone(), depth_mm_png(d), image::ExtendedColorType::L16, img.width, img.height));
-                files.push(d_rel);
-            }
+            drop(beds_tx);
+        });
+        for item in &beds_rx {
+            let (index, seed, params, sc, bed) = item?;
+            write_sample(cfg, out, &manifest_path, &mut renderer, index, seed, params, &sc, &bed)?;
+            written += 1;
+            bar.inc(1);
         }
-        {
-            use rayon::prelude::*;
-            jobs.par_iter().try_for_each(|(rel, data, colour, w, h)| write_png(&out.join(rel), *w, *h, data, *colour))?;
-        }
-        if cfg.formats.mcap {
-            let rel = format!("mcap/{index:06}.mcap");
-            let path = out.join(&rel);
-            let f = std::fs::File::create(&path).with_context(|| format!("cannot create {}", path.display()))?;
-            let mut rec = crate::mcap_out::Recorder::new(std::io::BufWriter::new(f))?;
-            let t_ns = index as u64 * 1_000_000_000;
-            rec.transforms(&world_from_rig, &images.iter().map(|i| (i.name.clone(), i.world_from_camera)).collect::<Vec<_>>(), &[], t_ns)?;
-            for (img, first) in images.iter().zip(jobs.iter().filter(|j| j.2 == image::ExtendedColorType::Rgb8)) {
-                let png = std::fs::read(out.join(&first.0)).with_context(|| format!("cannot read {}", first.0))?;
-                rec.camera(img, &png, t_ns)?;
-            }
-            rec.spears(&bed.spears, t_ns)?;
-            rec.finish().with_context(|| format!("writing {}", path.display()))?;
-            files.push(rel);
-        }
-        // The same RGB image in both layouts: a hard link where the file system has them.
-        for (src, dst) in &links {
-            let (src, dst) = (out.join(src), out.join(dst));
-            let _ = std::fs::remove_file(&dst);
-            if std::fs::hard_link(&src, &dst).is_err() {
-                std::fs::copy(&src, &dst).with_context(|| format!("cannot write {}", dst.display()))?;
-            }
-        }
-        if cfg.formats.coco {
-            let p = out.join(format!("coco/samples/{index:06}.json"));
-            std::fs::write(&p, serde_json::to_vec(&coco)?).with_context(|| format!("cannot write {}", p.display()))?;
-        }
-        // The manifest line is the commit point of the sample: appended in one write.
-        let line = ManifestLine { id: index, seed, split, params, files, spears: crate::render_cmd::spear_truth(&bed) };
-        let mut text = serde_json::to_string(&line)?;
-        text.push('\n');
-        let mut f = std::fs::OpenOptions::new()
-            .create(true)
-            .append(true)
-            .open(&manifest_path)
-            .with_context(|| format!("cannot open {}", manifest_path.display()))?;
-        f.write_all(text.as_bytes()).with_context(|| format!("cannot append to {}", manifest_path.display()))?;
-        written += 1;
-        bar.inc(1);
-    }
+        Ok(())
+    })?;
     bar.finish_and_clear();
     finalise(cfg, out)?;
     let wall_s = t0.elapsed().as_secs_f64();
     Ok(DatasetSummary { written, skipped, wall_s, samples_per_s: if wall_s > 0.0 { written as f64 / wall_s } else { 0.0 } })
+}
+
+/// Renders, labels and writes one sample; its manifest line is appended last (the
+/// commit point).
+#[allow(clippy::too_many_arguments)]
+fn write_sample(
+    cfg: &DatasetConfig,
+    out: &Path,
+    manifest_path: &Path,
+    renderer: &mut Renderer,
+    index: usize,
+    seed: u64,
+    params: SampleParams,
+    sc: &Scenario,
+    bed: &scenes::Bed,
+) -> Result<()> {
+    renderer.set_camera_params(&sc.cameras)?;
+    renderer.load_bed(bed);
+    let mounts = &bed.enclosure.rig.cameras;
+    let rig_from_cameras: Vec<Affine3A> = mounts
+        .iter()
+        .zip(&params.camera_drift_rad)
+        .map(|(m, d)| {
+            let base = m.rig_from_camera();
+            let drift = Quat::from_scaled_axis(Vec3::from_array(*d));
+            Affine3A::from_mat3_translation(glam::Mat3::from_quat(drift) * glam::Mat3::from(base.matrix3), base.translation.into())
+        })
+        .collect();
+    let names: Vec<String> = mounts.iter().map(|c| c.name.clone()).collect();
+    let world_from_rig = Affine3A::from_rotation_translation(
+        Quat::from_rotation_y(params.rig_pitch_rad) * Quat::from_rotation_x(params.rig_roll_rad),
+        Vec3::new(params.rig_x_m, 0.0, params.rig_heave_m),
+    );
+    let mut images = renderer.render(world_from_rig, &rig_from_cameras, &names, &sc.lighting, Outputs::ALL, seed)?;
+    let split = split_of(&cfg.split, seed).to_owned();
+    let mut files = Vec::new();
+    let mut coco = SampleCoco { images: Vec::new(), annotations: Vec::new() };
+    let mut next_ann = (index as u64) * 100_000 + 1;
+    {
+        use rayon::prelude::*;
+        images.par_iter_mut().for_each(|img| blur_rgb(&mut img.rgb, img.width as usize, img.height as usize, params.blur_px));
+    }
+    // PNG jobs: (relative path, samples, colour type); encoded in parallel below.
+    let mut jobs: Vec<(String, Vec<u8>, image::ExtendedColorType, u32, u32)> = Vec::new();
+    let mut links: Vec<(String, String)> = Vec::new();
+    for (ci, img) in images.iter().enumerate() {
+        let stem = format!("{index:06}_{}", img.name);
+        let rgb_rel = format!("coco/images/{stem}.png");
+        let depth_rgb_rel = format!("depth/rgb/{stem}.png");
+        if cfg.formats.coco || cfg.formats.depth {
+            let first = if cfg.formats.coco { &rgb_rel } else { &depth_rgb_rel };
+            jobs.push((first.clone(), img.rgb.clone(), image::ExtendedColorType::Rgb8, img.width, img.height));
+            files.push(first.clone());
+            if cfg.formats.coco && cfg.formats.depth {
+                links.push((rgb_rel.clone(), depth_rgb_rel.clone()));
+                files.push(depth_rgb_rel.clone());
+            }
+        }
+        if cfg.formats.coco {
+            if let Some(ids) = &img.id {
+                let id_rel = format!("coco/ids/{stem}.png");
+                jobs.push((id_rel.clone(), crate::render_cmd::id16_png(ids), image::ExtendedColorType::L16, img.width, img.height));
+                files.push(id_rel);
+            }
+            let image_id = (index as u64) * 10 + ci as u64 + 1;
+            coco.annotations.extend(annotate(img, bed, image_id, &mut next_ann));
+            coco.images.push(CocoImage {
+                id: image_id,
+                file_name: format!("images/{stem}.png"),
+                width: img.width,
+                height: img.height,
+                sample: index,
+                split: split.clone(),
+                camera: CocoCamera {
+                    name: img.name.clone(),
+                    k: img.intrinsics.matrix(),
+                    distortion: img.distortion,
+                    world_from_camera: rows4(&img.world_from_camera),
+                },
+            });
+        }
+        if cfg.formats.depth
+            && let Some(d) = &img.depth_m
+        {
+            let d_rel = format!("depth/depth/{stem}.png");
+            jobs.push((d_rel.clone(), depth_mm_png(d), image::ExtendedColorType::L16, img.width, img.height));
+            files.push(d_rel);
+        }
+    }
+    {
+        use rayon::prelude::*;
+        jobs.par_iter().try_for_each(|(rel, data, colour, w, h)| write_png(&out.join(rel), *w, *h, data, *colour))?;
+    }
+    if cfg.formats.mcap {
+        let rel = format!("mcap/{index:06}.mcap");
+        let path = out.join(&rel);
+        let f = std::fs::File::create(&path).with_context(|| format!("cannot create {}", path.display()))?;
+        let mut rec = crate::mcap_out::Recorder::new(std::io::BufWriter::new(f))?;
+        let t_ns = index as u64 * 1_000_000_000;
+        rec.transforms(&world_from_rig, &images.iter().map(|i| (i.name.clone(), i.world_from_camera)).collect::<Vec<_>>(), &[], t_ns)?;
+        for (img, first) in images.iter().zip(jobs.iter().filter(|j| j.2 == image::ExtendedColorType::Rgb8)) {
+            let png = std::fs::read(out.join(&first.0)).with_context(|| format!("cannot read {}", first.0))?;
+            rec.camera(img, &png, t_ns)?;
+        }
+        rec.spears(&bed.spears, t_ns)?;
+        rec.finish().with_context(|| format!("writing {}", path.display()))?;
+        files.push(rel);
+    }
+    // The same RGB image in both layouts: a hard link where the file system has them.
+    for (src, dst) in &links {
+        let (src, dst) = (out.join(src), out.join(dst));
+        let _ = std::fs::remove_file(&dst);
+        if std::fs::hard_link(&src, &dst).is_err() {
+            std::fs::copy(&src, &dst).with_context(|| format!("cannot write {}", dst.display()))?;
+        }
+    }
+    if cfg.formats.coco {
+        let p = out.join(format!("coco/samples/{index:06}.json"));
+        std::fs::write(&p, serde_json::to_vec(&coco)?).with_context(|| format!("cannot write {}", p.display()))?;
+    }
+    // The manifest line is the commit point of the sample: appended in one write.
+    let line = ManifestLine { id: index, seed, split, params, files, spears: crate::render_cmd::spear_truth(bed) };
+    let mut text = serde_json::to_string(&line)?;
+    text.push('\n');
+    let mut f = std::fs::OpenOptions::new()
+        .create(true)
+        .append(true)
+        .open(manifest_path)
+        .with_context(|| format!("cannot open {}", manifest_path.display()))?;
+    f.write_all(text.as_bytes()).with_context(|| format!("cannot append to {}", manifest_path.display()))?;
+    Ok(())
 }
 
 /// Writes `coco/annotations.json` and `depth/intrinsics.json` from every finished
