@@ -577,67 +577,83 @@ fn instance_runs(ids: &[u32], w: usize, h: usize) -> std::collections::BTreeMap<
         .collect()
 }
 
+/// Rows of output per band of [`blur_rgb`].
+const BLUR_BAND_ROWS: usize = 64;
+
 /// Separable Gaussian blur of an RGB8 image (sigma in pixels), clamped borders.
+///
+/// Bands of rows in parallel, each with its own small f32 buffers (the band and its
+/// kernel-radius halo): whole-image f32 planes are 38 MB at 2048x1536, above glibc's
+/// largest mmap threshold, and mapping and unmapping them every image cost more kernel
+/// time than the blur itself.
 fn blur_rgb(rgb: &mut [u8], w: usize, h: usize, sigma: f32) {
-    if sigma < 0.3 {
+    use rayon::prelude::*;
+    if sigma < 0.3 || w == 0 || h == 0 {
         return;
     }
-    let r = (3.0 * sigma).ceil() as i64;
-    let k: Vec<f32> = (-r..=r).map(|i| (-(i * i) as f32 / (2.0 * sigma * sigma)).exp()).collect();
+    let r = (3.0 * sigma).ceil() as usize;
+    let k: Vec<f32> = (0..=2 * r).map(|i| (-((i as f32 - r as f32).powi(2)) / (2.0 * sigma * sigma)).exp()).collect();
     let norm: f32 = k.iter().sum();
     let k: Vec<f32> = k.iter().map(|v| v / norm).collect();
-    let src: Vec<f32> = rgb.iter().map(|&c| f32::from(c)).collect();
-    let tmp = convolve_1d(&src, w, h, &k, true);
-    for (o, v) in rgb.iter_mut().zip(convolve_1d(&tmp, w, h, &k, false)) {
-        *o = (v + 0.5).clamp(0.0, 255.0) as u8;
-    }
-}
-
-/// One pass of a separable filter over an RGB f32 image, along x or along y, with
-/// clamped borders; `k` is the normalised kernel (odd length, centred). Written as one
-/// multiply-add of a shifted row per tap (rows in parallel), which the compiler
-/// vectorises; the clamped taps are only evaluated in the border columns.
-fn convolve_1d(src: &[f32], w: usize, h: usize, k: &[f32], along_x: bool) -> Vec<f32> {
-    use rayon::prelude::*;
-    let r = k.len() / 2;
     let w3 = w * 3;
-    let mut out = vec![0.0f32; src.len()];
-    out.par_chunks_mut(w3).enumerate().for_each(|(y, row)| {
-        if along_x {
-            let s = &src[y * w3..(y + 1) * w3];
-            // Interior: output columns r..w-r read columns x-r..=x+r without clamping.
-            if w > 2 * r {
-                let (lo, hi) = (r * 3, (w - r) * 3);
-                for (j, &kv) in k.iter().enumerate() {
-                    let shifted = &s[lo + j * 3 - r * 3..hi + j * 3 - r * 3];
-                    for (o, v) in row[lo..hi].iter_mut().zip(shifted) {
-                        *o += kv * v;
-                    }
-                }
+    let src: &[u8] = rgb;
+    let mut out = vec![0u8; src.len()];
+    out.par_chunks_mut(BLUR_BAND_ROWS * w3).enumerate().for_each(|(band, out_band)| {
+        let y0 = band * BLUR_BAND_ROWS;
+        let rows = out_band.len() / w3;
+        // Along x, for the band's rows and the halo (rows clamped at the image's edges).
+        let mut tmp = vec![0.0f32; (rows + 2 * r) * w3];
+        let mut line = vec![0.0f32; w3];
+        for (t, trow) in tmp.chunks_mut(w3).enumerate() {
+            let yy = (y0 + t).saturating_sub(r).min(h - 1);
+            for (l, &v) in line.iter_mut().zip(&src[yy * w3..(yy + 1) * w3]) {
+                *l = f32::from(v);
             }
-            // Borders (and images narrower than the kernel): clamped taps.
-            for x in (0..w).filter(|&x| x < r || x + r >= w) {
-                for c in 0..3 {
-                    row[x * 3 + c] = k
-                        .iter()
-                        .enumerate()
-                        .map(|(j, kv)| {
-                            let xx = (x + j).saturating_sub(r).min(w - 1);
-                            kv * s[xx * 3 + c]
-                        })
-                        .sum();
-                }
-            }
-        } else {
+            convolve_row(&line, trow, w, &k);
+        }
+        // Along y: output row i reads halo rows i ..= i + 2r.
+        let mut acc = vec![0.0f32; w3];
+        for (i, orow) in out_band.chunks_mut(w3).enumerate() {
+            acc.fill(0.0);
             for (j, &kv) in k.iter().enumerate() {
-                let yy = (y + j).saturating_sub(r).min(h - 1);
-                for (o, v) in row.iter_mut().zip(&src[yy * w3..(yy + 1) * w3]) {
-                    *o += kv * v;
+                for (a, v) in acc.iter_mut().zip(&tmp[(i + j) * w3..(i + j + 1) * w3]) {
+                    *a += kv * v;
                 }
+            }
+            for (o, a) in orow.iter_mut().zip(&acc) {
+                *o = (a + 0.5).clamp(0.0, 255.0) as u8;
             }
         }
     });
-    out
+    rgb.copy_from_slice(&out);
+}
+
+/// One RGB row filtered along x by the normalised, centred kernel `k`, clamped at the
+/// ends: one multiply-add of a shifted row per tap over the interior (which the compiler
+/// vectorises), clamped taps only in the border columns.
+fn convolve_row(s: &[f32], row: &mut [f32], w: usize, k: &[f32]) {
+    let r = k.len() / 2;
+    row.fill(0.0);
+    if w > 2 * r {
+        let (lo, hi) = (r * 3, (w - r) * 3);
+        for (j, &kv) in k.iter().enumerate() {
+            for (o, v) in row[lo..hi].iter_mut().zip(&s[j * 3..hi - lo + j * 3]) {
+                *o += kv * v;
+            }
+        }
+    }
+    for x in (0..w).filter(|&x| x < r || x + r >= w) {
+        for c in 0..3 {
+            row[x * 3 + c] = k
+                .iter()
+                .enumerate()
+                .map(|(j, kv)| {
+                    let xx = (x + j).saturating_sub(r).min(w - 1);
+                    kv * s[xx * 3 + c]
+                })
+                .sum();
+        }
+    }
 }
 
 /// Instance annotations of one camera image from its id and depth images.
@@ -989,11 +1005,11 @@ pub fn finalise(cfg: &DatasetConfig, out: &Path) -> Result<()> {
 #[cfg(test)]
 mod tests {
     #![allow(clippy::unwrap_used)]
-    use super::{blur_rgb, convolve_1d, instance_runs};
+    use super::{blur_rgb, instance_runs};
 
     #[test]
-    fn the_row_wise_blur_equals_a_direct_clamped_convolution() {
-        // Direct reference: every tap clamped, one output value at a time.
+    fn the_banded_blur_equals_a_direct_clamped_convolution() {
+        // Direct reference: every tap clamped, one output value at a time, along x then y.
         fn direct(src: &[f32], w: usize, h: usize, k: &[f32], along_x: bool) -> Vec<f32> {
             let r = (k.len() / 2) as i64;
             let mut out = vec![0.0f32; src.len()];
@@ -1018,16 +1034,23 @@ mod tests {
             }
             out
         }
-        let k = [0.05f32, 0.1, 0.2, 0.3, 0.2, 0.1, 0.05];
-        // A kernel wider than the image as well as a normal one.
-        for (w, h) in [(37usize, 23usize), (5, 4)] {
-            let src: Vec<f32> = (0..w * h * 3).map(|i| ((i * 7919) % 251) as f32).collect();
-            for along_x in [true, false] {
-                let a = convolve_1d(&src, w, h, &k, along_x);
-                let b = direct(&src, w, h, &k, along_x);
-                let worst = a.iter().zip(&b).map(|(p, q)| (p - q).abs()).fold(0.0f32, f32::max);
-                assert!(worst < 1e-3, "{w}x{h} along_x {along_x}: {worst}");
-            }
+        let sigma = 1.2f32;
+        let r = (3.0 * sigma).ceil() as i64;
+        let k: Vec<f32> = (-r..=r).map(|i| (-((i * i) as f32) / (2.0 * sigma * sigma)).exp()).collect();
+        let norm: f32 = k.iter().sum();
+        let k: Vec<f32> = k.iter().map(|v| v / norm).collect();
+        // Several bands with a partial last one, and an image narrower than the kernel.
+        for (w, h) in [(37usize, 150usize), (5, 4)] {
+            let img: Vec<u8> = (0..w * h * 3).map(|i| ((i * 7919) % 251) as u8).collect();
+            let f: Vec<f32> = img.iter().map(|&v| f32::from(v)).collect();
+            let want: Vec<u8> =
+                direct(&direct(&f, w, h, &k, true), w, h, &k, false).iter().map(|v| (v + 0.5).clamp(0.0, 255.0) as u8).collect();
+            let mut got = img.clone();
+            blur_rgb(&mut got, w, h, sigma);
+            // Summation order differs: a value on a rounding boundary may go either way.
+            let worst = got.iter().zip(&want).map(|(a, b)| a.abs_diff(*b)).max().unwrap_or(0);
+            let off = got.iter().zip(&want).filter(|(a, b)| a != b).count();
+            assert!(worst <= 1 && off * 100 <= got.len(), "{w}x{h}: worst {worst}, {off} of {} differ", got.len());
         }
     }
 
