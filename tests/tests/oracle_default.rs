@@ -34,6 +34,7 @@ fn the_run_command_writes_the_report_the_events_and_the_plot() {
     assert_eq!(
         keys(&json),
         [
+            "calibration",
             "economic_bar_cleared",
             "fates",
             "gates_failed",
@@ -47,6 +48,8 @@ fn the_run_command_writes_the_report_the_events_and_the_plot() {
         ]
     );
     assert_eq!(keys(&json["spears"]), ["harvestable", "total"]);
+    // The oracle needs no cameras, so no calibration.
+    assert_eq!(json["calibration"]["source"], "none");
     assert_eq!(
         keys(&json["harvest"]),
         [
