@@ -77,7 +77,9 @@ pub const PAIRS: [(usize, usize); 3] = [(0, 1), (1, 2), (0, 2)];
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct OnlineCalibConfig {
-    /// AKAZE detector; `max_keypoints` is the thesis's N = 200 strongest per image.
+    /// AKAZE detector. The thesis keeps the N = 200 strongest per image; the default keeps
+    /// up to 2000 (about 1000 pass the threshold on rendered soil), since with 200 only about
+    /// 30 matches per camera pair survive and some pairs fall below `min_matches`.
     pub akaze: AkazeConfig,
     /// CLAHE clip limit (OpenCV convention: multiple of the mean histogram bin).
     pub clahe_clip_limit: f64,
