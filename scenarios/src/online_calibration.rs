@@ -5,7 +5,9 @@
 //! current calibration; a successful one replaces the pipeline's calibration
 //! ([`pipeline::Pipeline::set_calibration`]), a failed one is logged and the previous
 //! calibration stays. The closed loop's time is simulated, so the update runs in the
-//! frame's step and costs no simulated time.
+//! frame's step and costs no simulated time. The pipeline runs with the mean of the last
+//! `run.calibration_window` successful updates: one timestep's estimate is as noisy as its
+//! keypoints, and the bar is rigid.
 
 use image::RgbImage;
 use pipeline::calib::Calibration;
@@ -58,6 +60,8 @@ pub struct OnlineCalibrator {
     truth: Calibration,
     initial: Calibration,
     current: Calibration,
+    window: usize,
+    recent: std::collections::VecDeque<Calibration>,
     /// Every attempt, in frame order.
     pub updates: Vec<CalibrationUpdate>,
 }
@@ -83,7 +87,16 @@ impl OnlineCalibrator {
         let cfg = OnlineCalibConfig { baseline_m, seed: run.seed, ..OnlineCalibConfig::default() };
         #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
         let period_frames = (f64::from(run.camera_rate_hz) / run.calibration_rate_hz).round().max(1.0) as u64;
-        Ok(Some(Self { cfg, period_frames, truth: truth.clone(), initial: current.clone(), current, updates: Vec::new() }))
+        Ok(Some(Self {
+            cfg,
+            period_frames,
+            truth: truth.clone(),
+            initial: current.clone(),
+            current,
+            window: run.calibration_window.max(1),
+            recent: std::collections::VecDeque::new(),
+            updates: Vec::new(),
+        }))
     }
 
     /// The attempts so far and the starting and current pose errors against the truth.
@@ -128,8 +141,16 @@ impl OnlineCalibrator {
             return Err(format!("{} images, the calibration needs 3", grey.len()));
         };
         let (calib, report) = online_calib::calibrate([a, b, c], &self.current, &self.cfg).map_err(|e| e.to_string())?;
-        pipeline.set_calibration(&calib).map_err(|e: PipelineError| e.to_string())?;
-        self.current = calib;
+        // The pipeline runs with the mean of the last `run.calibration_window` updates.
+        let mut recent = self.recent.clone();
+        recent.push_back(calib);
+        while recent.len() > self.window {
+            recent.pop_front();
+        }
+        let mean = online_calib::mean_calibration(recent.make_contiguous()).map_err(|e| e.to_string())?;
+        pipeline.set_calibration(&mean).map_err(|e: PipelineError| e.to_string())?;
+        self.recent = recent;
+        self.current = mean;
         Ok((report.rmse_final_px, report.tracks))
     }
 }

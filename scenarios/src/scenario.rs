@@ -35,6 +35,10 @@ pub struct RunParams {
     /// `calibration = "online"`: calibration updates per second of simulated time (one
     /// every round(camera_rate_hz / rate) frames, the first at frame 0).
     pub calibration_rate_hz: f64,
+    /// `calibration = "online"`: the pipeline runs with the mean of the last this many
+    /// successful updates (`pipeline::online_calib::mean_calibration`); 1 uses each
+    /// update as it comes.
+    pub calibration_window: usize,
 }
 
 impl Default for RunParams {
@@ -48,6 +52,7 @@ impl Default for RunParams {
             calibration_error_rad: 0.017_453_292_519_943_295,
             calibration_error_m: 0.01,
             calibration_rate_hz: 1.0,
+            calibration_window: 8,
         }
     }
 }
@@ -241,6 +246,9 @@ impl Scenario {
                 "invalid value for `run.calibration_rate_hz`: {} (must be in (0, run.camera_rate_hz] Hz)",
                 r.calibration_rate_hz
             ));
+        }
+        if !(1..=1000).contains(&r.calibration_window) {
+            return Err(format!("invalid value for `run.calibration_window`: {} (must be in 1..=1000 updates)", r.calibration_window));
         }
         if let Some(d) = self.run.duration_s
             && !(d > 0.0 && d.is_finite())

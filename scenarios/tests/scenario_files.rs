@@ -73,3 +73,17 @@ fn default_pass_covers_the_bed() {
     assert!(end_x + 0.25 >= s.bed.length_m, "pass ends at {end_x} m");
     assert_eq!(s.frame_count(), (s.duration_s() * 30.0).floor() as usize + 1);
 }
+
+#[test]
+fn bad_online_calibration_settings_are_named() {
+    for (text, key) in [
+        ("[run]\ncalibration = \"online\"\ncalibration_window = 0\n", "run.calibration_window"),
+        ("[run]\ncalibration = \"online\"\ncalibration_rate_hz = 0.0\n", "run.calibration_rate_hz"),
+        ("[run]\ncalibration = \"online\"\ncalibration_error_m = 0.5\n", "run.calibration_error_m"),
+    ] {
+        let msg = parse(text).unwrap_err().to_string();
+        assert!(msg.contains("test.toml") && msg.contains(key), "{key}: {msg}");
+    }
+    let ok = parse("[run]\ncalibration = \"online\"\ncalibration_window = 3\n").unwrap();
+    assert_eq!(ok.run.calibration_window, 3);
+}

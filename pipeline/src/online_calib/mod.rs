@@ -906,6 +906,55 @@ pub fn pose_errors(est: &Calibration, truth: &Calibration) -> PoseErrors {
     e
 }
 
+/// The mean of successive calibrations of the same cameras: per camera, the chordal
+/// mean of the rotations (the normalised sum of sign-aligned quaternions, exact for
+/// small spreads) and the arithmetic mean of the centres; K and distortion of the last.
+/// One update from one timestep is as noisy as its keypoints (see the module docs); the
+/// bar is rigid and the ground changes slowly, so the mean of the last few updates is
+/// closer to the truth than any one of them.
+///
+/// # Errors
+/// [`OnlineCalibError::Input`] when `calibs` is empty or its calibrations differ in their
+/// cameras; [`CalibError`] (as `Input`) when the mean pose no longer sees the ground.
+pub fn mean_calibration(calibs: &[Calibration]) -> Result<Calibration, OnlineCalibError> {
+    use nalgebra::{Quaternion, Rotation3, UnitQuaternion};
+    let last = calibs.last().ok_or_else(|| OnlineCalibError::Input("no calibration to average".into()))?;
+    if calibs.iter().any(|c| c.cameras.len() != last.cameras.len()) {
+        return Err(OnlineCalibError::Input("calibrations with different numbers of cameras".into()));
+    }
+    let mut cameras = Vec::with_capacity(last.cameras.len());
+    for (i, cam) in last.cameras.iter().enumerate() {
+        let q_of = |m: &Matrix4<f64>| {
+            UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(m.fixed_view::<3, 3>(0, 0).into_owned()))
+        };
+        let reference = q_of(&cam.rig_from_camera);
+        let (mut sum, mut centre) = (Quaternion::new(0.0, 0.0, 0.0, 0.0), Vector3::zeros());
+        for c in calibs {
+            let m = &c.cameras[i].rig_from_camera;
+            let q = q_of(m);
+            // q and -q are the same rotation: add the one on the reference's side.
+            sum += if q.coords.dot(&reference.coords) < 0.0 { -q.into_inner() } else { q.into_inner() };
+            centre += Vector3::new(m[(0, 3)], m[(1, 3)], m[(2, 3)]);
+        }
+        let mean_q =
+            UnitQuaternion::try_new(sum, 1e-12).ok_or_else(|| OnlineCalibError::Input(format!("camera {i}: rotations cancel out")))?;
+        let mut m = Matrix4::identity();
+        m.fixed_view_mut::<3, 3>(0, 0).copy_from(mean_q.to_rotation_matrix().matrix());
+        let centre = centre / calibs.len() as f64;
+        for k in 0..3 {
+            m[(k, 3)] = centre[k];
+        }
+        if !m.iter().all(|v| v.is_finite()) {
+            return Err(OnlineCalibError::Input(format!("camera {i}: non-finite mean pose")));
+        }
+        cameras.push(
+            Camera::new(cam.name.clone(), cam.width, cam.height, cam.k, cam.distortion, m)
+                .map_err(|e| OnlineCalibError::Input(e.to_string()))?,
+        );
+    }
+    Ok(Calibration { cameras })
+}
+
 /// Perturbs each camera of `calib` by a rotation of `angle_rad` about a per-camera axis and
 /// a shift of `shift_m` along a per-camera direction (deterministic in `seed`): a prior for
 /// tests, benches and sweeps of the calibration.
@@ -939,6 +988,24 @@ mod tests {
     #![allow(clippy::unwrap_used, clippy::expect_used)]
     use super::*;
     use crate::calib::Distortion;
+
+    #[test]
+    fn the_mean_of_noisy_calibrations_is_closer_to_the_truth_than_each() {
+        let truth = Calibration::nominal(1024, 768).unwrap();
+        let noisy: Vec<Calibration> = (1..=16u64).map(|seed| perturb(&truth, 0.5f64.to_radians(), 0.005, seed).unwrap()).collect();
+        let single = pose_errors(&noisy[0], &truth);
+        let mean = pose_errors(&mean_calibration(&noisy).unwrap(), &truth);
+        // 16 independent perturbations of fixed size in random directions: about 1/4 of it.
+        assert!(mean.relative_rotation_deg < 0.5 * single.relative_rotation_deg, "{single:?} -> {mean:?}");
+        assert!(mean.relative_translation_m < 0.5 * single.relative_translation_m, "{single:?} -> {mean:?}");
+        assert!(mean.normal_deg < 0.5 * single.normal_deg, "{single:?} -> {mean:?}");
+        // The mean of one calibration is itself; of none, an error.
+        let one = mean_calibration(std::slice::from_ref(&truth)).unwrap();
+        for (a, b) in one.cameras.iter().zip(&truth.cameras) {
+            assert!((a.rig_from_camera - b.rig_from_camera).abs().max() < 1e-12);
+        }
+        assert!(matches!(mean_calibration(&[]), Err(OnlineCalibError::Input(_))));
+    }
 
     /// The nominal rig with a mildly distorting lens on each camera.
     fn rig() -> Calibration {
