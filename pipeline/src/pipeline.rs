@@ -187,23 +187,38 @@ fn ms(since: Instant) -> f64 {
     since.elapsed().as_secs_f64() * 1e3
 }
 
+/// What the pipeline derives from a calibration: the warp maps onto the ground grid and
+/// the flow grid, and each camera's foot point and height.
+struct CameraMaps {
+    warp: Vec<GroundWarpMap>,
+    flow_warp: Vec<GroundWarpMap>,
+    geometry: Vec<CameraGeometry>,
+}
+
+impl CameraMaps {
+    fn new(calibration: &Calibration, grid: &GroundGrid, flow_grid: &GroundGrid) -> Result<Self, PipelineError> {
+        if calibration.cameras.len() != 3 {
+            return Err(PipelineError::CameraCount(calibration.cameras.len()));
+        }
+        let warp = calibration.cameras.par_iter().map(|c| GroundWarpMap::new(c, grid)).collect::<Result<Vec<_>, _>>()?;
+        let flow_warp =
+            calibration.cameras.par_iter().map(|c| GroundWarpMap::new_full_image(c, flow_grid)).collect::<Result<Vec<_>, _>>()?;
+        let geometry = calibration.cameras.iter().map(|c| CameraGeometry { foot_m: c.foot_m(), height_m: c.centre_m().z }).collect();
+        Ok(Self { warp, flow_warp, geometry })
+    }
+}
+
 impl Pipeline {
     /// Builds the pipeline: validates the camera count, builds the grids and the warp maps.
     ///
     /// # Errors
     /// [`PipelineError::CameraCount`], [`PipelineError::Ground`] (bad region, region not in view).
     pub fn new(calibration: &Calibration, config: PipelineConfig) -> Result<Self, PipelineError> {
-        if calibration.cameras.len() != 3 {
-            return Err(PipelineError::CameraCount(calibration.cameras.len()));
-        }
         let grid = GroundGrid::new(&config.ground)?;
         let g = &config.ground;
         let flow_grid = GroundGrid::from_bounds(g.x_min_m, g.x_max_m, g.y_min_m, g.y_max_m, config.flow.m_per_px)?;
-        let warp = calibration.cameras.par_iter().map(|c| GroundWarpMap::new(c, &grid)).collect::<Result<Vec<_>, _>>()?;
+        let CameraMaps { warp, flow_warp, geometry } = CameraMaps::new(calibration, &grid, &flow_grid)?;
         let buffers = (0..3).map(|_| std::sync::Mutex::new(Vec::new())).collect();
-        let flow_warp =
-            calibration.cameras.par_iter().map(|c| GroundWarpMap::new_full_image(c, &flow_grid)).collect::<Result<Vec<_>, _>>()?;
-        let geometry = calibration.cameras.iter().map(|c| CameraGeometry { foot_m: c.foot_m(), height_m: c.centre_m().z }).collect();
         Ok(Self {
             cameras: calibration.cameras.clone(),
             geometry,
@@ -228,16 +243,11 @@ impl Pipeline {
     /// # Errors
     /// [`PipelineError::CameraCount`], [`PipelineError::Ground`] (region not in view).
     pub fn set_calibration(&mut self, calibration: &Calibration) -> Result<(), PipelineError> {
-        if calibration.cameras.len() != 3 {
-            return Err(PipelineError::CameraCount(calibration.cameras.len()));
-        }
-        let warp = calibration.cameras.par_iter().map(|c| GroundWarpMap::new(c, &self.grid)).collect::<Result<Vec<_>, _>>()?;
-        let flow_warp =
-            calibration.cameras.par_iter().map(|c| GroundWarpMap::new_full_image(c, &self.flow_grid)).collect::<Result<Vec<_>, _>>()?;
-        self.geometry = calibration.cameras.iter().map(|c| CameraGeometry { foot_m: c.foot_m(), height_m: c.centre_m().z }).collect();
+        let CameraMaps { warp, flow_warp, geometry } = CameraMaps::new(calibration, &self.grid, &self.flow_grid)?;
         self.cameras.clone_from(&calibration.cameras);
         self.warp = warp;
         self.flow_warp = flow_warp;
+        self.geometry = geometry;
         Ok(())
     }
 
