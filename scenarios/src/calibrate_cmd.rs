@@ -1,6 +1,7 @@
 //! `harvest-twin calibrate`: one online extrinsic calibration update
-//! ([`pipeline::online_calib`], DESIGN §5.1) from the three images of one frame folder
-//! and a prior calibration: OUT/calibration.toml (the format [`pipeline::calib`] reads)
+//! ([`pipeline::online_calib`], DESIGN §5.1) from the three images of consecutive frame
+//! folders (`--timesteps`, adjusted together; the calibration is the last frame's) and a
+//! prior calibration: OUT/calibration.toml (the format [`pipeline::calib`] reads)
 //! and OUT/report.json (thesis table 4.4: views, tracks, residuals, RMSE before and after
 //! the bundle adjustment, time, features per image, matches per pair).
 
@@ -25,9 +26,13 @@ pub struct CalibrateArgs {
     /// Output folder: calibration.toml and report.json.
     #[arg(long)]
     pub out: PathBuf,
-    /// Frame index to calibrate from (default: the first frame folder).
+    /// First frame index to calibrate from (default: the first frame folder).
     #[arg(long)]
     pub frame: Option<u64>,
+    /// Consecutive frames (from `--frame` on) adjusted together; the calibration is that
+    /// of the last. Default: 4, or as many consecutive frame folders as there are.
+    #[arg(long)]
+    pub timesteps: Option<usize>,
     /// Calibration parameters (TOML of `pipeline::online_calib::OnlineCalibConfig`;
     /// unknown keys are errors).
     #[arg(long)]
@@ -37,7 +42,9 @@ pub struct CalibrateArgs {
 /// `report.json`.
 #[derive(Debug, Serialize)]
 struct ReportJson<'a> {
+    /// The frame calibrated (the last of `frames`).
     frame: u64,
+    frames: Vec<u64>,
     images: Vec<String>,
     prior: String,
     #[serde(flatten)]
@@ -83,22 +90,43 @@ pub fn run(a: &CalibrateArgs) -> Result<()> {
     }
     let frames_dir = if a.images.join("frames").is_dir() { a.images.join("frames") } else { a.images.clone() };
     let frames = pipeline::offline::list_frames(&frames_dir).with_context(|| format!("images {}", frames_dir.display()))?;
-    let (index, dir) = match a.frame {
-        Some(f) => {
-            frames.iter().find(|(i, _)| *i == f).cloned().with_context(|| format!("{}: no frame folder {f:06}", frames_dir.display()))?
+    let start = match a.frame {
+        Some(f) => frames.iter().position(|(i, _)| *i == f).with_context(|| format!("{}: no frame folder {f:06}", frames_dir.display()))?,
+        None => {
+            if frames.is_empty() {
+                bail!("{}: no frame folders (NNNNNN/cam0.png ...)", frames_dir.display());
+            }
+            0
         }
-        None => frames.first().cloned().with_context(|| format!("{}: no frame folders (NNNNNN/cam0.png ...)", frames_dir.display()))?,
     };
-    let paths: Vec<PathBuf> = prior.cameras.iter().map(|c| dir.join(format!("{}.png", c.name))).collect();
-    let images = paths.iter().map(|p| load_grey(p)).collect::<Result<Vec<_>>>()?;
-    let [i0, i1, i2] = images.as_slice() else {
-        bail!("prior {}: {} cameras, the calibration needs 3", a.prior.display(), prior.cameras.len());
+    // Consecutive frame folders from the first on.
+    let run = frames[start..].iter().enumerate().take_while(|(k, (i, _))| *i == frames[start].0 + *k as u64).count();
+    let timesteps = match a.timesteps {
+        Some(0) => bail!("--timesteps 0: at least one frame is needed"),
+        Some(t) if t > run => {
+            bail!("--timesteps {t}: {} has only {run} consecutive frame folder(s) from {:06}", frames_dir.display(), frames[start].0)
+        }
+        Some(t) => t,
+        None => run.min(4),
     };
-    let (calib, report) = online_calib::calibrate([i0, i1, i2], &prior, &cfg)
-        .with_context(|| format!("calibrating frame {index:06} of {} (the prior stays the calibration)", frames_dir.display()))?;
+    let used = &frames[start..start + timesteps];
+    let index = used[timesteps - 1].0;
+    let mut paths: Vec<PathBuf> = Vec::with_capacity(3 * timesteps);
+    let mut images: Vec<[image::GrayImage; 3]> = Vec::with_capacity(timesteps);
+    for (_, dir) in used {
+        let p: Vec<PathBuf> = prior.cameras.iter().map(|c| dir.join(format!("{}.png", c.name))).collect();
+        let grey = p.iter().map(|p| load_grey(p)).collect::<Result<Vec<_>>>()?;
+        let n = grey.len();
+        images.push(grey.try_into().map_err(|_| anyhow::anyhow!("prior {}: {n} cameras, the calibration needs 3", a.prior.display()))?);
+        paths.extend(p);
+    }
+    let refs: Vec<[&image::GrayImage; 3]> = images.iter().map(|[x, y, z]| [x, y, z]).collect();
+    let (calib, report) = online_calib::calibrate_sequence(&refs, &prior, &cfg).with_context(|| {
+        format!("calibrating frames {:06}..={index:06} of {} (the prior stays the calibration)", used[0].0, frames_dir.display())
+    })?;
     std::fs::create_dir_all(&a.out).with_context(|| format!("cannot create {}", a.out.display()))?;
     let mut toml = format!(
-        "# Online extrinsic calibration (harvest-twin calibrate) of frame {index:06} of {}, prior {}.\n# Rig frame = ground frame: z normal to the fitted ground plane, yaw and origin from the prior.\n\n",
+        "# Online extrinsic calibration (harvest-twin calibrate) of frame {index:06} of {} ({timesteps} timesteps), prior {}.\n# Rig frame = ground frame: z normal to the fitted ground plane, yaw and origin from the prior.\n\n",
         frames_dir.display(),
         a.prior.display()
     );
@@ -110,6 +138,7 @@ pub fn run(a: &CalibrateArgs) -> Result<()> {
     std::fs::write(&calib_path, toml).with_context(|| format!("cannot write {}", calib_path.display()))?;
     let doc = ReportJson {
         frame: index,
+        frames: used.iter().map(|(i, _)| *i).collect(),
         images: paths.iter().map(|p| p.display().to_string()).collect(),
         prior: a.prior.display().to_string(),
         report: &report,
@@ -118,7 +147,7 @@ pub fn run(a: &CalibrateArgs) -> Result<()> {
     let json = serde_json::to_string_pretty(&doc).context("serialising report.json")?;
     std::fs::write(&report_path, json).with_context(|| format!("cannot write {}", report_path.display()))?;
     println!(
-        "calibrated frame {index:06}: {} views, {} tracks, {} residuals, RMSE {:.3} -> {:.3} px, {:.1} ms; features {:?}, matches {:?} -> {}",
+        "calibrated frame {index:06} ({timesteps} timesteps): {} views, {} tracks, {} residuals, RMSE {:.3} -> {:.3} px, {:.1} ms; features {:?}, matches {:?} -> {}",
         report.views,
         report.tracks,
         report.residuals,

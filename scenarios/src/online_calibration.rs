@@ -6,8 +6,11 @@
 //! ([`pipeline::Pipeline::set_calibration`]), a failed one is logged and the previous
 //! calibration stays. The closed loop's time is simulated, so the update runs in the
 //! frame's step and costs no simulated time. The pipeline runs with the mean of the last
-//! `run.calibration_window` successful updates: one timestep's estimate is as noisy as its
-//! keypoints, and the bar is rigid.
+//! `run.calibration_window` successful updates: one update's estimate is as noisy as its
+//! keypoints, and the bar is rigid. Each update adjusts `run.calibration_timesteps`
+//! consecutive frames together (the update frame and the ones just before it,
+//! [`online_calib::calibrate_sequence`]); the grey images of those earlier frames are kept
+//! until the update, and only those.
 
 use image::RgbImage;
 use pipeline::calib::Calibration;
@@ -26,6 +29,8 @@ pub struct CalibrationUpdate {
     pub rmse_final_px: Option<f64>,
     /// Tracks of a successful update.
     pub tracks: Option<usize>,
+    /// Views (3 per timestep) of a successful update.
+    pub views: Option<usize>,
     /// Why an update failed (the previous calibration stayed).
     pub error: Option<String>,
 }
@@ -62,6 +67,9 @@ pub struct OnlineCalibrator {
     current: Calibration,
     window: usize,
     recent: std::collections::VecDeque<Calibration>,
+    timesteps: usize,
+    /// Grey images of the frames just before the next update (frame index, cam0..cam2).
+    earlier: std::collections::VecDeque<(u64, [image::GrayImage; 3])>,
     /// Every attempt, in frame order.
     pub updates: Vec<CalibrationUpdate>,
 }
@@ -95,6 +103,8 @@ impl OnlineCalibrator {
             current,
             window: run.calibration_window.max(1),
             recent: std::collections::VecDeque::new(),
+            timesteps: run.calibration_timesteps.max(1),
+            earlier: std::collections::VecDeque::new(),
             updates: Vec::new(),
         }))
     }
@@ -122,25 +132,54 @@ impl OnlineCalibrator {
         self.period_frames
     }
 
-    /// On update frames, calibrates from `images` (cam0..cam2) and swaps the pipeline's
-    /// calibration on success; otherwise does nothing.
+    /// On update frames, calibrates from `images` (cam0..cam2) and the frames kept just
+    /// before it, and swaps the pipeline's calibration on success; on the
+    /// `run.calibration_timesteps - 1` frames before an update, keeps their grey images;
+    /// otherwise does nothing. Frames must come in order, one camera period apart.
     pub fn observe(&mut self, frame: u64, images: &[RgbImage], pipeline: &mut Pipeline) {
-        if !frame.is_multiple_of(self.period_frames) {
+        let until_update = (self.period_frames - frame % self.period_frames) % self.period_frames;
+        let until_next = if until_update == 0 { self.period_frames } else { until_update };
+        let keep = until_next < self.timesteps as u64;
+        if until_update != 0 && !keep {
             return;
         }
-        let update = match self.update(images, pipeline) {
-            Ok((rmse, tracks)) => CalibrationUpdate { frame, rmse_final_px: Some(rmse), tracks: Some(tracks), error: None },
-            Err(e) => CalibrationUpdate { frame, rmse_final_px: None, tracks: None, error: Some(e) },
-        };
-        self.updates.push(update);
+        let grey = grey_triple(images);
+        if until_update == 0 {
+            let update = match grey.as_ref().map_err(Clone::clone).and_then(|g| self.update(frame, g, pipeline)) {
+                Ok(r) => CalibrationUpdate {
+                    frame,
+                    rmse_final_px: Some(r.rmse_final_px),
+                    tracks: Some(r.tracks),
+                    views: Some(r.views),
+                    error: None,
+                },
+                Err(e) => CalibrationUpdate { frame, rmse_final_px: None, tracks: None, views: None, error: Some(e) },
+            };
+            self.updates.push(update);
+        }
+        match grey {
+            Ok(g) if keep => self.earlier.push_back((frame, g)),
+            Ok(_) => {}
+            Err(_) => self.earlier.clear(), // no consecutive frames across a bad one
+        }
+        while self.earlier.len() >= self.timesteps {
+            self.earlier.pop_front();
+        }
     }
 
-    fn update(&mut self, images: &[RgbImage], pipeline: &mut Pipeline) -> Result<(f64, usize), String> {
-        let grey: Vec<image::GrayImage> = images.iter().map(image::imageops::grayscale).collect();
-        let [a, b, c] = grey.as_slice() else {
-            return Err(format!("{} images, the calibration needs 3", grey.len()));
-        };
-        let (calib, report) = online_calib::calibrate([a, b, c], &self.current, &self.cfg).map_err(|e| e.to_string())?;
+    fn update(
+        &mut self,
+        frame: u64,
+        current: &[image::GrayImage; 3],
+        pipeline: &mut Pipeline,
+    ) -> Result<online_calib::CalibReport, String> {
+        // The kept frames directly before this one (consecutive), oldest first.
+        let first = frame.saturating_sub(self.timesteps as u64 - 1);
+        let mut frames: Vec<[&image::GrayImage; 3]> =
+            self.earlier.iter().filter(|(f, _)| *f >= first && *f < frame).map(|(_, [a, b, c])| [a, b, c]).collect();
+        let [a, b, c] = current;
+        frames.push([a, b, c]);
+        let (calib, report) = online_calib::calibrate_sequence(&frames, &self.current, &self.cfg).map_err(|e| e.to_string())?;
         // The pipeline runs with the mean of the last `run.calibration_window` updates.
         let mut recent = self.recent.clone();
         recent.push_back(calib);
@@ -151,8 +190,14 @@ impl OnlineCalibrator {
         pipeline.set_calibration(&mean).map_err(|e: PipelineError| e.to_string())?;
         self.recent = recent;
         self.current = mean;
-        Ok((report.rmse_final_px, report.tracks))
+        Ok(report)
     }
+}
+
+/// The grey images of cam0..cam2.
+fn grey_triple(images: &[RgbImage]) -> Result<[image::GrayImage; 3], String> {
+    let n = images.len();
+    images.iter().map(image::imageops::grayscale).collect::<Vec<_>>().try_into().map_err(|_| format!("{n} images, the calibration needs 3"))
 }
 
 #[cfg(test)]

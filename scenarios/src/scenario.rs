@@ -39,6 +39,9 @@ pub struct RunParams {
     /// successful updates (`pipeline::online_calib::mean_calibration`); 1 uses each
     /// update as it comes.
     pub calibration_window: usize,
+    /// `calibration = "online"`: consecutive camera frames each update adjusts together
+    /// (the update frame and the ones just before it; `pipeline::online_calib::calibrate_sequence`).
+    pub calibration_timesteps: usize,
 }
 
 impl Default for RunParams {
@@ -53,6 +56,7 @@ impl Default for RunParams {
             calibration_error_m: 0.01,
             calibration_rate_hz: 1.0,
             calibration_window: 8,
+            calibration_timesteps: 4,
         }
     }
 }
@@ -246,6 +250,9 @@ impl Scenario {
                 "invalid value for `run.calibration_rate_hz`: {} (must be in (0, run.camera_rate_hz] Hz)",
                 r.calibration_rate_hz
             ));
+        }
+        if !(1..=30).contains(&r.calibration_timesteps) {
+            return Err(format!("invalid value for `run.calibration_timesteps`: {} (must be in 1..=30 frames)", r.calibration_timesteps));
         }
         if !(1..=1000).contains(&r.calibration_window) {
             return Err(format!("invalid value for `run.calibration_window`: {} (must be in 1..=1000 updates)", r.calibration_window));

@@ -85,6 +85,45 @@ fn calibrate_writes_a_calibration_closer_to_the_truth_and_the_report() {
     assert!(tracks >= 20 && residuals >= 2 * tracks && residuals <= 3 * tracks, "{report}");
     let (r0, r1) = (report["rmse_initial_px"].as_f64().unwrap(), report["rmse_final_px"].as_f64().unwrap());
     assert!(r1 <= r0 && r1 < 1.0, "{report}");
+
+    // Frames 0 and 1 adjusted together: six views, the calibration of frame 1.
+    let out2 = dir.join("out2");
+    let frames_dir = render_out.join("frames");
+    let two = |timesteps: &str, out: &Path| {
+        harvest_twin(&[
+            os("calibrate"),
+            os("--images"),
+            frames_dir.as_os_str(),
+            os("--prior"),
+            prior_path.as_os_str(),
+            os("--frame"),
+            os("0"),
+            os("--timesteps"),
+            os(timesteps),
+            os("--out"),
+            out.as_os_str(),
+        ])
+    };
+    let o = two("2", &out2);
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success(), "{stdout}\n{}", String::from_utf8_lossy(&o.stderr));
+    assert!(stdout.contains("calibrated frame 000001 (2 timesteps)"), "{stdout}");
+    let report: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out2.join("report.json")).unwrap()).unwrap();
+    assert_eq!((report["views"].as_u64(), report["timesteps"].as_u64()), (Some(6), Some(2)), "{report}");
+    assert_eq!(report["frames"], serde_json::json!([0, 1]));
+    assert_eq!(report["features_per_image"].as_array().unwrap().len(), 6);
+    let est = Calibration::from_file(&out2.join("calibration.toml")).unwrap();
+    let after = online_calib::pose_errors(&est, &truth);
+    assert!(after.relative_rotation_deg < 0.5 * before.relative_rotation_deg, "{before:?} -> {after:?}");
+    assert!(after.relative_translation_m < 0.5 * before.relative_translation_m, "{before:?} -> {after:?}");
+    assert!(after.normal_deg < 0.5 * before.normal_deg, "{before:?} -> {after:?}");
+    // More timesteps than consecutive frames: an error naming the flag, nothing written.
+    let out3 = dir.join("out3");
+    let o = two("3", &out3);
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{stderr}");
+    assert!(stderr.contains("--timesteps 3") && stderr.contains("2 consecutive frame folder(s)"), "{stderr}");
+    assert!(!out3.join("calibration.toml").exists());
     std::fs::remove_dir_all(&dir).unwrap();
 }
 

@@ -32,7 +32,7 @@ struct Bounds {
     rmse_final_px: f64,
 }
 
-/// The issue's bounds. Not reached from one timestep (see `REGRESSION`).
+/// The issue's bounds. Not all reached, from one timestep (see `REGRESSION`) or four (see `SEQUENCE_REGRESSION`).
 const ISSUE: Bounds = Bounds { rotation_deg: 0.1, translation_m: 0.002, height_m: 0.002, normal_deg: 0.1, rmse_final_px: 0.3 };
 
 /// Regression guard, a margin above the worst figures measured on these renders (one
@@ -41,6 +41,18 @@ const ISSUE: Bounds = Bounds { rotation_deg: 0.1, translation_m: 0.002, height_m
 /// about 0.5 px error (the unit test `synthetic_noise_of_a_tenth_of_a_pixel_stays_inside_the_bounds`
 /// pins the solver).
 const REGRESSION: Bounds = Bounds { rotation_deg: 0.55, translation_m: 0.008, height_m: 0.012, normal_deg: 0.5, rmse_final_px: 0.4 };
+
+/// Regression guard of the four-timestep adjustment (12 views), a margin above the worst
+/// figures measured on these renders: default 0.12 deg, 1.6 mm, 1.9 mm, 0.22 deg, 0.52 px;
+/// bumpy 0.13 deg, 1.6 mm, 1.5 mm, 0.21 deg, 0.48 px. The final RMSE is higher than one
+/// timestep's: a track seen in up to 12 views keeps most of its keypoint error in the
+/// residual, where a two-view track's fit absorbs three of its four dimensions.
+const SEQUENCE_REGRESSION: Bounds =
+    Bounds { rotation_deg: 0.2, translation_m: 0.003, height_m: 0.0035, normal_deg: 0.35, rmse_final_px: 0.65 };
+
+/// Consecutive camera frames per calibration update (the closed loop's default,
+/// `run.calibration_timesteps`).
+const TIMESTEPS: usize = 4;
 
 /// Prior error: every camera rotated by 1 degree and shifted by 10 mm (seeded directions).
 const PRIOR_ANGLE_RAD: f64 = 0.017_453_292_519_943_295;
@@ -198,12 +210,12 @@ fn calibration_from_rendered_soil_regression() {
     assert!(failed.is_empty(), "{failed:#?}");
 }
 
-/// The issue's bounds on the same renders: not reached from one timestep.
+/// The issue's bounds on four-timestep windows of the same scenario.
 #[test]
-#[ignore = "not reached: one timestep gives 0.13-0.37 deg, 2.3-6.0 mm, 0.6-7.8 mm, 0.10-0.35 deg, RMSE 0.28-0.33 px (see REGRESSION)"]
+#[ignore = "not reached: four timesteps give 0.07-0.12 deg, 0.9-1.6 mm, 0.8-1.9 mm, but 0.17-0.22 deg normal and RMSE 0.49-0.52 px (see SEQUENCE_REGRESSION)"]
 fn calibration_from_rendered_soil_meets_the_issue_bounds() {
-    let (nominal, shots) = default_shots();
-    let failed = run("default", &nominal, &shots, perturbed, ISSUE);
+    let (nominal, shots) = default_sequences();
+    let failed = run_sequences("default", &nominal, &shots, TIMESTEPS, perturbed, ISSUE);
     assert!(failed.is_empty(), "{failed:#?}");
 }
 
@@ -217,12 +229,79 @@ fn calibration_follows_the_vibrating_rig_regression() {
     assert!(failed.is_empty(), "{failed:#?}");
 }
 
-/// The issue's bounds on the vibrating rig: not reached from one timestep.
+/// The issue's bounds on four-timestep windows of the vibrating rig.
 #[test]
-#[ignore = "not reached: one timestep gives 0.17-0.24 deg, 1.7-2.2 mm, 2.8-4.2 mm, 0.12-0.19 deg, RMSE 0.28-0.33 px (see REGRESSION)"]
+#[ignore = "not reached: four timesteps give 0.03-0.13 deg, 0.4-1.6 mm, 0.8-1.5 mm, but 0.13-0.21 deg normal and RMSE 0.46-0.48 px (see SEQUENCE_REGRESSION)"]
 fn calibration_follows_the_vibrating_rig_within_the_issue_bounds() {
-    let (nominal, shots) = bumpy_shots();
-    let failed = run("bumpy", &nominal, &shots, |_, _| nominal.clone(), ISSUE);
+    let (nominal, shots) = bumpy_sequences();
+    let failed = run_sequences("bumpy", &nominal, &shots, TIMESTEPS, |_, _| nominal.clone(), ISSUE);
+    assert!(failed.is_empty(), "{failed:#?}");
+}
+
+/// Calibrates every window of `timesteps` consecutive shots (`shots` holds the windows
+/// one after the other) from `prior_of(window, last shot)` with
+/// `online_calib::calibrate_sequence`, scored against the last shot's truth.
+fn run_sequences(
+    label: &str,
+    nominal: &Calibration,
+    shots: &[Shot],
+    timesteps: usize,
+    prior_of: impl Fn(usize, &Shot) -> Calibration,
+    bounds: Bounds,
+) -> Vec<String> {
+    let cfg = OnlineCalibConfig { baseline_m: Some(baseline_m(nominal)), ..OnlineCalibConfig::default() };
+    let mut failed = Vec::new();
+    for (w, window) in shots.chunks(timesteps).enumerate() {
+        let last = window.last().unwrap();
+        let prior = prior_of(w, last);
+        let before = online_calib::pose_errors(&prior, &last.truth);
+        let frames: Vec<[&GrayImage; 3]> = window.iter().map(|s| [&s.images[0], &s.images[1], &s.images[2]]).collect();
+        let (est, report) = online_calib::calibrate_sequence(&frames, &prior, &cfg).unwrap();
+        let e = online_calib::pose_errors(&est, &last.truth);
+        let name = format!("{label} {timesteps} timesteps to t = {:.3} s", last.t_s);
+        print(&name, &before, &e, &report);
+        assert_eq!((report.views, report.timesteps), (3 * timesteps, timesteps));
+        assert!(report.rmse_final_px <= report.rmse_initial_px, "{name}: {report:?}");
+        failed.extend(check(&name, &e, report.rmse_final_px, bounds));
+    }
+    failed
+}
+
+/// `timesteps` consecutive camera frames starting at each of `starts_s`.
+fn sequence_times(sc: &scenarios::Scenario, starts_s: &[f64], timesteps: usize) -> Vec<f64> {
+    let dt = 1.0 / f64::from(sc.run.camera_rate_hz);
+    starts_s.iter().flat_map(|t0| (0..timesteps).map(move |k| t0 + dt * k as f64)).collect()
+}
+
+/// Calibration windows of the default scenario: four consecutive frames ending near each
+/// of the single-timestep shots' times.
+fn default_sequences() -> (Calibration, Vec<Shot>) {
+    let sc = flat(scenarios::Scenario::load(&root().join("scenarios/default.toml")).unwrap());
+    let times = sequence_times(&sc, &[0.6, 1.4, 2.2], TIMESTEPS);
+    render(&sc, &times)
+}
+
+fn bumpy_sequences() -> (Calibration, Vec<Shot>) {
+    let sc = flat(scenarios::Scenario::load(&root().join("scenarios/bumpy.toml")).unwrap());
+    let times = sequence_times(&sc, &[0.55, 0.63, 0.72], TIMESTEPS);
+    render(&sc, &times)
+}
+
+/// Four consecutive timesteps (12 views) in one rig adjustment, default scenario,
+/// perturbed priors: regression guard.
+#[test]
+fn calibration_over_four_timesteps_regression() {
+    let (nominal, shots) = default_sequences();
+    let failed = run_sequences("default", &nominal, &shots, TIMESTEPS, perturbed, SEQUENCE_REGRESSION);
+    assert!(failed.is_empty(), "{failed:#?}");
+}
+
+/// Four consecutive timesteps on the vibrating rig from the nominal prior: the estimate
+/// follows the last timestep's true, perturbed poses (regression guard).
+#[test]
+fn calibration_over_four_timesteps_follows_the_vibrating_rig_regression() {
+    let (nominal, shots) = bumpy_sequences();
+    let failed = run_sequences("bumpy", &nominal, &shots, TIMESTEPS, |_, _| nominal.clone(), SEQUENCE_REGRESSION);
     assert!(failed.is_empty(), "{failed:#?}");
 }
 
@@ -267,6 +346,8 @@ fn online_calibration_in_the_closed_loop_replaces_the_pipelines_calibration() {
     let online = source.online_calibration().unwrap();
     println!("{:#?}", online.updates);
     assert_eq!(online.updates.iter().map(|u| u.frame).collect::<Vec<_>>(), vec![0, 3, 6]);
+    // The first update has only its own frame; the others adjust frames f-3..=f (4 timesteps).
+    assert_eq!(online.updates.iter().map(|u| u.views).collect::<Vec<_>>(), vec![Some(3), Some(12), Some(12)], "{:?}", online.updates);
     assert!(online.updates.iter().all(|u| u.error.is_none()), "{:?}", online.updates);
     let after = online_calib::pose_errors(online.current(), &truth);
     println!("start {before:?}\nend {after:?}");

@@ -14,8 +14,10 @@
 //!    first timestep ([`match_guided`]): a feature is compared only with the features
 //!    within [`OnlineCalibConfig::guide_radius_px`] of where its ray, met with the nominal
 //!    ground z = 0, projects in the other view; brute force ([`match_descriptors`]) when
-//!    the radius is `None`. Temporal matching to the next timestep is not done: every
-//!    update uses one timestep;
+//!    the radius is `None`. Over several timesteps ([`calibrate_sequence`]) each camera
+//!    is also matched to itself at the next timestep, guided by the median image flow of
+//!    its strongest features; the thesis's cross pairs between different cameras at
+//!    different timesteps are not matched directly, they join through the tracks;
 //! 3. per pair, the 5-point essential matrix in RANSAC (kornia-3d `ransac_essential_5pt`,
 //!    Sampson distance in px, seeded), decomposed (kornia-3d `decompose_essential`) and
 //!    disambiguated by cheirality. The scene is mostly ground, where the 5-point solution
@@ -38,6 +40,10 @@
 //!    are those of the prior (a least-squares fit of the camera centres' x, y to the
 //!    prior's).
 //!
+//! Over N consecutive timesteps ([`calibrate_sequence`], Algorithm 1's 2N views), step 5 is
+//! a rig adjustment ([`rig_ba`]): the three mounts are shared by every timestep, each
+//! timestep has its own rig motion, and the result is the last timestep's calibration.
+//!
 //! Accuracy: exact correspondences give the poses to 1e-5 deg; keypoint noise of 0.1 px
 //! stays inside 0.1 deg / 2 mm; on rendered soil (1024x768, one timestep, ~200–290
 //! tracks, keypoint error about 0.5 px) the errors are 0.13–0.37 deg between cameras,
@@ -45,8 +51,10 @@
 //! The adjustment is at its minimum there (re-running it moves nothing): a mostly planar
 //! scene seen from a 0.9 m bar is this sensitive to keypoint noise (exact synthetic
 //! ground points with 0.5 px noise, ~490 three-view tracks: up to 0.14 deg, 2.2 mm,
-//! 2.9 mm). More observations per update (several timesteps, higher resolution) are the
-//! lever; a single timestep does not reach 0.1 deg / 2 mm.
+//! 2.9 mm). More observations per update are the lever: four timesteps (12 views, about
+//! 2000 tracks) give 0.03–0.13 deg, 0.4–1.6 mm and 0.8–1.9 mm on the same renders, the
+//! ground normal 0.13–0.22 deg; eight timesteps do not improve on four, so what remains is
+//! systematic (keypoint positions), not noise.
 //!
 //! Hand-written here (nalgebra): DLT triangulation, cheirality selection (kornia's
 //! `triangulate_matched_points` applies parallax and midpoint-gap gates tuned for SLAM that
@@ -56,6 +64,7 @@
 //! [`OnlineCalibError`]; the caller then keeps its previous calibration.
 
 pub mod geometry;
+pub mod rig_ba;
 
 use crate::akaze::{self, AkazeConfig, Descriptor};
 use crate::calib::{CalibError, Calibration, Camera};
@@ -266,6 +275,8 @@ pub struct CalibReport {
     pub plane_inliers: usize,
     /// Scale applied to the adjusted reconstruction to match the known baseline.
     pub scale: f64,
+    /// Consecutive timesteps adjusted together (`views` = 3 × `timesteps`).
+    pub timesteps: usize,
 }
 
 /// Features of one image: distorted pixel positions, normalised undistorted coordinates
@@ -364,16 +375,19 @@ pub fn match_descriptors(a: &[Descriptor], b: &[Descriptor], ratio: f32) -> Vec<
 /// ray meets the nominal ground z = 0 and is projected (the scene is mostly ground).
 #[must_use]
 pub fn predict_via_ground(from: &Camera, to: &Camera, q: &Point2<f64>) -> Option<Point2<f64>> {
-    let n = normalise(from, q);
-    let m = &from.rig_from_camera;
+    let p = ground_point(from, q)?;
+    to.project(&p).filter(|x| x.x >= 0.0 && x.y >= 0.0 && x.x < f64::from(to.width) && x.y < f64::from(to.height))
+}
+
+/// Where the ray of pixel `q` of `cam` meets the ground z = 0 of the rig frame (m), or
+/// None when it does not point down.
+fn ground_point(cam: &Camera, q: &Point2<f64>) -> Option<Vector3<f64>> {
+    let n = normalise(cam, q);
+    let m = &cam.rig_from_camera;
     let r = m.fixed_view::<3, 3>(0, 0);
     let c = Vector3::new(m[(0, 3)], m[(1, 3)], m[(2, 3)]);
     let d = r * Vector3::new(n.x, n.y, 1.0);
-    if d.z >= -1e-9 {
-        return None;
-    }
-    let p = c + d * (-c.z / d.z);
-    to.project(&p).filter(|x| x.x >= 0.0 && x.y >= 0.0 && x.x < f64::from(to.width) && x.y < f64::from(to.height))
+    (d.z < -1e-9).then(|| c + d * (-c.z / d.z))
 }
 
 /// Predicted positions for guided matching: `a_in_b[i]` is where feature i of view a is
@@ -480,6 +494,14 @@ pub struct Correspondences {
 pub fn correspondences(images: [&GrayImage; 3], prior: &Calibration, cfg: &OnlineCalibConfig) -> Result<Correspondences, OnlineCalibError> {
     check_config(cfg)?;
     check_prior(prior)?;
+    let feats = detect(images, prior, cfg)?;
+    let matches = spatial_matches(&feats, prior, cfg);
+    let [f0, f1, f2] = feats;
+    Ok(Correspondences { px: [f0.px, f1.px, f2.px], matches })
+}
+
+/// Step 1 for one timestep: size and blank checks, CLAHE and AKAZE of each image.
+fn detect(images: [&GrayImage; 3], prior: &Calibration, cfg: &OnlineCalibConfig) -> Result<[Features; 3], OnlineCalibError> {
     let mut feats = Vec::with_capacity(3);
     for (i, img) in images.iter().enumerate() {
         let cam = &prior.cameras[i];
@@ -505,22 +527,22 @@ pub fn correspondences(images: [&GrayImage; 3], prior: &Calibration, cfg: &Onlin
         let px = kps.iter().map(|k| Point2::new(f64::from(k.x_px), f64::from(k.y_px))).collect();
         feats.push(Features { px, desc });
     }
-    let mut matches: [Vec<(usize, usize)>; 3] = Default::default();
-    for (p, &(a, b)) in PAIRS.iter().enumerate() {
-        matches[p] = match cfg.guide_radius_px {
-            Some(radius_px) => {
-                let (ca, cb) = (&prior.cameras[a], &prior.cameras[b]);
-                let ab: Vec<Option<Point2<f64>>> = feats[a].px.iter().map(|q| predict_via_ground(ca, cb, q)).collect();
-                let ba: Vec<Option<Point2<f64>>> = feats[b].px.iter().map(|q| predict_via_ground(cb, ca, q)).collect();
-                let guide = Guide { a_in_b: &ab, b_in_a: &ba, a_px: &feats[a].px, b_px: &feats[b].px, radius_px };
-                match_guided(&feats[a].desc, &feats[b].desc, &guide, cfg.ratio, cfg.max_hamming_bits)
-            }
-            None => match_descriptors(&feats[a].desc, &feats[b].desc, cfg.ratio),
-        };
-    }
-    let px: [Vec<Point2<f64>>; 3] =
-        feats.into_iter().map(|f| f.px).collect::<Vec<_>>().try_into().map_err(|_| OnlineCalibError::Input("three images".into()))?;
-    Ok(Correspondences { px, matches })
+    feats.try_into().map_err(|_| OnlineCalibError::Input("three images".into()))
+}
+
+/// Step 2 for one timestep: the matches of each of [`PAIRS`], guided by the prior's ground
+/// prediction or brute force.
+fn spatial_matches(feats: &[Features; 3], prior: &Calibration, cfg: &OnlineCalibConfig) -> [Vec<(usize, usize)>; 3] {
+    PAIRS.map(|(a, b)| match cfg.guide_radius_px {
+        Some(radius_px) => {
+            let (ca, cb) = (&prior.cameras[a], &prior.cameras[b]);
+            let ab: Vec<Option<Point2<f64>>> = feats[a].px.iter().map(|q| predict_via_ground(ca, cb, q)).collect();
+            let ba: Vec<Option<Point2<f64>>> = feats[b].px.iter().map(|q| predict_via_ground(cb, ca, q)).collect();
+            let guide = Guide { a_in_b: &ab, b_in_a: &ba, a_px: &feats[a].px, b_px: &feats[b].px, radius_px };
+            match_guided(&feats[a].desc, &feats[b].desc, &guide, cfg.ratio, cfg.max_hamming_bits)
+        }
+        None => match_descriptors(&feats[a].desc, &feats[b].desc, cfg.ratio),
+    })
 }
 
 /// One update from three grey images (cam0, cam1, cam2 of one timestep) and the prior
@@ -539,6 +561,211 @@ pub fn calibrate(
     let (calib, mut report) = calibrate_from_matches(&c.px, &c.matches, prior, cfg)?;
     report.time_s = start.elapsed().as_secs_f64();
     Ok((calib, report))
+}
+
+/// Algorithm 1 over consecutive timesteps (2N and more views in one adjustment): the three
+/// images of each timestep in `frames` (oldest first, one camera period apart), the prior
+/// of the last. Returns the calibration of the last timestep in its rig ground frame.
+///
+/// 1. Every image: CLAHE and AKAZE; every timestep: the spatial matches of [`PAIRS`].
+/// 2. The first timestep alone ([`calibrate_from_matches`]) starts the mounts.
+/// 3. Each camera is matched to itself at the next timestep ([`temporal_matches`]); the
+///    ground points of those matches give the rig's planar motion between the timesteps,
+///    which starts the motions.
+/// 4. Tracks are the connected components of all matches over the 3N views, triangulated
+///    with the views' poses and gated.
+/// 5. Rig bundle adjustment ([`rig_ba::adjust`]): three mounts shared by every timestep,
+///    one rig motion per timestep, the points; outliers dropped, adjusted again.
+/// 6. Scale, ground plane and T_G as for one timestep, with the last timestep's cameras.
+///
+/// One frame is [`calibrate`]. The bar is rigid, so the adjustment constrains the three
+/// mounts with every timestep's observations, and a ground point seen over several
+/// timesteps is triangulated from more views.
+///
+/// # Errors
+/// See [`OnlineCalibError`]; [`OnlineCalibError::Input`] for an empty `frames`.
+pub fn calibrate_sequence(
+    frames: &[[&GrayImage; 3]],
+    prior: &Calibration,
+    cfg: &OnlineCalibConfig,
+) -> Result<(Calibration, CalibReport), OnlineCalibError> {
+    let start = Instant::now();
+    check_config(cfg)?;
+    check_prior(prior)?;
+    let Some(first) = frames.first() else {
+        return Err(OnlineCalibError::Input("no timestep to calibrate from".into()));
+    };
+    if frames.len() == 1 {
+        return calibrate(*first, prior, cfg);
+    }
+    let feats: Vec<[Features; 3]> = frames.iter().map(|f| detect(*f, prior, cfg)).collect::<Result<_, _>>()?;
+    let spatial: Vec<[Vec<(usize, usize)>; 3]> = feats.iter().map(|f| spatial_matches(f, prior, cfg)).collect();
+
+    // The first timestep alone starts the mounts (world = its rig ground frame).
+    let px0: [Vec<Point2<f64>>; 3] = [feats[0][0].px.clone(), feats[0][1].px.clone(), feats[0][2].px.clone()];
+    let (calib0, report0) = calibrate_from_matches(&px0, &spatial[0], prior, cfg)?;
+    let cams = &calib0.cameras;
+    let mounts: Vec<CamFromWorld> = cams.iter().map(|c| CamFromWorld::from_world_from_camera(&c.rig_from_camera)).collect();
+
+    // Temporal matches per camera and the planar rig motion they imply.
+    let nk = frames.len();
+    let mut motions = vec![CamFromWorld { r: Matrix3::identity(), t: Vector3::zeros() }; nk];
+    let mut temporal: Vec<[Vec<(usize, usize)>; 3]> = Vec::with_capacity(nk - 1);
+    for k in 1..nk {
+        let per_cam: [Vec<(usize, usize)>; 3] = [0, 1, 2].map(|c| temporal_matches(&feats[k - 1][c], &feats[k][c], cfg));
+        let (mut from, mut to) = (Vec::new(), Vec::new());
+        for (c, m) in per_cam.iter().enumerate() {
+            for &(i, j) in m {
+                if let (Some(a), Some(b)) = (ground_point(&cams[c], &feats[k - 1][c].px[i]), ground_point(&cams[c], &feats[k][c].px[j])) {
+                    from.push(a.xy());
+                    to.push(b.xy());
+                }
+            }
+        }
+        let step = planar_motion(&from, &to).ok_or(OnlineCalibError::TooFewMatches {
+            a: 0,
+            b: 0,
+            what: "temporal matches",
+            found: from.len(),
+            required: cfg.min_matches,
+        })?;
+        let prev = motions[k - 1];
+        motions[k] = CamFromWorld { r: step.r * prev.r, t: step.r * prev.t + step.t };
+        temporal.push(per_cam);
+    }
+
+    // Tracks over all views (view 3k + c).
+    let nv = 3 * nk;
+    let view_cams: Vec<Camera> = (0..nv).map(|v| cams[v % 3].clone()).collect();
+    let norm: Vec<Vec<Vector2<f64>>> =
+        (0..nv).map(|v| feats[v / 3][v % 3].px.iter().map(|p| normalise(&cams[v % 3], p)).collect()).collect();
+    let mut edges: Vec<MatchEdge<'_>> = Vec::new();
+    for (k, pairs) in spatial.iter().enumerate() {
+        for (&(a, b), m) in PAIRS.iter().zip(pairs) {
+            edges.push((3 * k + a, 3 * k + b, m.as_slice()));
+        }
+    }
+    for (k, per_cam) in temporal.iter().enumerate() {
+        for (c, m) in per_cam.iter().enumerate() {
+            edges.push((3 * k + c, 3 * (k + 1) + c, m.as_slice()));
+        }
+    }
+    let mut mounts = mounts;
+    let view_poses = |mounts: &[CamFromWorld], motions: &[CamFromWorld]| -> Vec<CamFromWorld> {
+        (0..nv).map(|v| rig_ba::view_pose(&mounts[v % 3], &motions[v / 3])).collect()
+    };
+    let mut tracks = build_tracks(&norm, &edges, &view_cams, &view_poses(&mounts, &motions), cfg.initial_gate_px);
+    if tracks.len() < cfg.min_tracks {
+        return Err(OnlineCalibError::TooFewTracks { found: tracks.len(), required: cfg.min_tracks });
+    }
+    let (rmse_initial_px, _) = rmse_px(&view_cams, &view_poses(&mounts, &motions), &tracks);
+
+    // Rig bundle adjustment, outlier removal, once more.
+    let mean_f = cams.iter().map(|c| 0.5 * (c.k[(0, 0)] + c.k[(1, 1)])).sum::<f64>() / 3.0;
+    let params = rig_ba::RigBaParams { huber: cfg.huber_px / mean_f, max_iterations: cfg.ba_iterations, cost_tolerance: 1e-10 };
+    let mut ba_iterations = 0;
+    for pass in 0..3 {
+        let mut points: Vec<Vector3<f64>> = tracks.iter().map(|t| t.point).collect();
+        let obs: Vec<rig_ba::RigObservation> = tracks
+            .iter()
+            .enumerate()
+            .flat_map(|(p, t)| t.obs.iter().map(move |(v, x)| rig_ba::RigObservation { camera: v % 3, timestep: v / 3, point: p, x: *x }))
+            .collect();
+        ba_iterations +=
+            rig_ba::adjust(&mut mounts, &mut motions, &mut points, &obs, &params).map_err(OnlineCalibError::BundleAdjustment)?;
+        let poses = view_poses(&mounts, &motions);
+        let before: usize = tracks.iter().map(|t| t.obs.len()).sum();
+        let limit_sq = cfg.outlier_px * cfg.outlier_px;
+        for (t, p) in tracks.iter_mut().zip(points) {
+            t.point = p;
+            t.obs.retain(|(v, x)| sq_err_px(&view_cams[*v], &poses[*v], &p, x).is_some_and(|e| e <= limit_sq));
+        }
+        tracks.retain(|t| t.obs.len() >= 2);
+        let after: usize = tracks.iter().map(|t| t.obs.len()).sum();
+        if tracks.len() < cfg.min_tracks {
+            return Err(OnlineCalibError::TooFewTracks { found: tracks.len(), required: cfg.min_tracks });
+        }
+        if after == before || pass == 2 {
+            break;
+        }
+    }
+    let poses = view_poses(&mounts, &motions);
+    let (rmse_final_px, residuals) = rmse_px(&view_cams, &poses, &tracks);
+    if !(rmse_initial_px.is_finite() && rmse_final_px.is_finite()) {
+        return Err(OnlineCalibError::BundleAdjustment(format!("non-finite RMSE {rmse_initial_px} -> {rmse_final_px} px")));
+    }
+    let points: Vec<Vector3<f64>> = tracks.iter().map(|t| t.point).collect();
+    let prior_poses: Vec<CamFromWorld> = prior.cameras.iter().map(|c| CamFromWorld::from_world_from_camera(&c.rig_from_camera)).collect();
+    let last = &poses[3 * (nk - 1)..];
+    let (calibration, scale, plane_inliers) = to_ground_frame(cams, last, &points, &prior_poses, cfg)?;
+    let mut matches_per_pair: Vec<usize> = spatial.iter().flat_map(|m| m.iter().map(Vec::len)).collect();
+    matches_per_pair.extend(temporal.iter().flat_map(|m| m.iter().map(Vec::len)));
+    let report = CalibReport {
+        views: nv,
+        tracks: tracks.len(),
+        residuals,
+        rmse_initial_px,
+        rmse_final_px,
+        time_s: start.elapsed().as_secs_f64(),
+        features_per_image: feats.iter().flat_map(|f| f.iter().map(|x| x.px.len())).collect(),
+        matches_per_pair,
+        inliers_per_pair: report0.inliers_per_pair,
+        essential_used_per_pair: report0.essential_used_per_pair,
+        ba_iterations: report0.ba_iterations + ba_iterations,
+        plane_inliers,
+        scale,
+        timesteps: nk,
+    };
+    Ok((calibration, report))
+}
+
+/// Matches of one camera's features between consecutive timesteps: brute force among
+/// the strongest 300 of each, the median image flow of those matches, then guided matching
+/// of every feature around its position moved by that flow (within
+/// [`OnlineCalibConfig::guide_radius_px`], 40 px when brute force is configured).
+fn temporal_matches(a: &Features, b: &Features, cfg: &OnlineCalibConfig) -> Vec<(usize, usize)> {
+    let (na, nb) = (a.px.len().min(300), b.px.len().min(300));
+    let coarse = match_descriptors(&a.desc[..na], &b.desc[..nb], cfg.ratio);
+    if coarse.is_empty() {
+        return Vec::new();
+    }
+    let median = |mut v: Vec<f64>| {
+        v.sort_by(f64::total_cmp);
+        v[v.len() / 2]
+    };
+    let flow = Vector2::new(
+        median(coarse.iter().map(|&(i, j)| b.px[j].x - a.px[i].x).collect()),
+        median(coarse.iter().map(|&(i, j)| b.px[j].y - a.px[i].y).collect()),
+    );
+    let ab: Vec<Option<Point2<f64>>> = a.px.iter().map(|p| Some(p + flow)).collect();
+    let ba: Vec<Option<Point2<f64>>> = b.px.iter().map(|p| Some(p - flow)).collect();
+    let guide = Guide { a_in_b: &ab, b_in_a: &ba, a_px: &a.px, b_px: &b.px, radius_px: cfg.guide_radius_px.unwrap_or(40.0) };
+    match_guided(&a.desc, &b.desc, &guide, cfg.ratio, cfg.max_hamming_bits)
+}
+
+/// The planar rig motion (yaw about z, x-y shift; rig at k from rig at k − 1) taking ground
+/// points `from` onto `to` (m): the points moving within 10 mm of the median shift (ground,
+/// not spears), fitted in least squares. None below 8 such points.
+fn planar_motion(from: &[Vector2<f64>], to: &[Vector2<f64>]) -> Option<CamFromWorld> {
+    if from.len() < 8 {
+        return None;
+    }
+    let median = |mut v: Vec<f64>| {
+        v.sort_by(f64::total_cmp);
+        v[v.len() / 2]
+    };
+    let shift = Vector2::new(
+        median(from.iter().zip(to).map(|(a, b)| b.x - a.x).collect()),
+        median(from.iter().zip(to).map(|(a, b)| b.y - a.y).collect()),
+    );
+    let (f, t): (Vec<Vector2<f64>>, Vec<Vector2<f64>>) =
+        from.iter().zip(to).filter(|(a, b)| (*b - *a - shift).norm() < 0.01).map(|(a, b)| (*a, *b)).unzip();
+    if f.len() < 8 {
+        return None;
+    }
+    let (yaw, t_xy) = geometry::fit_yaw_shift(&f, &t);
+    let r = nalgebra::Rotation3::from_axis_angle(&Vector3::z_axis(), yaw).into_inner();
+    (yaw.is_finite() && t_xy.iter().all(|v| v.is_finite())).then_some(CamFromWorld { r, t: Vector3::new(t_xy.x, t_xy.y, 0.0) })
 }
 
 fn check_prior(prior: &Calibration) -> Result<(), OnlineCalibError> {
@@ -572,6 +799,9 @@ fn sq_err_px(cam: &Camera, pose: &CamFromWorld, p: &Vector3<f64>, x: &Vector2<f6
     geometry::residual(pose, p, x).map(|r| (r.x * cam.k[(0, 0)]).powi(2) + (r.y * cam.k[(1, 1)]).powi(2))
 }
 
+/// Matches between two views: (view a, view b, feature index pairs).
+type MatchEdge<'a> = (usize, usize, &'a [(usize, usize)]);
+
 struct Track {
     point: Vector3<f64>,
     obs: Vec<(usize, Vector2<f64>)>,
@@ -588,6 +818,59 @@ fn rmse_px(cams: &[Camera], poses: &[CamFromWorld], tracks: &[Track]) -> (f64, u
         }
     }
     ((se / n.max(1) as f64).sqrt(), n)
+}
+
+/// Tracks: the connected components of the matches `edges` (view a, view b, index pairs)
+/// over the features `norm` of every view (normalised coordinates), keeping the components
+/// with at most one feature per view and at least two views, triangulated by DLT with the
+/// views' `poses` and kept when every observation reprojects within `gate_px`
+/// (`cams[view]` scales the error to pixels).
+fn build_tracks(norm: &[Vec<Vector2<f64>>], edges: &[MatchEdge<'_>], cams: &[Camera], poses: &[CamFromWorld], gate_px: f64) -> Vec<Track> {
+    let mut offset = Vec::with_capacity(norm.len() + 1);
+    offset.push(0usize);
+    for v in norm {
+        offset.push(offset[offset.len() - 1] + v.len());
+    }
+    let total = offset[norm.len()];
+    let mut parent: Vec<usize> = (0..total).collect();
+    fn find(parent: &mut [usize], mut i: usize) -> usize {
+        while parent[i] != i {
+            parent[i] = parent[parent[i]];
+            i = parent[i];
+        }
+        i
+    }
+    for &(a, b, pairs) in edges {
+        for &(i, j) in pairs {
+            let (ra, rb) = (find(&mut parent, offset[a] + i), find(&mut parent, offset[b] + j));
+            parent[ra] = rb;
+        }
+    }
+    let mut members: std::collections::BTreeMap<usize, Vec<usize>> = std::collections::BTreeMap::new();
+    for n in 0..total {
+        let r = find(&mut parent, n);
+        members.entry(r).or_default().push(n);
+    }
+    let view_of = |n: usize| offset.partition_point(|&o| o <= n) - 1;
+    let gate_sq = gate_px * gate_px;
+    let mut tracks = Vec::new();
+    let mut seen = vec![false; norm.len()];
+    for nodes in members.values() {
+        if nodes.len() < 2 {
+            continue;
+        }
+        seen.iter_mut().for_each(|s| *s = false);
+        if nodes.iter().any(|&n| std::mem::replace(&mut seen[view_of(n)], true)) {
+            continue; // two features of one view: an inconsistent track
+        }
+        let obs: Vec<(usize, Vector2<f64>)> = nodes.iter().map(|&n| (view_of(n), norm[view_of(n)][n - offset[view_of(n)]])).collect();
+        let Some(point) = geometry::triangulate(poses, &obs) else { continue };
+        let ok = obs.iter().all(|(v, x)| sq_err_px(&cams[*v], &poses[*v], &point, x).is_some_and(|e| e < gate_sq));
+        if ok {
+            tracks.push(Track { point, obs });
+        }
+    }
+    tracks
 }
 
 /// The chain from step 3 on, for features already detected and matched: `px` are the
@@ -680,56 +963,12 @@ pub fn calibrate_from_matches(
     }
 
     // Step 4: tracks = connected components of the inlier matches, one feature per view.
-    let offset = [0, norm[0].len(), norm[0].len() + norm[1].len()];
-    let total = offset[2] + norm[2].len();
-    let mut parent: Vec<usize> = (0..total).collect();
-    fn find(parent: &mut [usize], mut i: usize) -> usize {
-        while parent[i] != i {
-            parent[i] = parent[parent[i]];
-            i = parent[i];
-        }
-        i
-    }
-    for (p, &(a, b)) in PAIRS.iter().enumerate() {
-        for &(i, j) in &inliers[p] {
-            let (ra, rb) = (find(&mut parent, offset[a] + i), find(&mut parent, offset[b] + j));
-            parent[ra] = rb;
-        }
-    }
-    let mut members: std::collections::BTreeMap<usize, Vec<usize>> = std::collections::BTreeMap::new();
-    for n in 0..total {
-        let r = find(&mut parent, n);
-        members.entry(r).or_default().push(n);
-    }
-    let cam_of = |n: usize| {
-        if n >= offset[2] {
-            2
-        } else if n >= offset[1] {
-            1
-        } else {
-            0
-        }
-    };
-    let gate_sq = cfg.initial_gate_px * cfg.initial_gate_px;
-    let mut tracks = Vec::new();
-    for nodes in members.values() {
-        if nodes.len() < 2 {
-            continue;
-        }
-        let mut seen = [false; 3];
-        if nodes.iter().any(|&n| std::mem::replace(&mut seen[cam_of(n)], true)) {
-            continue; // two features of one view: an inconsistent track
-        }
-        let obs: Vec<(usize, Vector2<f64>)> = nodes.iter().map(|&n| (cam_of(n), norm[cam_of(n)][n - offset[cam_of(n)]])).collect();
-        let Some(point) = geometry::triangulate(&poses, &obs) else { continue };
-        let ok = obs.iter().all(|(c, x)| sq_err_px(&cams[*c], &poses[*c], &point, x).is_some_and(|e| e < gate_sq));
-        if ok {
-            tracks.push(Track { point, obs });
-        }
-    }
+    let edges: Vec<MatchEdge<'_>> = PAIRS.iter().zip(&inliers).map(|(&(a, b), m)| (a, b, m.as_slice())).collect();
+    let tracks = build_tracks(&norm, &edges, cams, &poses, cfg.initial_gate_px);
     if tracks.len() < cfg.min_tracks {
         return Err(OnlineCalibError::TooFewTracks { found: tracks.len(), required: cfg.min_tracks });
     }
+    let mut tracks = tracks;
     let (rmse_initial_px, _) = rmse_px(cams, &poses, &tracks);
 
     // Step 5: bundle adjustment, outlier removal, once more.
@@ -754,7 +993,42 @@ pub fn calibrate_from_matches(
     }
     let (rmse_final_px, residuals) = rmse_px(cams, &poses, &tracks);
 
-    // Step 6: scale from the bar baseline, ground plane, T_G, yaw and origin from the prior.
+    if !(rmse_initial_px.is_finite() && rmse_final_px.is_finite()) {
+        return Err(OnlineCalibError::BundleAdjustment(format!("non-finite RMSE {rmse_initial_px} -> {rmse_final_px} px")));
+    }
+    let points: Vec<Vector3<f64>> = tracks.iter().map(|t| t.point).collect();
+    let (calibration, scale, plane_inliers) = to_ground_frame(cams, &poses, &points, &prior_poses, cfg)?;
+    let report = CalibReport {
+        views: 3,
+        tracks: tracks.len(),
+        residuals,
+        rmse_initial_px,
+        rmse_final_px,
+        time_s: start.elapsed().as_secs_f64(),
+        features_per_image: px.iter().map(Vec::len).collect(),
+        matches_per_pair: matches.iter().map(Vec::len).collect(),
+        inliers_per_pair: inliers.iter().map(Vec::len).collect(),
+        essential_used_per_pair: essential_used.to_vec(),
+        ba_iterations,
+        plane_inliers,
+        scale,
+        timesteps: 1,
+    };
+    Ok((calibration, report))
+}
+
+/// Step 6: the monocular scale from the bar baseline (about cam0's centre), the ground
+/// plane of `points` (world), T_G, and yaw and horizontal origin from the prior: the
+/// cameras `poses` (camera from world) as a calibration in the rig ground frame, with the
+/// scale applied and the plane's inlier count.
+fn to_ground_frame(
+    cams: &[Camera],
+    poses: &[CamFromWorld],
+    points: &[Vector3<f64>],
+    prior_poses: &[CamFromWorld],
+    cfg: &OnlineCalibConfig,
+) -> Result<(Calibration, f64, usize), OnlineCalibError> {
+    let mut poses = poses.to_vec();
     let c0 = poses[0].centre();
     let baseline_m = cfg.baseline_m.unwrap_or_else(|| (prior_poses[2].centre() - prior_poses[0].centre()).norm());
     let scale = baseline_m / (poses[2].centre() - c0).norm().max(1e-12);
@@ -762,10 +1036,7 @@ pub fn calibrate_from_matches(
         let c = c0 + (pose.centre() - c0) * scale;
         pose.t = -(pose.r * c);
     }
-    for t in &mut tracks {
-        t.point = c0 + (t.point - c0) * scale;
-    }
-    let points: Vec<Vector3<f64>> = tracks.iter().map(|t| t.point).collect();
+    let points: Vec<Vector3<f64>> = points.iter().map(|p| c0 + (p - c0) * scale).collect();
     let plane: PlaneFit = geometry::fit_ground_plane(&points, cfg.plane_inlier_m, cfg.plane_iterations, cfg.seed)
         .ok_or(OnlineCalibError::GroundPlane { found: 0, required: cfg.min_plane_inliers })?;
     if plane.inliers < cfg.min_plane_inliers {
@@ -783,11 +1054,8 @@ pub fn calibrate_from_matches(
     t_g.fixed_view_mut::<3, 3>(0, 0).copy_from(&(r_yaw * r_g));
     let offset_m = Vector3::new(shift.x, shift.y, 0.0) - r_yaw * Vector3::new(0.0, 0.0, d);
     t_g.fixed_view_mut::<3, 1>(0, 3).copy_from(&offset_m);
-
-    if !(scale.is_finite() && rmse_initial_px.is_finite() && rmse_final_px.is_finite() && t_g.iter().all(|v| v.is_finite())) {
-        return Err(OnlineCalibError::BundleAdjustment(format!(
-            "non-finite result (scale {scale}, RMSE {rmse_initial_px} -> {rmse_final_px} px)"
-        )));
+    if !(scale.is_finite() && t_g.iter().all(|v| v.is_finite())) {
+        return Err(OnlineCalibError::BundleAdjustment(format!("non-finite ground frame (scale {scale})")));
     }
     let mut out = Vec::with_capacity(3);
     for (cam, pose) in cams.iter().zip(&poses) {
@@ -797,22 +1065,7 @@ pub fn calibrate_from_matches(
         }
         out.push(Camera::new(cam.name.clone(), cam.width, cam.height, cam.k, cam.distortion, m)?);
     }
-    let report = CalibReport {
-        views: 3,
-        tracks: tracks.len(),
-        residuals,
-        rmse_initial_px,
-        rmse_final_px,
-        time_s: start.elapsed().as_secs_f64(),
-        features_per_image: px.iter().map(Vec::len).collect(),
-        matches_per_pair: matches.iter().map(Vec::len).collect(),
-        inliers_per_pair: inliers.iter().map(Vec::len).collect(),
-        essential_used_per_pair: essential_used.to_vec(),
-        ba_iterations,
-        plane_inliers: plane.inliers,
-        scale,
-    };
-    Ok((Calibration { cameras: out }, report))
+    Ok((Calibration { cameras: out }, scale, plane.inliers))
 }
 
 /// kornia-3d's Schur bundle adjustment on normalised coordinates (unit pinhole), cam0 fixed.

@@ -1,0 +1,328 @@
+//! Bundle adjustment of a rigid camera rig over several timesteps (Algorithm 1's 2N views
+//! in one adjustment): camera c at timestep k maps a world point p to
+//! `y = T_c · (M_k · p)`, where `T_c` (camera from rig) is shared by every timestep and
+//! `M_k` (rig at k from world) is the rig's motion. `T_0` and `M_0` are held fixed (the
+//! gauge); the scale stays free and is fixed afterwards from the bar baseline.
+//!
+//! Hand-written (nalgebra), because kornia-3d's `bundle_adjust_schur` adjusts every view's
+//! pose independently and cannot share the three mounts between timesteps; the rig
+//! constraint is what turns more timesteps into a better calibration instead of more
+//! independent ones. The problem is small (6 × (cameras + timesteps − 2) ≤ 60 pose
+//! parameters, a few thousand points), so the reduced camera system is dense: per
+//! Levenberg–Marquardt iteration, the points are eliminated by their 3 × 3 blocks (Schur
+//! complement), the pose step is a dense Cholesky solve and the points are back-substituted.
+//! The loss is Huber on the residual's norm (iteratively reweighted); increments are
+//! left-multiplied: `R ← exp([ω]×) R`, `t ← exp([ω]×) t + v`.
+
+use nalgebra::{DMatrix, DVector, Matrix2x3, Matrix3, SMatrix, Vector2, Vector3};
+
+use super::geometry::CamFromWorld;
+
+/// One observation: `point` seen by `camera` at `timestep`, in undistorted normalised
+/// coordinates (x/z, y/z).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RigObservation {
+    /// Camera index (into the mounts).
+    pub camera: usize,
+    /// Timestep index (into the motions).
+    pub timestep: usize,
+    /// Point index.
+    pub point: usize,
+    /// Undistorted normalised image coordinates.
+    pub x: Vector2<f64>,
+}
+
+/// Parameters of [`adjust`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RigBaParams {
+    /// Huber knee (normalised units).
+    pub huber: f64,
+    /// Levenberg–Marquardt iterations.
+    pub max_iterations: usize,
+    /// Stop when the cost decreases by less than this fraction.
+    pub cost_tolerance: f64,
+}
+
+/// The composed view pose camera-from-world of camera `c` at timestep `k`.
+#[must_use]
+pub fn view_pose(mount: &CamFromWorld, motion: &CamFromWorld) -> CamFromWorld {
+    CamFromWorld { r: mount.r * motion.r, t: mount.r * motion.t + mount.t }
+}
+
+fn huber_rho(sq: f64, k: f64) -> f64 {
+    let n = sq.sqrt();
+    if n <= k { sq } else { 2.0 * k * n - k * k }
+}
+
+fn cost(mounts: &[CamFromWorld], motions: &[CamFromWorld], points: &[Vector3<f64>], obs: &[RigObservation], k: f64) -> f64 {
+    obs.iter()
+        .map(|o| {
+            let y = view_pose(&mounts[o.camera], &motions[o.timestep]).apply(&points[o.point]);
+            if y.z <= 1e-9 {
+                return 1.0; // behind the camera: a large, finite penalty
+            }
+            huber_rho((Vector2::new(y.x / y.z, y.y / y.z) - o.x).norm_squared(), k)
+        })
+        .sum()
+}
+
+fn exp_so3(w: &Vector3<f64>) -> Matrix3<f64> {
+    nalgebra::Rotation3::new(*w).into_inner()
+}
+
+fn apply_step(p: &CamFromWorld, d: &[f64]) -> CamFromWorld {
+    let v = Vector3::new(d[0], d[1], d[2]);
+    let r = exp_so3(&Vector3::new(d[3], d[4], d[5]));
+    CamFromWorld { r: super::geometry::nearest_rotation(&(r * p.r)), t: r * p.t + v }
+}
+
+/// Adjusts the free mounts (`mounts[1..]`), motions (`motions[1..]`) and every point in
+/// place; returns the iterations run. Observations behind a camera add a constant and no
+/// gradient. Points without observations stay where they are.
+///
+/// # Errors
+/// A message when the reduced system is not positive definite at any damping or the
+/// result is not finite.
+pub fn adjust(
+    mounts: &mut [CamFromWorld],
+    motions: &mut [CamFromWorld],
+    points: &mut [Vector3<f64>],
+    obs: &[RigObservation],
+    params: &RigBaParams,
+) -> Result<usize, String> {
+    let (nc, nk) = (mounts.len(), motions.len());
+    if nc == 0 || nk == 0 {
+        return Err("no cameras or no timesteps".into());
+    }
+    if let Some(o) = obs.iter().find(|o| o.camera >= nc || o.timestep >= nk || o.point >= points.len()) {
+        return Err(format!("observation {o:?} out of range"));
+    }
+    let np = 6 * (nc - 1 + nk - 1);
+    // Column offsets of the free pose blocks.
+    let mount_col = |c: usize| (c > 0).then(|| 6 * (c - 1));
+    let motion_col = |k: usize| (k > 0).then(|| 6 * (nc - 1) + 6 * (k - 1));
+    let mut by_point: Vec<Vec<usize>> = vec![Vec::new(); points.len()];
+    for (i, o) in obs.iter().enumerate() {
+        by_point[o.point].push(i);
+    }
+    let k = params.huber;
+    let mut current = cost(mounts, motions, points, obs, k);
+    let mut lambda = 1e-4;
+    let mut iterations = 0;
+    for _ in 0..params.max_iterations {
+        iterations += 1;
+        // Normal equations, Huber-reweighted.
+        let mut hpp = DMatrix::<f64>::zeros(np, np);
+        let mut gp = DVector::<f64>::zeros(np);
+        let mut v_blocks = vec![Matrix3::<f64>::zeros(); points.len()];
+        let mut gl = vec![Vector3::<f64>::zeros(); points.len()];
+        let mut w_blocks = vec![DMatrix::<f64>::zeros(np, 3); points.len()];
+        for (j, list) in by_point.iter().enumerate() {
+            for &i in list {
+                let o = &obs[i];
+                let (mount, motion) = (&mounts[o.camera], &motions[o.timestep]);
+                let q = motion.r * points[j] + motion.t;
+                let y = mount.r * q + mount.t;
+                if y.z <= 1e-9 {
+                    continue;
+                }
+                let r = Vector2::new(y.x / y.z, y.y / y.z) - o.x;
+                let n = r.norm();
+                let w = if n <= k { 1.0 } else { k / n };
+                let jp = Matrix2x3::new(1.0 / y.z, 0.0, -y.x / (y.z * y.z), 0.0, 1.0 / y.z, -y.y / (y.z * y.z));
+                // d y / d point, d y / d mount increment, d y / d motion increment.
+                let jl = jp * (mount.r * motion.r);
+                let mut blocks: [(Option<usize>, SMatrix<f64, 2, 6>); 2] = [(None, SMatrix::zeros()), (None, SMatrix::zeros())];
+                if let Some(col) = mount_col(o.camera) {
+                    let mut d = SMatrix::<f64, 3, 6>::zeros();
+                    d.fixed_view_mut::<3, 3>(0, 0).copy_from(&Matrix3::identity());
+                    d.fixed_view_mut::<3, 3>(0, 3).copy_from(&(-y.cross_matrix()));
+                    blocks[0] = (Some(col), jp * d);
+                }
+                if let Some(col) = motion_col(o.timestep) {
+                    let mut d = SMatrix::<f64, 3, 6>::zeros();
+                    d.fixed_view_mut::<3, 3>(0, 0).copy_from(&mount.r);
+                    d.fixed_view_mut::<3, 3>(0, 3).copy_from(&(-mount.r * q.cross_matrix()));
+                    blocks[1] = (Some(col), jp * d);
+                }
+                v_blocks[j] += w * jl.transpose() * jl;
+                gl[j] += w * jl.transpose() * r;
+                for (ca, ja) in blocks.iter().filter_map(|(c, m)| c.map(|c| (c, m))) {
+                    let mut g = gp.rows_mut(ca, 6);
+                    g += w * ja.transpose() * r;
+                    let mut wb = w_blocks[j].view_mut((ca, 0), (6, 3));
+                    wb += w * ja.transpose() * jl;
+                    for (cb, jb) in blocks.iter().filter_map(|(c, m)| c.map(|c| (c, m))) {
+                        let mut h = hpp.view_mut((ca, cb), (6, 6));
+                        h += w * ja.transpose() * jb;
+                    }
+                }
+            }
+        }
+        // Levenberg–Marquardt: damp, reduce, solve; retry with more damping until the
+        // cost decreases.
+        let mut accepted = false;
+        for _ in 0..10 {
+            let mut s = hpp.clone();
+            for d in 0..np {
+                s[(d, d)] += lambda * (hpp[(d, d)] + 1e-9);
+            }
+            let mut b = -gp.clone();
+            let mut v_inv = Vec::with_capacity(points.len());
+            for j in 0..points.len() {
+                let mut v = v_blocks[j];
+                for d in 0..3 {
+                    v[(d, d)] += lambda * v[(d, d)] + 1e-12;
+                }
+                let inv = v.try_inverse().unwrap_or_else(Matrix3::zeros);
+                if np > 0 {
+                    let wvi = &w_blocks[j] * inv;
+                    s -= &wvi * w_blocks[j].transpose();
+                    b += &wvi * gl[j];
+                }
+                v_inv.push(inv);
+            }
+            let dp = if np > 0 {
+                match s.cholesky() {
+                    Some(ch) => ch.solve(&b),
+                    None => {
+                        lambda *= 10.0;
+                        continue;
+                    }
+                }
+            } else {
+                DVector::zeros(0)
+            };
+            let new_mounts: Vec<CamFromWorld> = mounts
+                .iter()
+                .enumerate()
+                .map(|(c, m)| mount_col(c).map_or(*m, |col| apply_step(m, &dp.as_slice()[col..col + 6])))
+                .collect();
+            let new_motions: Vec<CamFromWorld> = motions
+                .iter()
+                .enumerate()
+                .map(|(t, m)| motion_col(t).map_or(*m, |col| apply_step(m, &dp.as_slice()[col..col + 6])))
+                .collect();
+            let new_points: Vec<Vector3<f64>> = points
+                .iter()
+                .enumerate()
+                .map(|(j, p)| {
+                    let wtd = if np > 0 {
+                        let v = w_blocks[j].transpose() * &dp;
+                        Vector3::new(v[0], v[1], v[2])
+                    } else {
+                        Vector3::zeros()
+                    };
+                    p - v_inv[j] * (gl[j] + wtd)
+                })
+                .collect();
+            let new_cost = cost(&new_mounts, &new_motions, &new_points, obs, k);
+            if new_cost.is_finite() && new_cost < current {
+                mounts.copy_from_slice(&new_mounts);
+                motions.copy_from_slice(&new_motions);
+                points.copy_from_slice(&new_points);
+                let decrease = (current - new_cost) / current.max(1e-300);
+                current = new_cost;
+                lambda = (lambda / 3.0).max(1e-12);
+                accepted = true;
+                if decrease < params.cost_tolerance {
+                    return finite(mounts, motions, points).map(|()| iterations);
+                }
+                break;
+            }
+            lambda *= 10.0;
+        }
+        if !accepted {
+            break; // at the minimum within the damping range
+        }
+    }
+    finite(mounts, motions, points).map(|()| iterations)
+}
+
+fn finite(mounts: &[CamFromWorld], motions: &[CamFromWorld], points: &[Vector3<f64>]) -> Result<(), String> {
+    let pose_ok = |p: &CamFromWorld| p.r.iter().chain(p.t.iter()).all(|v| v.is_finite());
+    if mounts.iter().all(pose_ok) && motions.iter().all(pose_ok) && points.iter().all(|p| p.iter().all(|v| v.is_finite())) {
+        Ok(())
+    } else {
+        Err("non-finite poses or points".into())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)]
+    use super::*;
+
+    fn pose(yaw: f64, pitch: f64, t: Vector3<f64>) -> CamFromWorld {
+        let r = nalgebra::Rotation3::from_euler_angles(std::f64::consts::PI + pitch, 0.0, yaw).into_inner();
+        CamFromWorld { r, t }
+    }
+
+    /// Three downward cameras on a bar, four timesteps along x, ground points: from
+    /// perturbed mounts, motions and points, exact observations give back the truth (up to
+    /// the free scale, fixed here by the baseline).
+    #[test]
+    fn exact_observations_recover_the_rig_and_its_motion() {
+        let mounts_true: Vec<CamFromWorld> = (0..3)
+            .map(|c| {
+                let centre = Vector3::new(0.0, -0.45 + 0.45 * c as f64, 0.6);
+                let p = pose(0.02 * c as f64, 0.1 - 0.1 * c as f64, Vector3::zeros());
+                CamFromWorld { r: p.r, t: -(p.r * centre) }
+            })
+            .collect();
+        let motions_true: Vec<CamFromWorld> = (0..4)
+            .map(|k| {
+                let r = nalgebra::Rotation3::from_euler_angles(0.01 * k as f64, -0.008 * k as f64, 0.003 * k as f64).into_inner();
+                CamFromWorld { r, t: Vector3::new(-0.033 * k as f64, 0.002 * k as f64, 0.004 * (k % 2) as f64) }
+            })
+            .collect();
+        let mut points_true = Vec::new();
+        for i in 0..30 {
+            for j in 0..20 {
+                let z = if (i * 7 + j * 3) % 11 == 0 { 0.1 } else { 0.0 };
+                points_true.push(Vector3::new(-0.3 + 0.025 * i as f64, -0.7 + 0.07 * j as f64, z));
+            }
+        }
+        let mut obs = Vec::new();
+        for (p, pt) in points_true.iter().enumerate() {
+            for (k, m) in motions_true.iter().enumerate() {
+                for (c, t) in mounts_true.iter().enumerate() {
+                    let y = view_pose(t, m).apply(pt);
+                    let x = Vector2::new(y.x / y.z, y.y / y.z);
+                    if x.x.abs() < 0.6 && x.y.abs() < 0.45 {
+                        obs.push(RigObservation { camera: c, timestep: k, point: p, x });
+                    }
+                }
+            }
+        }
+        let mut mounts = mounts_true.clone();
+        let mut motions = motions_true.clone();
+        for (i, m) in mounts.iter_mut().enumerate().skip(1) {
+            *m = apply_step(m, &[0.004, -0.003, 0.002 * i as f64, 0.01, -0.008, 0.006]);
+        }
+        for m in motions.iter_mut().skip(1) {
+            *m = apply_step(m, &[0.01, 0.004, -0.003, 0.004, 0.005, -0.01]);
+        }
+        let mut points: Vec<Vector3<f64>> =
+            points_true.iter().enumerate().map(|(i, p)| p + Vector3::new(0.002, -0.001, 0.003 * ((i % 3) as f64 - 1.0))).collect();
+        let params = RigBaParams { huber: 1e-3, max_iterations: 50, cost_tolerance: 1e-14 };
+        adjust(&mut mounts, &mut motions, &mut points, &obs, &params).unwrap();
+        let residual_cost = cost(&mounts, &motions, &points, &obs, params.huber);
+        assert!(residual_cost < 1e-16, "{residual_cost}");
+        // Scale gauge: cam0 and timestep 0 are fixed, so the reconstruction is the truth
+        // scaled about cam0's centre; compare relative poses after fixing the baseline.
+        let centre = |p: &CamFromWorld| -(p.r.transpose() * p.t);
+        let s = (centre(&mounts_true[2]) - centre(&mounts_true[0])).norm() / (centre(&mounts[2]) - centre(&mounts[0])).norm();
+        for c in 1..3 {
+            let rel = mounts[c].r * mounts_true[c].r.transpose();
+            assert!(super::super::geometry::rotation_angle_rad(&rel) < 1e-7, "mount {c}");
+            let c0 = centre(&mounts[0]);
+            let scaled = c0 + (centre(&mounts[c]) - c0) * s;
+            assert!((scaled - centre(&mounts_true[c])).norm() < 1e-8, "mount {c}: {scaled} vs {}", centre(&mounts_true[c]));
+        }
+        for k in 1..4 {
+            let rel = motions[k].r * motions_true[k].r.transpose();
+            assert!(super::super::geometry::rotation_angle_rad(&rel) < 1e-7, "motion {k}");
+        }
+    }
+}
