@@ -30,7 +30,7 @@ pub struct CalibrateArgs {
     #[arg(long)]
     pub frame: Option<u64>,
     /// Consecutive frames (from `--frame` on) adjusted together; the calibration is that
-    /// of the last. Default: 4, or as many consecutive frame folders as there are.
+    /// of the last. Default: 6, or as many consecutive frame folders as there are.
     #[arg(long)]
     pub timesteps: Option<usize>,
     /// Calibration parameters (TOML of `pipeline::online_calib::OnlineCalibConfig`;
@@ -107,7 +107,7 @@ pub fn run(a: &CalibrateArgs) -> Result<()> {
             bail!("--timesteps {t}: {} has only {run} consecutive frame folder(s) from {:06}", frames_dir.display(), frames[start].0)
         }
         Some(t) => t,
-        None => run.min(4),
+        None => run.min(6),
     };
     let used = &frames[start..start + timesteps];
     let index = used[timesteps - 1].0;

@@ -56,7 +56,7 @@ impl Default for RunParams {
             calibration_error_m: 0.01,
             calibration_rate_hz: 1.0,
             calibration_window: 8,
-            calibration_timesteps: 4,
+            calibration_timesteps: 6,
         }
     }
 }

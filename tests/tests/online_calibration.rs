@@ -32,7 +32,8 @@ struct Bounds {
     rmse_final_px: f64,
 }
 
-/// The issue's bounds. Not all reached, from one timestep (see `REGRESSION`) or four (see `SEQUENCE_REGRESSION`).
+/// The issue's bounds: the poses are reached over six timesteps (see `ISSUE_POSES`), not
+/// from one (see `REGRESSION`); the final RMSE is not.
 const ISSUE: Bounds = Bounds { rotation_deg: 0.1, translation_m: 0.002, height_m: 0.002, normal_deg: 0.1, rmse_final_px: 0.3 };
 
 /// Regression guard, a margin above the worst figures measured on these renders (one
@@ -42,17 +43,17 @@ const ISSUE: Bounds = Bounds { rotation_deg: 0.1, translation_m: 0.002, height_m
 /// pins the solver).
 const REGRESSION: Bounds = Bounds { rotation_deg: 0.55, translation_m: 0.008, height_m: 0.012, normal_deg: 0.5, rmse_final_px: 0.4 };
 
-/// Regression guard of the four-timestep adjustment (12 views), a margin above the worst
-/// figures measured on these renders: default 0.12 deg, 1.6 mm, 1.9 mm, 0.22 deg, 0.52 px;
-/// bumpy 0.13 deg, 1.6 mm, 1.5 mm, 0.21 deg, 0.48 px. The final RMSE is higher than one
-/// timestep's: a track seen in up to 12 views keeps most of its keypoint error in the
-/// residual, where a two-view track's fit absorbs three of its four dimensions.
-const SEQUENCE_REGRESSION: Bounds =
-    Bounds { rotation_deg: 0.2, translation_m: 0.003, height_m: 0.0035, normal_deg: 0.35, rmse_final_px: 0.65 };
+/// The issue's pose bounds, which six consecutive timesteps (18 views) reach on these
+/// renders (worst: default 0.052 deg, 0.74 mm, 1.05 mm, 0.072 deg; bumpy 0.079 deg, 0.93 mm,
+/// 1.50 mm, 0.093 deg), with a regression guard on the final RMSE (worst 0.48 px). The
+/// issue's 0.3 px is not reached (`final_rmse_meets_the_issue_bound`): a track seen in up
+/// to 18 views keeps most of its keypoint error in the residual, where a two-view track's
+/// fit absorbs three of its four dimensions.
+const ISSUE_POSES: Bounds = Bounds { rmse_final_px: 0.6, ..ISSUE };
 
 /// Consecutive camera frames per calibration update (the closed loop's default,
 /// `run.calibration_timesteps`).
-const TIMESTEPS: usize = 4;
+const TIMESTEPS: usize = 6;
 
 /// Prior error: every camera rotated by 1 degree and shifted by 10 mm (seeded directions).
 const PRIOR_ANGLE_RAD: f64 = 0.017_453_292_519_943_295;
@@ -210,15 +211,6 @@ fn calibration_from_rendered_soil_regression() {
     assert!(failed.is_empty(), "{failed:#?}");
 }
 
-/// The issue's bounds on four-timestep windows of the same scenario.
-#[test]
-#[ignore = "not reached: four timesteps give 0.07-0.12 deg, 0.9-1.6 mm, 0.8-1.9 mm, but 0.17-0.22 deg normal and RMSE 0.49-0.52 px (see SEQUENCE_REGRESSION)"]
-fn calibration_from_rendered_soil_meets_the_issue_bounds() {
-    let (nominal, shots) = default_sequences();
-    let failed = run_sequences("default", &nominal, &shots, TIMESTEPS, perturbed, ISSUE);
-    assert!(failed.is_empty(), "{failed:#?}");
-}
-
 /// Vibration scenario (pitch 1.2 deg, roll 0.9 deg, heave 8 mm), flat soil: from the
 /// nominal calibration as the prior, the estimate follows the true, perturbed poses
 /// (regression guard).
@@ -226,15 +218,6 @@ fn calibration_from_rendered_soil_meets_the_issue_bounds() {
 fn calibration_follows_the_vibrating_rig_regression() {
     let (nominal, shots) = bumpy_shots();
     let failed = run("bumpy", &nominal, &shots, |_, _| nominal.clone(), REGRESSION);
-    assert!(failed.is_empty(), "{failed:#?}");
-}
-
-/// The issue's bounds on four-timestep windows of the vibrating rig.
-#[test]
-#[ignore = "not reached: four timesteps give 0.03-0.13 deg, 0.4-1.6 mm, 0.8-1.5 mm, but 0.13-0.21 deg normal and RMSE 0.46-0.48 px (see SEQUENCE_REGRESSION)"]
-fn calibration_follows_the_vibrating_rig_within_the_issue_bounds() {
-    let (nominal, shots) = bumpy_sequences();
-    let failed = run_sequences("bumpy", &nominal, &shots, TIMESTEPS, |_, _| nominal.clone(), ISSUE);
     assert!(failed.is_empty(), "{failed:#?}");
 }
 
@@ -273,7 +256,7 @@ fn sequence_times(sc: &scenarios::Scenario, starts_s: &[f64], timesteps: usize) 
     starts_s.iter().flat_map(|t0| (0..timesteps).map(move |k| t0 + dt * k as f64)).collect()
 }
 
-/// Calibration windows of the default scenario: four consecutive frames ending near each
+/// Calibration windows of the default scenario: `TIMESTEPS` consecutive frames from each
 /// of the single-timestep shots' times.
 fn default_sequences() -> (Calibration, Vec<Shot>) {
     let sc = flat(scenarios::Scenario::load(&root().join("scenarios/default.toml")).unwrap());
@@ -287,21 +270,34 @@ fn bumpy_sequences() -> (Calibration, Vec<Shot>) {
     render(&sc, &times)
 }
 
-/// Four consecutive timesteps (12 views) in one rig adjustment, default scenario,
-/// perturbed priors: regression guard.
+/// Six consecutive timesteps (18 views) in one rig adjustment, default scenario, priors
+/// 1 deg / 10 mm off: the issue's bounds on the relative poses, the heights and the
+/// ground normals.
 #[test]
-fn calibration_over_four_timesteps_regression() {
+fn calibration_from_rendered_soil_meets_the_issue_pose_bounds() {
     let (nominal, shots) = default_sequences();
-    let failed = run_sequences("default", &nominal, &shots, TIMESTEPS, perturbed, SEQUENCE_REGRESSION);
+    let failed = run_sequences("default", &nominal, &shots, TIMESTEPS, perturbed, ISSUE_POSES);
     assert!(failed.is_empty(), "{failed:#?}");
 }
 
-/// Four consecutive timesteps on the vibrating rig from the nominal prior: the estimate
-/// follows the last timestep's true, perturbed poses (regression guard).
+/// Vibration scenario (pitch 1.2 deg, roll 0.9 deg, heave 8 mm), flat soil, six
+/// consecutive timesteps from the nominal calibration as the prior: the estimate follows
+/// the last timestep's true, perturbed poses within the issue's pose bounds.
 #[test]
-fn calibration_over_four_timesteps_follows_the_vibrating_rig_regression() {
+fn calibration_follows_the_vibrating_rig_within_the_issue_pose_bounds() {
     let (nominal, shots) = bumpy_sequences();
-    let failed = run_sequences("bumpy", &nominal, &shots, TIMESTEPS, |_, _| nominal.clone(), SEQUENCE_REGRESSION);
+    let failed = run_sequences("bumpy", &nominal, &shots, TIMESTEPS, |_, _| nominal.clone(), ISSUE_POSES);
+    assert!(failed.is_empty(), "{failed:#?}");
+}
+
+/// The issue's final RMSE bound (0.3 px) on both scenarios' six-timestep windows.
+#[test]
+#[ignore = "not reached: six timesteps end at 0.43-0.48 px (see ISSUE_POSES); the poses meet the issue's bounds"]
+fn final_rmse_meets_the_issue_bound() {
+    let (nominal, shots) = default_sequences();
+    let mut failed = run_sequences("default", &nominal, &shots, TIMESTEPS, perturbed, ISSUE);
+    let (nominal, shots) = bumpy_sequences();
+    failed.extend(run_sequences("bumpy", &nominal, &shots, TIMESTEPS, |_, _| nominal.clone(), ISSUE));
     assert!(failed.is_empty(), "{failed:#?}");
 }
 
@@ -346,8 +342,9 @@ fn online_calibration_in_the_closed_loop_replaces_the_pipelines_calibration() {
     let online = source.online_calibration().unwrap();
     println!("{:#?}", online.updates);
     assert_eq!(online.updates.iter().map(|u| u.frame).collect::<Vec<_>>(), vec![0, 3, 6]);
-    // The first update has only its own frame; the others adjust frames f-3..=f (4 timesteps).
-    assert_eq!(online.updates.iter().map(|u| u.views).collect::<Vec<_>>(), vec![Some(3), Some(12), Some(12)], "{:?}", online.updates);
+    // The first update has only its own frame, the second frames 0..=3, the third the six
+    // frames 1..=6.
+    assert_eq!(online.updates.iter().map(|u| u.views).collect::<Vec<_>>(), vec![Some(3), Some(12), Some(18)], "{:?}", online.updates);
     assert!(online.updates.iter().all(|u| u.error.is_none()), "{:?}", online.updates);
     let after = online_calib::pose_errors(online.current(), &truth);
     println!("start {before:?}\nend {after:?}");

@@ -51,10 +51,15 @@
 //! The adjustment is at its minimum there (re-running it moves nothing): a mostly planar
 //! scene seen from a 0.9 m bar is this sensitive to keypoint noise (exact synthetic
 //! ground points with 0.5 px noise, ~490 three-view tracks: up to 0.14 deg, 2.2 mm,
-//! 2.9 mm). More observations per update are the lever: four timesteps (12 views, about
-//! 2000 tracks) give 0.03–0.13 deg, 0.4–1.6 mm and 0.8–1.9 mm on the same renders, the
-//! ground normal 0.13–0.22 deg; eight timesteps do not improve on four, so what remains is
-//! systematic (keypoint positions), not noise.
+//! 2.9 mm). More observations per update are the lever. Over several timesteps, features
+//! on spears and leaves bias the rig's motion: their silhouettes and thin edges are not
+//! fixed 3D points (with them, the rig appeared to pitch by 0.03 deg per frame on a rig
+//! that does not), so after the first adjustment only the tracks within
+//! [`OnlineCalibConfig::ground_track_m`] of the ground are kept. Six timesteps (18 views,
+//! about 1300–1600 ground tracks) then give at most 0.08 deg, 0.9 mm, 1.5 mm and 0.09 deg
+//! in the ground normal on the same renders, the vibrating rig included, inside the bounds
+//! of 0.1 deg / 2 mm / 2 mm / 0.1 deg. The final RMSE (0.43–0.48 px) is the keypoints'
+//! error: tracks seen in many views keep most of it in their residuals.
 //!
 //! Hand-written here (nalgebra): DLT triangulation, cheirality selection (kornia's
 //! `triangulate_matched_points` applies parallax and midpoint-gap gates tuned for SLAM that
@@ -139,6 +144,11 @@ pub struct OnlineCalibConfig {
     pub min_plane_inliers: usize,
     /// Seed of both RANSACs (results are deterministic).
     pub seed: u64,
+    /// Over several timesteps: after the first adjustment only the tracks within this
+    /// distance (m) of the fitted ground plane are kept (`None`: all). Features on spears
+    /// and leaves sit on silhouettes and thin edges that are not fixed 3D points and bias
+    /// the rig's motion.
+    pub ground_track_m: Option<f64>,
 }
 
 impl Default for OnlineCalibConfig {
@@ -167,6 +177,7 @@ impl Default for OnlineCalibConfig {
             plane_iterations: 300,
             min_plane_inliers: 15,
             seed: 1,
+            ground_track_m: Some(0.01),
         }
     }
 }
@@ -315,6 +326,11 @@ fn check_config(cfg: &OnlineCalibConfig) -> Result<(), OnlineCalibError> {
         && !(b.is_finite() && b > 0.0)
     {
         return Err(OnlineCalibError::Config(format!("baseline_m = {b} must be finite and > 0")));
+    }
+    if let Some(g) = cfg.ground_track_m
+        && !(g.is_finite() && g > 0.0)
+    {
+        return Err(OnlineCalibError::Config(format!("ground_track_m = {g} must be finite and > 0")));
     }
     if let Some(r) = cfg.guide_radius_px
         && !(r.is_finite() && r > 0.0)
@@ -568,14 +584,16 @@ pub fn calibrate(
 /// of the last. Returns the calibration of the last timestep in its rig ground frame.
 ///
 /// 1. Every image: CLAHE and AKAZE; every timestep: the spatial matches of [`PAIRS`].
-/// 2. The first timestep alone ([`calibrate_from_matches`]) starts the mounts.
+/// 2. Each timestep alone ([`calibrate_from_matches`]): the first starts the mounts, each
+///    gives its rig's pitch, roll and height above the ground (the first's where it fails).
 /// 3. Each camera is matched to itself at the next timestep ([`temporal_matches`]); the
-///    ground points of those matches give the rig's planar motion between the timesteps,
-///    which starts the motions.
+///    ground points of those matches give the rig's planar motion along the ground between
+///    the timesteps, which with step 2 starts the motions.
 /// 4. Tracks are the connected components of all matches over the 3N views, triangulated
 ///    with the views' poses and gated.
 /// 5. Rig bundle adjustment ([`rig_ba::adjust`]): three mounts shared by every timestep,
-///    one rig motion per timestep, the points; outliers dropped, adjusted again.
+///    one rig motion per timestep, the points; outliers and the tracks off the ground
+///    ([`OnlineCalibConfig::ground_track_m`]) dropped, adjusted again.
 /// 6. Scale, ground plane and T_G as for one timestep, with the last timestep's cameras.
 ///
 /// One frame is [`calibrate`]. The bar is rigid, so the adjustment constrains the three
@@ -607,16 +625,25 @@ pub fn calibrate_sequence(
     let cams = &calib0.cameras;
     let mounts: Vec<CamFromWorld> = cams.iter().map(|c| CamFromWorld::from_world_from_camera(&c.rig_from_camera)).collect();
 
-    // Temporal matches per camera and the planar rig motion they imply.
+    // Each later timestep alone gives its cameras' pose to the ground (pitch, roll and
+    // height of the rig at that time; the calibration of timestep 0 where it fails), the
+    // temporal matches per camera the planar motion along the ground between timesteps.
     let nk = frames.len();
-    let mut motions = vec![CamFromWorld { r: Matrix3::identity(), t: Vector3::zeros() }; nk];
+    let mut ground_poses: Vec<Calibration> = vec![calib0.clone()];
+    for (k, m) in spatial.iter().enumerate().skip(1) {
+        let px: [Vec<Point2<f64>>; 3] = [feats[k][0].px.clone(), feats[k][1].px.clone(), feats[k][2].px.clone()];
+        ground_poses.push(calibrate_from_matches(&px, m, prior, cfg).map_or_else(|_| calib0.clone(), |(c, _)| c));
+    }
+    // ground_k_from_ground_0: ground-fixed coordinates in timestep k's ground frame.
+    let mut planar = vec![CamFromWorld { r: Matrix3::identity(), t: Vector3::zeros() }; nk];
     let mut temporal: Vec<[Vec<(usize, usize)>; 3]> = Vec::with_capacity(nk - 1);
     for k in 1..nk {
         let per_cam: [Vec<(usize, usize)>; 3] = [0, 1, 2].map(|c| temporal_matches(&feats[k - 1][c], &feats[k][c], cfg));
         let (mut from, mut to) = (Vec::new(), Vec::new());
         for (c, m) in per_cam.iter().enumerate() {
+            let (before, after) = (&ground_poses[k - 1].cameras[c], &ground_poses[k].cameras[c]);
             for &(i, j) in m {
-                if let (Some(a), Some(b)) = (ground_point(&cams[c], &feats[k - 1][c].px[i]), ground_point(&cams[c], &feats[k][c].px[j])) {
+                if let (Some(a), Some(b)) = (ground_point(before, &feats[k - 1][c].px[i]), ground_point(after, &feats[k][c].px[j])) {
                     from.push(a.xy());
                     to.push(b.xy());
                 }
@@ -629,10 +656,21 @@ pub fn calibrate_sequence(
             found: from.len(),
             required: cfg.min_matches,
         })?;
-        let prev = motions[k - 1];
-        motions[k] = CamFromWorld { r: step.r * prev.r, t: step.r * prev.t + step.t };
+        let prev = planar[k - 1];
+        planar[k] = CamFromWorld { r: step.r * prev.r, t: step.r * prev.t + step.t };
         temporal.push(per_cam);
     }
+    // Rig motion: rig_k from world = (cam0 from rig)⁻¹ · (cam0 from ground_k) · (ground_k from world).
+    let motions: Vec<CamFromWorld> = (0..nk)
+        .map(|k| {
+            if k == 0 {
+                return CamFromWorld { r: Matrix3::identity(), t: Vector3::zeros() };
+            }
+            let cam0 = CamFromWorld::from_world_from_camera(&ground_poses[k].cameras[0].rig_from_camera);
+            let c = rig_ba::view_pose(&cam0, &planar[k]);
+            CamFromWorld { r: mounts[0].r.transpose() * c.r, t: mounts[0].r.transpose() * (c.t - mounts[0].t) }
+        })
+        .collect();
 
     // Tracks over all views (view 3k + c).
     let nv = 3 * nk;
@@ -650,7 +688,7 @@ pub fn calibrate_sequence(
             edges.push((3 * k + c, 3 * (k + 1) + c, m.as_slice()));
         }
     }
-    let mut mounts = mounts;
+    let (mut mounts, mut motions) = (mounts, motions);
     let view_poses = |mounts: &[CamFromWorld], motions: &[CamFromWorld]| -> Vec<CamFromWorld> {
         (0..nv).map(|v| rig_ba::view_pose(&mounts[v % 3], &motions[v / 3])).collect()
     };
@@ -681,6 +719,15 @@ pub fn calibrate_sequence(
             t.obs.retain(|(v, x)| sq_err_px(&view_cams[*v], &poses[*v], &p, x).is_some_and(|e| e <= limit_sq));
         }
         tracks.retain(|t| t.obs.len() >= 2);
+        if let Some(max_m) = cfg.ground_track_m
+            && pass == 0
+        {
+            // Only the ground: spear silhouettes and leaf edges are not fixed 3D points.
+            let points: Vec<Vector3<f64>> = tracks.iter().map(|t| t.point).collect();
+            if let Some(plane) = geometry::fit_ground_plane(&points, cfg.plane_inlier_m, cfg.plane_iterations, cfg.seed) {
+                tracks.retain(|t| plane.distance_m(&t.point) <= max_m);
+            }
+        }
         let after: usize = tracks.iter().map(|t| t.obs.len()).sum();
         if tracks.len() < cfg.min_tracks {
             return Err(OnlineCalibError::TooFewTracks { found: tracks.len(), required: cfg.min_tracks });

@@ -106,6 +106,8 @@ pub fn adjust(
         by_point[o.point].push(i);
     }
     let k = params.huber;
+    // The scale gauge: the distance between the first and the last mount's centres.
+    let gauge_m = baseline(mounts);
     let mut current = cost(mounts, motions, points, obs, k);
     let mut lambda = 1e-4;
     let mut iterations = 0;
@@ -221,6 +223,7 @@ pub fn adjust(
                 mounts.copy_from_slice(&new_mounts);
                 motions.copy_from_slice(&new_motions);
                 points.copy_from_slice(&new_points);
+                hold_scale(mounts, motions, points, gauge_m);
                 let decrease = (current - new_cost) / current.max(1e-300);
                 current = new_cost;
                 lambda = (lambda / 3.0).max(1e-12);
@@ -237,6 +240,37 @@ pub fn adjust(
         }
     }
     finite(mounts, motions, points).map(|()| iterations)
+}
+
+fn baseline(mounts: &[CamFromWorld]) -> f64 {
+    match (mounts.first(), mounts.last()) {
+        (Some(a), Some(b)) => (a.centre() - b.centre()).norm(),
+        _ => 0.0,
+    }
+}
+
+/// Rescales the reconstruction about the first mount's centre at the first timestep (which
+/// leaves that view and every projection as they are) so that the mounts' baseline stays
+/// `gauge_m`: the scale is not observable, and left free, Levenberg–Marquardt lets it
+/// drift by orders of magnitude. With the world scaled by s about c₀ (rig frames too, so
+/// that the first motion stays the identity): t_c ← s t_c + (s − 1) R_c c₀ for a mount,
+/// t_k ← s t_k + (1 − s)(c₀ − R_k c₀) for a motion, p ← c₀ + s (p − c₀) for a point.
+fn hold_scale(mounts: &mut [CamFromWorld], motions: &mut [CamFromWorld], points: &mut [Vector3<f64>], gauge_m: f64) {
+    let now = baseline(mounts);
+    if !(gauge_m > 0.0 && now > 0.0 && now.is_finite()) {
+        return;
+    }
+    let s = gauge_m / now;
+    let c0 = mounts[0].centre();
+    for m in mounts.iter_mut() {
+        m.t = m.t * s + m.r * c0 * (s - 1.0);
+    }
+    for m in motions.iter_mut() {
+        m.t = m.t * s + (c0 - m.r * c0) * (1.0 - s);
+    }
+    for p in points.iter_mut() {
+        *p = c0 + (*p - c0) * s;
+    }
 }
 
 fn finite(mounts: &[CamFromWorld], motions: &[CamFromWorld], points: &[Vector3<f64>]) -> Result<(), String> {
