@@ -146,6 +146,33 @@ fn bench_online_calib(c: &mut Criterion) {
             b.iter(|| black_box(online_calib::calibrate_from_matches(&corr.px, &corr.matches, prior, &cfg).unwrap()));
         });
     }
+    // Six consecutive timesteps (the closed loop's default): the rig 33 mm further along x
+    // at each (1 m/s at 30 Hz), one rig adjustment over the 18 views.
+    let truth = Calibration::nominal(1024, 768).unwrap();
+    let prior = online_calib::perturb(&truth, 1f64.to_radians(), 0.01, 3).unwrap();
+    let ground = Ground::new();
+    let frames: Vec<Vec<GrayImage>> = (0..6)
+        .map(|k| {
+            let mut moved = truth.clone();
+            for cam in &mut moved.cameras {
+                cam.rig_from_camera[(0, 3)] += 0.033 * f64::from(k);
+            }
+            views(&moved, &ground)
+        })
+        .collect();
+    let refs: Vec<[&GrayImage; 3]> = frames.iter().map(|f| [&f[0], &f[1], &f[2]]).collect();
+    let cfg = OnlineCalibConfig {
+        baseline_m: Some((prior.cameras[2].centre_m() - prior.cameras[0].centre_m()).norm()),
+        ..OnlineCalibConfig::default()
+    };
+    let (_, report) = online_calib::calibrate_sequence(&refs, &prior, &cfg).unwrap();
+    eprintln!(
+        "1024x768, 6 timesteps: {} views, {} tracks, {} residuals, RMSE {:.3} -> {:.3} px",
+        report.views, report.tracks, report.residuals, report.rmse_initial_px, report.rmse_final_px
+    );
+    group.bench_function("calibrate_sequence_6_timesteps_1024x768", |b| {
+        b.iter(|| black_box(online_calib::calibrate_sequence(&refs, &prior, &cfg).unwrap()));
+    });
     group.finish();
 }
 

@@ -44,8 +44,8 @@ const ISSUE: Bounds = Bounds { rotation_deg: 0.1, translation_m: 0.002, height_m
 const REGRESSION: Bounds = Bounds { rotation_deg: 0.55, translation_m: 0.008, height_m: 0.012, normal_deg: 0.5, rmse_final_px: 0.4 };
 
 /// The issue's pose bounds, which six consecutive timesteps (18 views) reach on these
-/// renders (worst: default 0.052 deg, 0.74 mm, 1.05 mm, 0.072 deg; bumpy 0.079 deg, 0.93 mm,
-/// 1.50 mm, 0.093 deg), with a regression guard on the final RMSE (worst 0.48 px). The
+/// renders (worst: default 0.049 deg, 0.76 mm, 0.82 mm, 0.048 deg; bumpy 0.079 deg, 0.89 mm,
+/// 1.68 mm, 0.086 deg), with a regression guard on the final RMSE (worst 0.48 px). The
 /// issue's 0.3 px is not reached (`final_rmse_meets_the_issue_bound`): a track seen in up
 /// to 18 views keeps most of its keypoint error in the residual, where a two-view track's
 /// fit absorbs three of its four dimensions.

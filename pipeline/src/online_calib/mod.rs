@@ -56,7 +56,7 @@
 //! fixed 3D points (with them, the rig appeared to pitch by 0.03 deg per frame on a rig
 //! that does not), so after the first adjustment only the tracks within
 //! [`OnlineCalibConfig::ground_track_m`] of the ground are kept. Six timesteps (18 views,
-//! about 1300–1600 ground tracks) then give at most 0.08 deg, 0.9 mm, 1.5 mm and 0.09 deg
+//! about 1300–1600 ground tracks) then give at most 0.08 deg, 0.9 mm, 1.7 mm and 0.09 deg
 //! in the ground normal on the same renders, the vibrating rig included, inside the bounds
 //! of 0.1 deg / 2 mm / 2 mm / 0.1 deg. The final RMSE (0.43–0.48 px) is the keypoints'
 //! error: tracks seen in many views keep most of it in their residuals.
@@ -584,11 +584,10 @@ pub fn calibrate(
 /// of the last. Returns the calibration of the last timestep in its rig ground frame.
 ///
 /// 1. Every image: CLAHE and AKAZE; every timestep: the spatial matches of [`PAIRS`].
-/// 2. Each timestep alone ([`calibrate_from_matches`]): the first starts the mounts, each
-///    gives its rig's pitch, roll and height above the ground (the first's where it fails).
+/// 2. The first timestep alone ([`calibrate_from_matches`]) starts the mounts.
 /// 3. Each camera is matched to itself at the next timestep ([`temporal_matches`]); the
 ///    ground points of those matches give the rig's planar motion along the ground between
-///    the timesteps, which with step 2 starts the motions.
+///    the timesteps, which starts the motions.
 /// 4. Tracks are the connected components of all matches over the 3N views, triangulated
 ///    with the views' poses and gated.
 /// 5. Rig bundle adjustment ([`rig_ba::adjust`]): three mounts shared by every timestep,
@@ -625,25 +624,17 @@ pub fn calibrate_sequence(
     let cams = &calib0.cameras;
     let mounts: Vec<CamFromWorld> = cams.iter().map(|c| CamFromWorld::from_world_from_camera(&c.rig_from_camera)).collect();
 
-    // Each later timestep alone gives its cameras' pose to the ground (pitch, roll and
-    // height of the rig at that time; the calibration of timestep 0 where it fails), the
-    // temporal matches per camera the planar motion along the ground between timesteps.
+    // Temporal matches per camera and the planar rig motion along the ground they imply
+    // (pitch, roll and heave start at zero; the adjustment finds them).
     let nk = frames.len();
-    let mut ground_poses: Vec<Calibration> = vec![calib0.clone()];
-    for (k, m) in spatial.iter().enumerate().skip(1) {
-        let px: [Vec<Point2<f64>>; 3] = [feats[k][0].px.clone(), feats[k][1].px.clone(), feats[k][2].px.clone()];
-        ground_poses.push(calibrate_from_matches(&px, m, prior, cfg).map_or_else(|_| calib0.clone(), |(c, _)| c));
-    }
-    // ground_k_from_ground_0: ground-fixed coordinates in timestep k's ground frame.
-    let mut planar = vec![CamFromWorld { r: Matrix3::identity(), t: Vector3::zeros() }; nk];
+    let mut motions = vec![CamFromWorld { r: Matrix3::identity(), t: Vector3::zeros() }; nk];
     let mut temporal: Vec<[Vec<(usize, usize)>; 3]> = Vec::with_capacity(nk - 1);
     for k in 1..nk {
         let per_cam: [Vec<(usize, usize)>; 3] = [0, 1, 2].map(|c| temporal_matches(&feats[k - 1][c], &feats[k][c], cfg));
         let (mut from, mut to) = (Vec::new(), Vec::new());
         for (c, m) in per_cam.iter().enumerate() {
-            let (before, after) = (&ground_poses[k - 1].cameras[c], &ground_poses[k].cameras[c]);
             for &(i, j) in m {
-                if let (Some(a), Some(b)) = (ground_point(before, &feats[k - 1][c].px[i]), ground_point(after, &feats[k][c].px[j])) {
+                if let (Some(a), Some(b)) = (ground_point(&cams[c], &feats[k - 1][c].px[i]), ground_point(&cams[c], &feats[k][c].px[j])) {
                     from.push(a.xy());
                     to.push(b.xy());
                 }
@@ -656,21 +647,10 @@ pub fn calibrate_sequence(
             found: from.len(),
             required: cfg.min_matches,
         })?;
-        let prev = planar[k - 1];
-        planar[k] = CamFromWorld { r: step.r * prev.r, t: step.r * prev.t + step.t };
+        let prev = motions[k - 1];
+        motions[k] = CamFromWorld { r: step.r * prev.r, t: step.r * prev.t + step.t };
         temporal.push(per_cam);
     }
-    // Rig motion: rig_k from world = (cam0 from rig)⁻¹ · (cam0 from ground_k) · (ground_k from world).
-    let motions: Vec<CamFromWorld> = (0..nk)
-        .map(|k| {
-            if k == 0 {
-                return CamFromWorld { r: Matrix3::identity(), t: Vector3::zeros() };
-            }
-            let cam0 = CamFromWorld::from_world_from_camera(&ground_poses[k].cameras[0].rig_from_camera);
-            let c = rig_ba::view_pose(&cam0, &planar[k]);
-            CamFromWorld { r: mounts[0].r.transpose() * c.r, t: mounts[0].r.transpose() * (c.t - mounts[0].t) }
-        })
-        .collect();
 
     // Tracks over all views (view 3k + c).
     let nv = 3 * nk;
