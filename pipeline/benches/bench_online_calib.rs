@@ -12,11 +12,15 @@
 //! `CALIB_BENCH_PRIOR=<calibration.toml>` the three images `<dir>/cam{0,1,2}.png` (e.g. a
 //! frame of `harvest-twin render`) and that prior are used instead, at their own size.
 //!
-//! Measured on 2 cores shared with other work (load ~3): 1024x768 calibrate 487 ms
-//! (correspondences 439 ms, calibrate_from_matches 15 ms; 2000 features per image, 688
-//! tracks); 2048x1536 calibrate 1.59 s (calibrate_from_matches 18 ms). CLAHE + AKAZE of the
-//! three images is the cost (AKAZE alone ~54 ms per 1024x768 image unloaded, see
-//! bench_akaze); the geometry, what the thesis's 0.053 s measured, is within the 50 ms goal,
+//! Then six consecutive timesteps (the closed loop's default) at 1024x768, the rig 33 mm
+//! further along x at each: `calibrate_sequence`, one rig adjustment over 18 views.
+//!
+//! Measured on 2 cores, quiet machine: 1024x768 calibrate 392 ms (correspondences 335 ms,
+//! calibrate_from_matches 14.5 ms; 2000 features per image, 688 tracks); 2048x1536
+//! calibrate 1.18 s (calibrate_from_matches 17 ms); six timesteps at 1024x768 2.37 s (about
+//! 1.5 s of it CLAHE + AKAZE of the 18 images, 0.6 s the rig adjustment of ~6200 tracks).
+//! CLAHE + AKAZE is the cost (AKAZE alone ~54 ms per 1024x768 image, see bench_akaze); the
+//! geometry of one timestep, what the thesis's 0.053 s measured, is within the 50 ms goal,
 //! the whole update is not.
 #![allow(clippy::unwrap_used, clippy::expect_used, missing_docs)]
 

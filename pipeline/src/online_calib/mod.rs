@@ -516,34 +516,39 @@ pub fn correspondences(images: [&GrayImage; 3], prior: &Calibration, cfg: &Onlin
     Ok(Correspondences { px: [f0.px, f1.px, f2.px], matches })
 }
 
-/// Step 1 for one timestep: size and blank checks, CLAHE and AKAZE of each image.
+/// Step 1 for one timestep: size and blank checks, CLAHE and AKAZE of each image (the
+/// three in parallel; the error reported is the lowest camera's).
 fn detect(images: [&GrayImage; 3], prior: &Calibration, cfg: &OnlineCalibConfig) -> Result<[Features; 3], OnlineCalibError> {
-    let mut feats = Vec::with_capacity(3);
-    for (i, img) in images.iter().enumerate() {
-        let cam = &prior.cameras[i];
-        if (img.width(), img.height()) != (cam.width, cam.height) {
-            return Err(OnlineCalibError::Input(format!(
-                "image {i} is {}x{}, camera {} is {}x{}",
-                img.width(),
-                img.height(),
-                cam.name,
-                cam.width,
-                cam.height
-            )));
-        }
-        let std = grey_std(img);
-        if std < cfg.min_image_std {
-            return Err(OnlineCalibError::BlankImage { camera: i, std });
-        }
-        let eq = clahe(img, cfg.clahe_clip_limit, cfg.clahe_tiles)?;
-        let (kps, desc) = akaze::detect_and_describe(&eq, &cfg.akaze).map_err(|source| OnlineCalibError::Features { camera: i, source })?;
-        if kps.len() < cfg.min_features {
-            return Err(OnlineCalibError::TooFewFeatures { camera: i, found: kps.len(), required: cfg.min_features });
-        }
-        let px = kps.iter().map(|k| Point2::new(f64::from(k.x_px), f64::from(k.y_px))).collect();
-        feats.push(Features { px, desc });
-    }
+    use rayon::prelude::*;
+    let results: Vec<Result<Features, OnlineCalibError>> =
+        images.par_iter().enumerate().map(|(i, img)| detect_one(i, img, &prior.cameras[i], cfg)).collect();
+    let feats = results.into_iter().collect::<Result<Vec<_>, _>>()?;
     feats.try_into().map_err(|_| OnlineCalibError::Input("three images".into()))
+}
+
+/// Step 1 for camera `i`'s image.
+fn detect_one(i: usize, img: &GrayImage, cam: &Camera, cfg: &OnlineCalibConfig) -> Result<Features, OnlineCalibError> {
+    if (img.width(), img.height()) != (cam.width, cam.height) {
+        return Err(OnlineCalibError::Input(format!(
+            "image {i} is {}x{}, camera {} is {}x{}",
+            img.width(),
+            img.height(),
+            cam.name,
+            cam.width,
+            cam.height
+        )));
+    }
+    let std = grey_std(img);
+    if std < cfg.min_image_std {
+        return Err(OnlineCalibError::BlankImage { camera: i, std });
+    }
+    let eq = clahe(img, cfg.clahe_clip_limit, cfg.clahe_tiles)?;
+    let (kps, desc) = akaze::detect_and_describe(&eq, &cfg.akaze).map_err(|source| OnlineCalibError::Features { camera: i, source })?;
+    if kps.len() < cfg.min_features {
+        return Err(OnlineCalibError::TooFewFeatures { camera: i, found: kps.len(), required: cfg.min_features });
+    }
+    let px = kps.iter().map(|k| Point2::new(f64::from(k.x_px), f64::from(k.y_px))).collect();
+    Ok(Features { px, desc })
 }
 
 /// Step 2 for one timestep: the matches of each of [`PAIRS`], guided by the prior's ground
@@ -615,7 +620,11 @@ pub fn calibrate_sequence(
     if frames.len() == 1 {
         return calibrate(*first, prior, cfg);
     }
-    let feats: Vec<[Features; 3]> = frames.iter().map(|f| detect(*f, prior, cfg)).collect::<Result<_, _>>()?;
+    let feats: Vec<Result<[Features; 3], OnlineCalibError>> = {
+        use rayon::prelude::*;
+        frames.par_iter().map(|f| detect(*f, prior, cfg)).collect()
+    };
+    let feats: Vec<[Features; 3]> = feats.into_iter().collect::<Result<_, _>>()?;
     let spatial: Vec<[Vec<(usize, usize)>; 3]> = feats.iter().map(|f| spatial_matches(f, prior, cfg)).collect();
 
     // The first timestep alone starts the mounts (world = its rig ground frame).

@@ -118,7 +118,8 @@ pub fn adjust(
         let mut gp = DVector::<f64>::zeros(np);
         let mut v_blocks = vec![Matrix3::<f64>::zeros(); points.len()];
         let mut gl = vec![Vector3::<f64>::zeros(); points.len()];
-        let mut w_blocks = vec![DMatrix::<f64>::zeros(np, 3); points.len()];
+        // Wᵀ per point (3 × np): the point–pose blocks of the normal equations.
+        let mut wt_blocks = vec![DMatrix::<f64>::zeros(3, np); points.len()];
         for (j, list) in by_point.iter().enumerate() {
             for &i in list {
                 let o = &obs[i];
@@ -152,8 +153,8 @@ pub fn adjust(
                 for (ca, ja) in blocks.iter().filter_map(|(c, m)| c.map(|c| (c, m))) {
                     let mut g = gp.rows_mut(ca, 6);
                     g += w * ja.transpose() * r;
-                    let mut wb = w_blocks[j].view_mut((ca, 0), (6, 3));
-                    wb += w * ja.transpose() * jl;
+                    let mut wb = wt_blocks[j].view_mut((0, ca), (3, 6));
+                    wb += w * jl.transpose() * ja;
                     for (cb, jb) in blocks.iter().filter_map(|(c, m)| c.map(|c| (c, m))) {
                         let mut h = hpp.view_mut((ca, cb), (6, 6));
                         h += w * ja.transpose() * jb;
@@ -178,9 +179,10 @@ pub fn adjust(
                 }
                 let inv = v.try_inverse().unwrap_or_else(Matrix3::zeros);
                 if np > 0 {
-                    let wvi = &w_blocks[j] * inv;
-                    s -= &wvi * w_blocks[j].transpose();
-                    b += &wvi * gl[j];
+                    // S -= W V⁻¹ Wᵀ and b += W V⁻¹ g_l, in place (V⁻¹ is symmetric).
+                    let a = inv * &wt_blocks[j];
+                    s.gemm_tr(-1.0, &a, &wt_blocks[j], 1.0);
+                    b.gemv_tr(1.0, &a, &gl[j], 1.0);
                 }
                 v_inv.push(inv);
             }
@@ -210,7 +212,7 @@ pub fn adjust(
                 .enumerate()
                 .map(|(j, p)| {
                     let wtd = if np > 0 {
-                        let v = w_blocks[j].transpose() * &dp;
+                        let v = &wt_blocks[j] * &dp;
                         Vector3::new(v[0], v[1], v[2])
                     } else {
                         Vector3::zeros()
