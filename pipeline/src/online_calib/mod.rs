@@ -700,14 +700,11 @@ pub fn calibrate_sequence(
             .collect();
         ba_iterations +=
             rig_ba::adjust(&mut mounts, &mut motions, &mut points, &obs, &params).map_err(OnlineCalibError::BundleAdjustment)?;
-        let poses = view_poses(&mounts, &motions);
-        let before: usize = tracks.iter().map(|t| t.obs.len()).sum();
-        let limit_sq = cfg.outlier_px * cfg.outlier_px;
         for (t, p) in tracks.iter_mut().zip(points) {
             t.point = p;
-            t.obs.retain(|(v, x)| sq_err_px(&view_cams[*v], &poses[*v], &p, x).is_some_and(|e| e <= limit_sq));
         }
-        tracks.retain(|t| t.obs.len() >= 2);
+        let before: usize = tracks.iter().map(|t| t.obs.len()).sum();
+        drop_outliers(&mut tracks, &view_cams, &view_poses(&mounts, &motions), cfg.outlier_px);
         if let Some(max_m) = cfg.ground_track_m
             && pass == 0
         {
@@ -755,6 +752,12 @@ pub fn calibrate_sequence(
     Ok((calibration, report))
 }
 
+/// The median (upper middle) of a non-empty list.
+fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v[v.len() / 2]
+}
+
 /// Matches of one camera's features between consecutive timesteps: brute force among
 /// the strongest 300 of each, the median image flow of those matches, then guided matching
 /// of every feature around its position moved by that flow (within
@@ -765,10 +768,6 @@ fn temporal_matches(a: &Features, b: &Features, cfg: &OnlineCalibConfig) -> Vec<
     if coarse.is_empty() {
         return Vec::new();
     }
-    let median = |mut v: Vec<f64>| {
-        v.sort_by(f64::total_cmp);
-        v[v.len() / 2]
-    };
     let flow = Vector2::new(
         median(coarse.iter().map(|&(i, j)| b.px[j].x - a.px[i].x).collect()),
         median(coarse.iter().map(|&(i, j)| b.px[j].y - a.px[i].y).collect()),
@@ -786,10 +785,6 @@ fn planar_motion(from: &[Vector2<f64>], to: &[Vector2<f64>]) -> Option<CamFromWo
     if from.len() < 8 {
         return None;
     }
-    let median = |mut v: Vec<f64>| {
-        v.sort_by(f64::total_cmp);
-        v[v.len() / 2]
-    };
     let shift = Vector2::new(
         median(from.iter().zip(to).map(|(a, b)| b.x - a.x).collect()),
         median(from.iter().zip(to).map(|(a, b)| b.y - a.y).collect()),
@@ -854,6 +849,17 @@ fn rmse_px(cams: &[Camera], poses: &[CamFromWorld], tracks: &[Track]) -> (f64, u
         }
     }
     ((se / n.max(1) as f64).sqrt(), n)
+}
+
+/// Drops the observations reprojecting beyond `limit_px` (`cams[view]` scales the error to
+/// pixels), then the tracks left with fewer than two.
+fn drop_outliers(tracks: &mut Vec<Track>, cams: &[Camera], poses: &[CamFromWorld], limit_px: f64) {
+    let limit_sq = limit_px * limit_px;
+    for t in tracks.iter_mut() {
+        let point = t.point;
+        t.obs.retain(|(v, x)| sq_err_px(&cams[*v], &poses[*v], &point, x).is_some_and(|e| e <= limit_sq));
+    }
+    tracks.retain(|t| t.obs.len() >= 2);
 }
 
 /// Tracks: the connected components of the matches `edges` (view a, view b, index pairs)
@@ -1013,12 +1019,7 @@ pub fn calibrate_from_matches(
     for pass in 0..3 {
         ba_iterations += bundle_adjust(&mut poses, &mut tracks, cfg, mean_f)?;
         let before: usize = tracks.iter().map(|t| t.obs.len()).sum();
-        let limit_sq = cfg.outlier_px * cfg.outlier_px;
-        for t in &mut tracks {
-            let point = t.point;
-            t.obs.retain(|(c, x)| sq_err_px(&cams[*c], &poses[*c], &point, x).is_some_and(|e| e <= limit_sq));
-        }
-        tracks.retain(|t| t.obs.len() >= 2);
+        drop_outliers(&mut tracks, cams, &poses, cfg.outlier_px);
         let after: usize = tracks.iter().map(|t| t.obs.len()).sum();
         if tracks.len() < cfg.min_tracks {
             return Err(OnlineCalibError::TooFewTracks { found: tracks.len(), required: cfg.min_tracks });
@@ -1416,6 +1417,38 @@ mod tests {
         let img = GrayImage::from_pixel(1024, 768, image::Luma([90]));
         let err = calibrate([&img, &img, &img], &truth, &OnlineCalibConfig::default()).unwrap_err();
         assert!(matches!(err, OnlineCalibError::BlankImage { camera: 0, .. }), "{err}");
+    }
+
+    #[test]
+    fn a_sequence_needs_a_timestep_and_reports_the_first_blank_camera() {
+        let truth = rig();
+        let err = calibrate_sequence(&[], &truth, &OnlineCalibConfig::default()).unwrap_err();
+        assert!(matches!(err, OnlineCalibError::Input(_)), "{err}");
+        let blank = GrayImage::from_pixel(1024, 768, image::Luma([90]));
+        let err =
+            calibrate_sequence(&[[&blank, &blank, &blank], [&blank, &blank, &blank]], &truth, &OnlineCalibConfig::default()).unwrap_err();
+        assert!(matches!(err, OnlineCalibError::BlankImage { camera: 0, .. }), "{err}");
+    }
+
+    /// Ground points moved by a known yaw and shift, a fifth of them (spears, mismatches)
+    /// moved elsewhere: the planar motion is the known one.
+    #[test]
+    fn planar_motion_recovers_the_ground_motion_despite_outliers() {
+        let (yaw, shift) = (0.004f64, Vector2::new(-0.0333, 0.0008));
+        let (s, c) = yaw.sin_cos();
+        let mut from = Vec::new();
+        let mut to = Vec::new();
+        for i in 0..200 {
+            let p = Vector2::new(-0.3 + 0.003 * f64::from(i), 0.2 * (f64::from(i) * 0.7).sin());
+            let q = Vector2::new(c * p.x - s * p.y, s * p.x + c * p.y) + shift;
+            from.push(p);
+            to.push(if i % 5 == 0 { q + Vector2::new(0.02 + 0.001 * f64::from(i % 7), -0.015) } else { q });
+        }
+        let m = planar_motion(&from, &to).unwrap();
+        let got_yaw = m.r[(1, 0)].atan2(m.r[(0, 0)]);
+        assert!((got_yaw - yaw).abs() < 1e-9, "{got_yaw}");
+        assert!((m.t.xy() - shift).norm() < 1e-9 && m.t.z == 0.0, "{}", m.t);
+        assert!(planar_motion(&from[..7], &to[..7]).is_none());
     }
 
     #[test]
