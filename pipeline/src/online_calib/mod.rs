@@ -1,7 +1,9 @@
-//! Online extrinsic calibration (thesis §4.1.1, Algorithm 1; DESIGN §5.1): three grey
-//! images of one timestep and a prior calibration (nominal or previous poses, known K and
-//! distortion) in, refined `rig_from_camera` poses in the rig ground frame out, with the
-//! figures of thesis table 4.4 ([`CalibReport`]).
+//! Online extrinsic calibration (thesis §4.1.1, Algorithm 1; DESIGN §5.1): the three grey
+//! images of one timestep ([`calibrate`]) or of several consecutive ones
+//! ([`calibrate_sequence`], the default of the closed loop and of `harvest-twin calibrate`)
+//! and a prior calibration (nominal or previous poses, known K and distortion) in, refined
+//! `rig_from_camera` poses in the rig ground frame out, with the figures of thesis table
+//! 4.4 ([`CalibReport`]).
 //!
 //! Algorithm 1, line by line, and where this differs:
 //! 1. CLAHE per image (kornia-imgproc `clahe`), then the strongest AKAZE features
