@@ -1,7 +1,8 @@
 //! Online extrinsic calibration on rendered images (issue #6, DESIGN §5.1): frames of the
 //! default scenario are rendered through the library API, the true calibration is
-//! perturbed into the prior, and `pipeline::online_calib::calibrate` is scored against the
-//! renderer's true camera poses: relative rotation between cameras <= 0.1 deg, relative
+//! perturbed into the prior, and `pipeline::online_calib::calibrate_sequence` (six
+//! consecutive frames; `calibrate`, one frame, against looser regression guards) is scored
+//! against the renderer's true camera poses: relative rotation between cameras <= 0.1 deg, relative
 //! translation <= 2 mm, camera height above the ground <= 2 mm, ground normal <= 0.1 deg,
 //! final reprojection RMSE <= 0.3 px.
 //!
@@ -32,8 +33,10 @@ struct Bounds {
     rmse_final_px: f64,
 }
 
-/// The issue's bounds: the poses are reached over six timesteps (see `ISSUE_POSES`), not
-/// from one (see `REGRESSION`); the final RMSE is not.
+/// The issue's bounds, which six consecutive timesteps (18 views) with the photometric
+/// refinement reach on these renders (worst: default 0.053 deg, 0.80 mm, 0.26 mm,
+/// 0.036 deg, 0.275 px; bumpy 0.047 deg, 0.48 mm, 0.97 mm, 0.044 deg, 0.262 px); one
+/// timestep does not (see `REGRESSION`).
 const ISSUE: Bounds = Bounds { rotation_deg: 0.1, translation_m: 0.002, height_m: 0.002, normal_deg: 0.1, rmse_final_px: 0.3 };
 
 /// Regression guard, a margin above the worst figures measured on these renders (one
@@ -42,14 +45,6 @@ const ISSUE: Bounds = Bounds { rotation_deg: 0.1, translation_m: 0.002, height_m
 /// about 0.5 px error (the unit test `synthetic_noise_of_a_tenth_of_a_pixel_stays_inside_the_bounds`
 /// pins the solver).
 const REGRESSION: Bounds = Bounds { rotation_deg: 0.55, translation_m: 0.008, height_m: 0.012, normal_deg: 0.5, rmse_final_px: 0.4 };
-
-/// The issue's pose bounds, which six consecutive timesteps (18 views) reach on these
-/// renders (worst: default 0.049 deg, 0.76 mm, 0.82 mm, 0.048 deg; bumpy 0.079 deg, 0.89 mm,
-/// 1.68 mm, 0.086 deg), with a regression guard on the final RMSE (worst 0.48 px). The
-/// issue's 0.3 px is not reached (`final_rmse_meets_the_issue_bound`): a track seen in up
-/// to 18 views keeps most of its keypoint error in the residual, where a two-view track's
-/// fit absorbs three of its four dimensions.
-const ISSUE_POSES: Bounds = Bounds { rmse_final_px: 0.6, ..ISSUE };
 
 /// Consecutive camera frames per calibration update (the closed loop's default,
 /// `run.calibration_timesteps`).
@@ -148,7 +143,7 @@ fn check(label: &str, e: &PoseErrors, rmse_final_px: f64, b: Bounds) -> Vec<Stri
 fn print(label: &str, prior: &PoseErrors, e: &PoseErrors, r: &online_calib::CalibReport) {
     println!(
         "{label}: prior rot {:.3} deg trans {:.2} mm height {:.2} mm normal {:.3} deg -> rot {:.4} deg trans {:.3} mm height {:.3} mm normal {:.4} deg; \
-         features {:?} matches {:?} inliers {:?}, {} tracks, {} residuals, RMSE {:.3} -> {:.3} px, {:.1} ms",
+         features {:?} matches {:?} inliers {:?}, {} tracks, {} residuals ({} refined), RMSE {:.3} -> {:.3} px, {:.1} ms",
         prior.relative_rotation_deg,
         prior.relative_translation_m * 1e3,
         prior.height_m * 1e3,
@@ -162,6 +157,7 @@ fn print(label: &str, prior: &PoseErrors, e: &PoseErrors, r: &online_calib::Cali
         r.inliers_per_pair,
         r.tracks,
         r.residuals,
+        r.refined_observations,
         r.rmse_initial_px,
         r.rmse_final_px,
         r.time_s * 1e3
@@ -271,33 +267,22 @@ fn bumpy_sequences() -> (Calibration, Vec<Shot>) {
 }
 
 /// Six consecutive timesteps (18 views) in one rig adjustment, default scenario, priors
-/// 1 deg / 10 mm off: the issue's bounds on the relative poses, the heights and the
-/// ground normals.
+/// 1 deg / 10 mm off: the issue's bounds on the relative poses, the heights, the ground
+/// normals and the final RMSE.
 #[test]
-fn calibration_from_rendered_soil_meets_the_issue_pose_bounds() {
+fn calibration_from_rendered_soil_meets_the_issue_bounds() {
     let (nominal, shots) = default_sequences();
-    let failed = run_sequences("default", &nominal, &shots, TIMESTEPS, perturbed, ISSUE_POSES);
+    let failed = run_sequences("default", &nominal, &shots, TIMESTEPS, perturbed, ISSUE);
     assert!(failed.is_empty(), "{failed:#?}");
 }
 
 /// Vibration scenario (pitch 1.2 deg, roll 0.9 deg, heave 8 mm), flat soil, six
 /// consecutive timesteps from the nominal calibration as the prior: the estimate follows
-/// the last timestep's true, perturbed poses within the issue's pose bounds.
+/// the last timestep's true, perturbed poses within the issue's bounds.
 #[test]
-fn calibration_follows_the_vibrating_rig_within_the_issue_pose_bounds() {
+fn calibration_follows_the_vibrating_rig_within_the_issue_bounds() {
     let (nominal, shots) = bumpy_sequences();
-    let failed = run_sequences("bumpy", &nominal, &shots, TIMESTEPS, |_, _| nominal.clone(), ISSUE_POSES);
-    assert!(failed.is_empty(), "{failed:#?}");
-}
-
-/// The issue's final RMSE bound (0.3 px) on both scenarios' six-timestep windows.
-#[test]
-#[ignore = "not reached: six timesteps end at 0.43-0.48 px (see ISSUE_POSES); the poses meet the issue's bounds"]
-fn final_rmse_meets_the_issue_bound() {
-    let (nominal, shots) = default_sequences();
-    let mut failed = run_sequences("default", &nominal, &shots, TIMESTEPS, perturbed, ISSUE);
-    let (nominal, shots) = bumpy_sequences();
-    failed.extend(run_sequences("bumpy", &nominal, &shots, TIMESTEPS, |_, _| nominal.clone(), ISSUE));
+    let failed = run_sequences("bumpy", &nominal, &shots, TIMESTEPS, |_, _| nominal.clone(), ISSUE);
     assert!(failed.is_empty(), "{failed:#?}");
 }
 

@@ -57,11 +57,14 @@
 //! on spears and leaves bias the rig's motion: their silhouettes and thin edges are not
 //! fixed 3D points (with them, the rig appeared to pitch by 0.03 deg per frame on a rig
 //! that does not), so after the first adjustment only the tracks within
-//! [`OnlineCalibConfig::ground_track_m`] of the ground are kept. Six timesteps (18 views,
-//! about 1300–1600 ground tracks) then give at most 0.08 deg, 0.9 mm, 1.7 mm and 0.09 deg
-//! in the ground normal on the same renders, the vibrating rig included, inside the bounds
-//! of 0.1 deg / 2 mm / 2 mm / 0.1 deg. The final RMSE (0.43–0.48 px) is the keypoints'
-//! error: tracks seen in many views keep most of it in their residuals.
+//! [`OnlineCalibConfig::ground_track_m`] of the ground are kept. AKAZE's positions are
+//! about half a pixel off on these images; the photometric refinement
+//! ([`OnlineCalibConfig::photometric_refinement`]) aligns each ground track's observations
+//! to its first through the ground plane and the adjustment runs again. Six timesteps (18
+//! views, about 1300–1600 ground tracks) then give at most 0.053 deg, 0.8 mm, 1.0 mm and
+//! 0.044 deg in the ground normal with a final RMSE of 0.24–0.28 px on the same renders,
+//! the vibrating rig included, inside the bounds of 0.1 deg / 2 mm / 2 mm / 0.1 deg /
+//! 0.3 px (without the refinement: 0.08 deg, 0.9 mm, 1.7 mm, 0.09 deg, 0.43–0.48 px).
 //!
 //! Hand-written here (nalgebra): DLT triangulation, cheirality selection (kornia's
 //! `triangulate_matched_points` applies parallax and midpoint-gap gates tuned for SLAM that
@@ -71,6 +74,7 @@
 //! [`OnlineCalibError`]; the caller then keeps its previous calibration.
 
 pub mod geometry;
+mod refine;
 pub mod rig_ba;
 
 use crate::akaze::{self, AkazeConfig, Descriptor};
@@ -151,6 +155,10 @@ pub struct OnlineCalibConfig {
     /// and leaves sit on silhouettes and thin edges that are not fixed 3D points and bias
     /// the rig's motion.
     pub ground_track_m: Option<f64>,
+    /// Over several timesteps: after the adjustment, align each ground track's observations
+    /// photometrically to its first (a 15 x 15 patch mapped through the ground plane) and
+    /// adjust again; AKAZE's positions are about half a pixel off on these images.
+    pub photometric_refinement: bool,
 }
 
 impl Default for OnlineCalibConfig {
@@ -180,6 +188,7 @@ impl Default for OnlineCalibConfig {
             min_plane_inliers: 15,
             seed: 1,
             ground_track_m: Some(0.01),
+            photometric_refinement: true,
         }
     }
 }
@@ -290,6 +299,8 @@ pub struct CalibReport {
     pub scale: f64,
     /// Consecutive timesteps adjusted together (`views` = 3 × `timesteps`).
     pub timesteps: usize,
+    /// Observations moved by the photometric refinement (several timesteps only).
+    pub refined_observations: usize,
 }
 
 /// Features of one image: distorted pixel positions, normalised undistorted coordinates
@@ -599,7 +610,9 @@ pub fn calibrate(
 ///    with the views' poses and gated.
 /// 5. Rig bundle adjustment ([`rig_ba::adjust`]): three mounts shared by every timestep,
 ///    one rig motion per timestep, the points; outliers and the tracks off the ground
-///    ([`OnlineCalibConfig::ground_track_m`]) dropped, adjusted again.
+///    ([`OnlineCalibConfig::ground_track_m`]) dropped, adjusted again; then each ground
+///    track's observations are aligned photometrically to its first (`refine`) and the
+///    adjustment runs once more.
 /// 6. Scale, ground plane and T_G as for one timestep, with the last timestep's cameras.
 ///
 /// One frame is [`calibrate`]. The bar is rigid, so the adjustment constrains the three
@@ -693,35 +706,53 @@ pub fn calibrate_sequence(
     let mean_f = cams.iter().map(|c| 0.5 * (c.k[(0, 0)] + c.k[(1, 1)])).sum::<f64>() / 3.0;
     let params = rig_ba::RigBaParams { huber: cfg.huber_px / mean_f, max_iterations: cfg.ba_iterations, cost_tolerance: 1e-10 };
     let mut ba_iterations = 0;
-    for pass in 0..3 {
-        let mut points: Vec<Vector3<f64>> = tracks.iter().map(|t| t.point).collect();
-        let obs: Vec<rig_ba::RigObservation> = tracks
-            .iter()
-            .enumerate()
-            .flat_map(|(p, t)| t.obs.iter().map(move |(v, x)| rig_ba::RigObservation { camera: v % 3, timestep: v / 3, point: p, x: *x }))
-            .collect();
-        ba_iterations +=
-            rig_ba::adjust(&mut mounts, &mut motions, &mut points, &obs, &params).map_err(OnlineCalibError::BundleAdjustment)?;
-        for (t, p) in tracks.iter_mut().zip(points) {
-            t.point = p;
-        }
-        let before: usize = tracks.iter().map(|t| t.obs.len()).sum();
-        drop_outliers(&mut tracks, &view_cams, &view_poses(&mounts, &motions), cfg.outlier_px);
-        if let Some(max_m) = cfg.ground_track_m
-            && pass == 0
-        {
-            // Only the ground: spear silhouettes and leaf edges are not fixed 3D points.
-            let points: Vec<Vector3<f64>> = tracks.iter().map(|t| t.point).collect();
-            if let Some(plane) = geometry::fit_ground_plane(&points, cfg.plane_inlier_m, cfg.plane_iterations, cfg.seed) {
-                tracks.retain(|t| plane.distance_m(&t.point) <= max_m);
+    let mut refined_observations = 0;
+    for round in 0..2 {
+        if round == 1 {
+            // Photometric refinement of the ground tracks' observations, then adjust again.
+            if !cfg.photometric_refinement {
+                break;
             }
+            let points: Vec<Vector3<f64>> = tracks.iter().map(|t| t.point).collect();
+            let Some(plane) = geometry::fit_ground_plane(&points, cfg.plane_inlier_m, cfg.plane_iterations, cfg.seed) else { break };
+            let n = plane.normal();
+            let images: Vec<&GrayImage> = (0..nv).map(|v| frames[v / 3][v % 3]).collect();
+            refined_observations =
+                refine::refine_ground_observations(&mut tracks, &images, &view_cams, &view_poses(&mounts, &motions), &n, plane.c * n.z);
         }
-        let after: usize = tracks.iter().map(|t| t.obs.len()).sum();
-        if tracks.len() < cfg.min_tracks {
-            return Err(OnlineCalibError::TooFewTracks { found: tracks.len(), required: cfg.min_tracks });
-        }
-        if after == before || pass == 2 {
-            break;
+        for pass in 0..3 {
+            let mut points: Vec<Vector3<f64>> = tracks.iter().map(|t| t.point).collect();
+            let obs: Vec<rig_ba::RigObservation> = tracks
+                .iter()
+                .enumerate()
+                .flat_map(|(p, t)| {
+                    t.obs.iter().map(move |(v, x)| rig_ba::RigObservation { camera: v % 3, timestep: v / 3, point: p, x: *x })
+                })
+                .collect();
+            ba_iterations +=
+                rig_ba::adjust(&mut mounts, &mut motions, &mut points, &obs, &params).map_err(OnlineCalibError::BundleAdjustment)?;
+            for (t, p) in tracks.iter_mut().zip(points) {
+                t.point = p;
+            }
+            let before: usize = tracks.iter().map(|t| t.obs.len()).sum();
+            drop_outliers(&mut tracks, &view_cams, &view_poses(&mounts, &motions), cfg.outlier_px);
+            if let Some(max_m) = cfg.ground_track_m
+                && pass == 0
+                && round == 0
+            {
+                // Only the ground: spear silhouettes and leaf edges are not fixed 3D points.
+                let points: Vec<Vector3<f64>> = tracks.iter().map(|t| t.point).collect();
+                if let Some(plane) = geometry::fit_ground_plane(&points, cfg.plane_inlier_m, cfg.plane_iterations, cfg.seed) {
+                    tracks.retain(|t| plane.distance_m(&t.point) <= max_m);
+                }
+            }
+            let after: usize = tracks.iter().map(|t| t.obs.len()).sum();
+            if tracks.len() < cfg.min_tracks {
+                return Err(OnlineCalibError::TooFewTracks { found: tracks.len(), required: cfg.min_tracks });
+            }
+            if after == before || pass == 2 {
+                break;
+            }
         }
     }
     let poses = view_poses(&mounts, &motions);
@@ -750,6 +781,7 @@ pub fn calibrate_sequence(
         plane_inliers,
         scale,
         timesteps: nk,
+        refined_observations,
     };
     Ok((calibration, report))
 }
@@ -1052,6 +1084,7 @@ pub fn calibrate_from_matches(
         plane_inliers,
         scale,
         timesteps: 1,
+        refined_observations: 0,
     };
     Ok((calibration, report))
 }

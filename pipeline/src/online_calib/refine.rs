@@ -1,0 +1,188 @@
+//! Photometric refinement of the observations of ground tracks: AKAZE positions carry
+//! about half a pixel of error on these images, more than the adjustment's figures allow.
+//! For a track on the ground plane, the patch around its first observation is mapped into
+//! each other view through the plane (ray of each patch pixel met with the fitted ground,
+//! projected with that view's pose, K and distortion) and aligned there by Gauss–Newton on
+//! a 2D shift with an affine intensity model (gain and offset: the LEDs light each view
+//! differently). The refined observation is where the first observation's point lands.
+//!
+//! Hand-written: the warp is the plane-induced map of the current poses, which no
+//! template-tracking crate takes (imageproc has no sub-pixel alignment).
+
+use image::GrayImage;
+use nalgebra::{Matrix4, Point2, Vector2, Vector3, Vector4};
+use rayon::prelude::*;
+
+use super::Track;
+use super::geometry::CamFromWorld;
+use crate::calib::Camera;
+
+/// Half side of the aligned patch (px): 15 x 15 pixels (11 x 11 left the final RMSE at
+/// 0.26–0.31 px on rendered soil, 15 x 15 gives 0.24–0.28 px).
+const HALF_PX: i32 = 7;
+/// Gauss–Newton iterations at most.
+const ITERATIONS: usize = 12;
+/// A refined position further than this from the detected one is not taken (px): AKAZE's
+/// error is about 0.5 px, a larger move is a different texture patch.
+const MAX_MOVE_PX: f64 = 2.0;
+/// Smallest normalised cross-correlation of an accepted alignment (at 0.8 only about a
+/// third of the observations passed on the noisy, differently lit soil patches).
+const MIN_NCC: f64 = 0.5;
+
+/// Bilinear grey level (0–255) at (x, y) px, None outside the image.
+fn bilinear(img: &GrayImage, x: f64, y: f64) -> Option<f64> {
+    let (w, h) = (f64::from(img.width()), f64::from(img.height()));
+    if !(x >= 0.0 && y >= 0.0 && x < w - 1.0 && y < h - 1.0) {
+        return None;
+    }
+    let (i, j) = (x as u32, y as u32);
+    let (fx, fy) = (x - f64::from(i), y - f64::from(j));
+    let p = |a: u32, b: u32| f64::from(img.get_pixel(a, b)[0]);
+    Some((p(i, j) * (1.0 - fx) + p(i + 1, j) * fx) * (1.0 - fy) + (p(i, j + 1) * (1.0 - fx) + p(i + 1, j + 1) * fx) * fy)
+}
+
+/// Pixel of undistorted normalised coordinates in `cam`.
+fn to_pixel(cam: &Camera, x: f64, y: f64) -> Point2<f64> {
+    let (xd, yd) = cam.distortion.apply(x, y);
+    let h = cam.k * Vector3::new(xd, yd, 1.0);
+    Point2::new(h.x / h.z, h.y / h.z)
+}
+
+/// Where pixel `q` of view (`cam`, `pose`) meets the plane n·p = d (world), if in front.
+fn on_plane(cam: &Camera, pose: &CamFromWorld, q: &Point2<f64>, n: &Vector3<f64>, d: f64) -> Option<Vector3<f64>> {
+    let x = super::normalise(cam, q);
+    let dir = pose.r.transpose() * Vector3::new(x.x, x.y, 1.0);
+    let c = pose.centre();
+    let denom = n.dot(&dir);
+    if denom.abs() < 1e-9 {
+        return None;
+    }
+    let s = (d - n.dot(&c)) / denom;
+    (s > 0.0).then(|| c + dir * s)
+}
+
+/// Pixel of world point `p` in view (`cam`, `pose`), if in front.
+fn project(cam: &Camera, pose: &CamFromWorld, p: &Vector3<f64>) -> Option<Point2<f64>> {
+    let y = pose.apply(p);
+    (y.z > 1e-9).then(|| to_pixel(cam, y.x / y.z, y.y / y.z))
+}
+
+/// Aligns the template `t` (grey levels at the reference patch) in `img` at the warped
+/// patch positions `q` shifted by δ, starting from `delta`; the final δ and the NCC.
+fn align(img: &GrayImage, t: &[f64], q: &[Point2<f64>], mut delta: Vector2<f64>) -> Option<(Vector2<f64>, f64)> {
+    let (mut gain, mut offset) = (1.0, 0.0);
+    for _ in 0..ITERATIONS {
+        let mut jtj = Matrix4::<f64>::zeros();
+        let mut jtr = Vector4::<f64>::zeros();
+        for (tv, p) in t.iter().zip(q) {
+            let (x, y) = (p.x + delta.x, p.y + delta.y);
+            let v = bilinear(img, x, y)?;
+            let gx = bilinear(img, x + 0.5, y)? - bilinear(img, x - 0.5, y)?;
+            let gy = bilinear(img, x, y + 0.5)? - bilinear(img, x, y - 0.5)?;
+            let r = gain * v + offset - tv;
+            let j = Vector4::new(gain * gx, gain * gy, v, 1.0);
+            jtj += j * j.transpose();
+            jtr += j * r;
+        }
+        let step = jtj.cholesky()?.solve(&(-jtr));
+        delta += Vector2::new(step[0], step[1]);
+        gain += step[2];
+        offset += step[3];
+        if !(delta.x.is_finite() && delta.y.is_finite() && gain.is_finite() && gain > 0.1) {
+            return None;
+        }
+        if step[0].hypot(step[1]) < 1e-3 {
+            break;
+        }
+    }
+    let vals: Vec<f64> = q.iter().map(|p| bilinear(img, p.x + delta.x, p.y + delta.y)).collect::<Option<_>>()?;
+    Some((delta, ncc(t, &vals)))
+}
+
+fn ncc(a: &[f64], b: &[f64]) -> f64 {
+    let n = a.len().max(1) as f64;
+    let (ma, mb) = (a.iter().sum::<f64>() / n, b.iter().sum::<f64>() / n);
+    let (mut sab, mut saa, mut sbb) = (0.0, 0.0, 0.0);
+    for (x, y) in a.iter().zip(b) {
+        sab += (x - ma) * (y - mb);
+        saa += (x - ma) * (x - ma);
+        sbb += (y - mb) * (y - mb);
+    }
+    if saa <= 0.0 || sbb <= 0.0 { 0.0 } else { sab / (saa * sbb).sqrt() }
+}
+
+/// Refines every observation but the first of each track, the tracks lying on the plane
+/// n·p = d (world, unit n): `images`, `cams` and `poses` per view. Returns how many
+/// observations moved; the others keep their detected positions.
+pub(super) fn refine_ground_observations(
+    tracks: &mut [Track],
+    images: &[&GrayImage],
+    cams: &[Camera],
+    poses: &[CamFromWorld],
+    n: &Vector3<f64>,
+    d: f64,
+) -> usize {
+    tracks
+        .par_iter_mut()
+        .map(|t| {
+            let Some(&(rv, rx)) = t.obs.first() else { return 0 };
+            let centre = to_pixel(&cams[rv], rx.x, rx.y);
+            let mut template = Vec::new();
+            let mut ground = Vec::new();
+            for dy in -HALF_PX..=HALF_PX {
+                for dx in -HALF_PX..=HALF_PX {
+                    let q = Point2::new(centre.x + f64::from(dx), centre.y + f64::from(dy));
+                    let (Some(v), Some(p)) = (bilinear(images[rv], q.x, q.y), on_plane(&cams[rv], &poses[rv], &q, n, d)) else {
+                        return 0;
+                    };
+                    template.push(v);
+                    ground.push(p);
+                }
+            }
+            let mut moved = 0;
+            for (v, x) in t.obs.iter_mut().skip(1) {
+                let Some(q) = ground.iter().map(|p| project(&cams[*v], &poses[*v], p)).collect::<Option<Vec<_>>>() else { continue };
+                let centre_q = q[q.len() / 2];
+                let detected = to_pixel(&cams[*v], x.x, x.y);
+                let start = detected - centre_q;
+                if let Some((delta, score)) = align(images[*v], &template, &q, start)
+                    && score >= MIN_NCC
+                    && (delta - start).norm() <= MAX_MOVE_PX
+                {
+                    *x = super::normalise(&cams[*v], &(centre_q + delta));
+                    moved += 1;
+                }
+            }
+            moved
+        })
+        .sum()
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)]
+    use super::*;
+
+    /// A smooth texture shifted by a known sub-pixel amount is found at that shift.
+    #[test]
+    fn alignment_finds_a_known_subpixel_shift_under_gain_and_offset() {
+        let f = |x: f64, y: f64| 120.0 + 60.0 * (0.35 * x).sin() * (0.27 * y + 0.4).cos() + 30.0 * (0.11 * (x + 2.0 * y)).sin();
+        let a = GrayImage::from_fn(64, 64, |x, y| image::Luma([f(f64::from(x), f64::from(y)).round() as u8]));
+        let (sx, sy) = (0.37, -0.61);
+        let b = GrayImage::from_fn(64, 64, |x, y| {
+            image::Luma([(0.8 * f(f64::from(x) - sx, f64::from(y) - sy) + 12.0).clamp(0.0, 255.0).round() as u8])
+        });
+        let mut t = Vec::new();
+        let mut q = Vec::new();
+        for dy in -HALF_PX..=HALF_PX {
+            for dx in -HALF_PX..=HALF_PX {
+                let p = Point2::new(30.0 + f64::from(dx), 31.0 + f64::from(dy));
+                t.push(bilinear(&a, p.x, p.y).unwrap());
+                q.push(p);
+            }
+        }
+        let (delta, score) = align(&b, &t, &q, Vector2::new(0.0, 0.0)).unwrap();
+        assert!((delta.x - sx).abs() < 0.05 && (delta.y - sy).abs() < 0.05, "{delta}");
+        assert!(score > 0.99, "{score}");
+    }
+}
