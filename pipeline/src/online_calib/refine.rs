@@ -76,6 +76,8 @@ fn align(img: &GrayImage, t: &[f64], q: &[Point2<f64>], mut delta: Vector2<f64>)
         let mut jtr = Vector4::<f64>::zeros();
         for (tv, p) in t.iter().zip(q) {
             let (x, y) = (p.x + delta.x, p.y + delta.y);
+            // Central differences half a pixel either side: the bilinear surface's own
+            // derivative jumps at pixel borders, and Gauss–Newton with it stops short.
             let v = bilinear(img, x, y)?;
             let gx = bilinear(img, x + 0.5, y)? - bilinear(img, x - 0.5, y)?;
             let gy = bilinear(img, x, y + 0.5)? - bilinear(img, x, y - 0.5)?;
@@ -122,27 +124,58 @@ pub(super) fn refine_ground_observations(
     n: &Vector3<f64>,
     d: f64,
 ) -> usize {
+    // The plane-induced map is smooth over a patch: it is computed exactly at the 3 x 3
+    // nodes (offsets -H, 0, H) and interpolated biquadratically (Lagrange) between them.
+    let lagrange = |s: f64| [0.5 * s * (s - 1.0), 1.0 - s * s, 0.5 * s * (s + 1.0)];
+    let h = f64::from(HALF_PX);
+    let weights: Vec<[f64; 9]> = (-HALF_PX..=HALF_PX)
+        .flat_map(|dy| (-HALF_PX..=HALF_PX).map(move |dx| (dx, dy)))
+        .map(|(dx, dy)| {
+            let (wx, wy) = (lagrange(f64::from(dx) / h), lagrange(f64::from(dy) / h));
+            let mut w = [0.0; 9];
+            for (b, wyb) in wy.iter().enumerate() {
+                for (a, wxa) in wx.iter().enumerate() {
+                    w[3 * b + a] = wyb * wxa;
+                }
+            }
+            w
+        })
+        .collect();
+    let nodes: Vec<(f64, f64)> = [-h, 0.0, h].iter().flat_map(|&y| [-h, 0.0, h].map(|x| (x, y))).collect();
     tracks
         .par_iter_mut()
         .map(|t| {
             let Some(&(rv, rx)) = t.obs.first() else { return 0 };
             let centre = to_pixel(&cams[rv], rx.x, rx.y);
-            let mut template = Vec::new();
-            let mut ground = Vec::new();
+            let mut template = Vec::with_capacity(weights.len());
             for dy in -HALF_PX..=HALF_PX {
                 for dx in -HALF_PX..=HALF_PX {
-                    let q = Point2::new(centre.x + f64::from(dx), centre.y + f64::from(dy));
-                    let (Some(v), Some(p)) = (bilinear(images[rv], q.x, q.y), on_plane(&cams[rv], &poses[rv], &q, n, d)) else {
-                        return 0;
-                    };
+                    let Some(v) = bilinear(images[rv], centre.x + f64::from(dx), centre.y + f64::from(dy)) else { return 0 };
                     template.push(v);
-                    ground.push(p);
                 }
             }
+            let Some(ground) = nodes
+                .iter()
+                .map(|(dx, dy)| on_plane(&cams[rv], &poses[rv], &Point2::new(centre.x + dx, centre.y + dy), n, d))
+                .collect::<Option<Vec<_>>>()
+            else {
+                return 0;
+            };
             let mut moved = 0;
             for (v, x) in t.obs.iter_mut().skip(1) {
-                let Some(q) = ground.iter().map(|p| project(&cams[*v], &poses[*v], p)).collect::<Option<Vec<_>>>() else { continue };
-                let centre_q = q[q.len() / 2];
+                let Some(qn) = ground.iter().map(|p| project(&cams[*v], &poses[*v], p)).collect::<Option<Vec<_>>>() else { continue };
+                let q: Vec<Point2<f64>> = weights
+                    .iter()
+                    .map(|w| {
+                        let (mut px, mut py) = (0.0, 0.0);
+                        for (wk, node) in w.iter().zip(&qn) {
+                            px += wk * node.x;
+                            py += wk * node.y;
+                        }
+                        Point2::new(px, py)
+                    })
+                    .collect();
+                let centre_q = qn[4];
                 let detected = to_pixel(&cams[*v], x.x, x.y);
                 let start = detected - centre_q;
                 if let Some((delta, score)) = align(images[*v], &template, &q, start)
