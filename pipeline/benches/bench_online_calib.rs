@@ -15,10 +15,11 @@
 //! Then six consecutive timesteps (the closed loop's default) at 1024x768, the rig 33 mm
 //! further along x at each: `calibrate_sequence`, one rig adjustment over 18 views.
 //!
-//! Measured on 2 cores, quiet machine: 1024x768 calibrate 392 ms (correspondences 335 ms,
-//! calibrate_from_matches 14.5 ms; 2000 features per image, 688 tracks); 2048x1536
-//! calibrate 1.18 s (calibrate_from_matches 17 ms); six timesteps at 1024x768 2.37 s (about
-//! 1.5 s of it CLAHE + AKAZE of the 18 images, 0.6 s the rig adjustment of ~6200 tracks).
+//! Measured on 2 cores, quiet machine (two runs): 1024x768 calibrate 392–434 ms
+//! (correspondences 335–428 ms, calibrate_from_matches 14.5 ms; 2000 features per image,
+//! 688 tracks); 2048x1536 calibrate 1.18–1.32 s (calibrate_from_matches 16–17 ms); six
+//! timesteps at 1024x768 3.1 s (about 1.5 s of it CLAHE + AKAZE of the 18 images, 0.3 s
+//! the photometric refinement, the rest the two rig adjustments of ~6200 tracks).
 //! CLAHE + AKAZE is the cost (AKAZE alone ~54 ms per 1024x768 image, see bench_akaze); the
 //! geometry of one timestep, what the thesis's 0.053 s measured, is within the 50 ms goal,
 //! the whole update is not.
