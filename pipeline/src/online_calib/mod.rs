@@ -646,7 +646,7 @@ pub fn calibrate_sequence(
     let px0: [Vec<Point2<f64>>; 3] = [feats[0][0].px.clone(), feats[0][1].px.clone(), feats[0][2].px.clone()];
     let (calib0, report0) = calibrate_from_matches(&px0, &spatial[0], prior, cfg)?;
     let cams = &calib0.cameras;
-    let mounts: Vec<CamFromWorld> = cams.iter().map(|c| CamFromWorld::from_world_from_camera(&c.rig_from_camera)).collect();
+    let mut mounts = cam_from_rig(&calib0);
 
     // Temporal matches per camera and the planar rig motion along the ground they imply
     // (pitch, roll and heave start at zero; the adjustment finds them).
@@ -692,15 +692,15 @@ pub fn calibrate_sequence(
             edges.push((3 * k + c, 3 * (k + 1) + c, m.as_slice()));
         }
     }
-    let (mut mounts, mut motions) = (mounts, motions);
     let view_poses = |mounts: &[CamFromWorld], motions: &[CamFromWorld]| -> Vec<CamFromWorld> {
         (0..nv).map(|v| rig_ba::view_pose(&mounts[v % 3], &motions[v / 3])).collect()
     };
-    let mut tracks = build_tracks(&norm, &edges, &view_cams, &view_poses(&mounts, &motions), cfg.initial_gate_px);
+    let initial_poses = view_poses(&mounts, &motions);
+    let mut tracks = build_tracks(&norm, &edges, &view_cams, &initial_poses, cfg.initial_gate_px);
     if tracks.len() < cfg.min_tracks {
         return Err(OnlineCalibError::TooFewTracks { found: tracks.len(), required: cfg.min_tracks });
     }
-    let (rmse_initial_px, _) = rmse_px(&view_cams, &view_poses(&mounts, &motions), &tracks);
+    let (rmse_initial_px, _) = rmse_px(&view_cams, &initial_poses, &tracks);
 
     // Rig bundle adjustment, outlier removal, once more.
     let mean_f = cams.iter().map(|c| 0.5 * (c.k[(0, 0)] + c.k[(1, 1)])).sum::<f64>() / 3.0;
@@ -713,8 +713,7 @@ pub fn calibrate_sequence(
             if !cfg.photometric_refinement {
                 break;
             }
-            let points: Vec<Vector3<f64>> = tracks.iter().map(|t| t.point).collect();
-            let Some(plane) = geometry::fit_ground_plane(&points, cfg.plane_inlier_m, cfg.plane_iterations, cfg.seed) else { break };
+            let Some(plane) = tracks_plane(&tracks, cfg) else { break };
             let n = plane.normal();
             let images: Vec<&GrayImage> = (0..nv).map(|v| frames[v / 3][v % 3]).collect();
             refined_observations =
@@ -741,8 +740,7 @@ pub fn calibrate_sequence(
                 && round == 0
             {
                 // Only the ground: spear silhouettes and leaf edges are not fixed 3D points.
-                let points: Vec<Vector3<f64>> = tracks.iter().map(|t| t.point).collect();
-                if let Some(plane) = geometry::fit_ground_plane(&points, cfg.plane_inlier_m, cfg.plane_iterations, cfg.seed) {
+                if let Some(plane) = tracks_plane(&tracks, cfg) {
                     tracks.retain(|t| plane.distance_m(&t.point) <= max_m);
                 }
             }
@@ -761,7 +759,7 @@ pub fn calibrate_sequence(
         return Err(OnlineCalibError::BundleAdjustment(format!("non-finite RMSE {rmse_initial_px} -> {rmse_final_px} px")));
     }
     let points: Vec<Vector3<f64>> = tracks.iter().map(|t| t.point).collect();
-    let prior_poses: Vec<CamFromWorld> = prior.cameras.iter().map(|c| CamFromWorld::from_world_from_camera(&c.rig_from_camera)).collect();
+    let prior_poses = cam_from_rig(prior);
     let last = &poses[3 * (nk - 1)..];
     let (calibration, scale, plane_inliers) = to_ground_frame(cams, last, &points, &prior_poses, cfg)?;
     let mut matches_per_pair: Vec<usize> = spatial.iter().flat_map(|m| m.iter().map(Vec::len)).collect();
@@ -784,6 +782,17 @@ pub fn calibrate_sequence(
         refined_observations,
     };
     Ok((calibration, report))
+}
+
+/// Camera-from-rig poses of a calibration's cameras.
+fn cam_from_rig(calib: &Calibration) -> Vec<CamFromWorld> {
+    calib.cameras.iter().map(|c| CamFromWorld::from_world_from_camera(&c.rig_from_camera)).collect()
+}
+
+/// The ground plane (RANSAC, then least squares) through the tracks' points.
+fn tracks_plane(tracks: &[Track], cfg: &OnlineCalibConfig) -> Option<PlaneFit> {
+    let points: Vec<Vector3<f64>> = tracks.iter().map(|t| t.point).collect();
+    geometry::fit_ground_plane(&points, cfg.plane_inlier_m, cfg.plane_iterations, cfg.seed)
 }
 
 /// The median (upper middle) of a non-empty list.
@@ -967,7 +976,7 @@ pub fn calibrate_from_matches(
     check_prior(prior)?;
     let cams = &prior.cameras;
     let norm: Vec<Vec<Vector2<f64>>> = (0..3).map(|c| px[c].iter().map(|p| normalise(&cams[c], p)).collect()).collect();
-    let prior_poses: Vec<CamFromWorld> = cams.iter().map(|c| CamFromWorld::from_world_from_camera(&c.rig_from_camera)).collect();
+    let prior_poses = cam_from_rig(prior);
 
     // Step 3: 5-point essential matrix in RANSAC per pair, cheirality, prior check.
     let mut inliers: [Vec<(usize, usize)>; 3] = Default::default();

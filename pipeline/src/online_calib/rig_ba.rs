@@ -111,15 +111,21 @@ pub fn adjust(
     let mut current = cost(mounts, motions, points, obs, k);
     let mut lambda = 1e-4;
     let mut iterations = 0;
+    // Normal equations, allocated once and cleared per iteration; Wᵀ per point (3 × np)
+    // holds the point–pose blocks.
+    let mut hpp = DMatrix::<f64>::zeros(np, np);
+    let mut gp = DVector::<f64>::zeros(np);
+    let mut v_blocks = vec![Matrix3::<f64>::zeros(); points.len()];
+    let mut gl = vec![Vector3::<f64>::zeros(); points.len()];
+    let mut wt_blocks = vec![DMatrix::<f64>::zeros(3, np); points.len()];
     for _ in 0..params.max_iterations {
         iterations += 1;
-        // Normal equations, Huber-reweighted.
-        let mut hpp = DMatrix::<f64>::zeros(np, np);
-        let mut gp = DVector::<f64>::zeros(np);
-        let mut v_blocks = vec![Matrix3::<f64>::zeros(); points.len()];
-        let mut gl = vec![Vector3::<f64>::zeros(); points.len()];
-        // Wᵀ per point (3 × np): the point–pose blocks of the normal equations.
-        let mut wt_blocks = vec![DMatrix::<f64>::zeros(3, np); points.len()];
+        // Huber-reweighted normal equations at the current estimate.
+        hpp.fill(0.0);
+        gp.fill(0.0);
+        v_blocks.iter_mut().for_each(|v| v.fill(0.0));
+        gl.iter_mut().for_each(|g| g.fill(0.0));
+        wt_blocks.iter_mut().for_each(|w| w.fill(0.0));
         for (j, list) in by_point.iter().enumerate() {
             for &i in list {
                 let o = &obs[i];
