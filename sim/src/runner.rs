@@ -2,6 +2,8 @@
 //! rendering. It returns per-spear outcomes, the harvest scores, the events and a log of
 //! the largest values every limit reached.
 
+use std::collections::{BTreeMap, BTreeSet};
+
 use glam::DVec3;
 use serde::Serialize;
 
@@ -10,10 +12,11 @@ use crate::event::Event;
 use crate::oracle::TargetSource;
 use crate::outcome::{Fate, HarvestScores, SpearOutcome};
 use crate::robot::Robot;
-use crate::robot_params::RobotParams;
+use crate::robot_params::{RobotParams, TrayParams};
 use crate::scheduler::Scheduler;
 use crate::swing::{RigMotion, SwingPlan, SwingPlanner};
-use crate::trajectory::Trajectory;
+use crate::target::Target;
+use crate::trajectory::{MotionState, Trajectory};
 use crate::world::{HarvesterWorld, PhysicsParams, SpearStatus};
 
 /// Time after the last target's deadline for thrown spears to land, s.
@@ -89,149 +92,27 @@ pub struct RunConfig<'a> {
 /// [`SimError::Source`] when the source fails to observe a frame.
 pub fn run(config: &RunConfig<'_>, source: &mut dyn TargetSource, progress: &mut dyn FnMut(f64)) -> Result<RunOutcome, SimError> {
     let robot = Robot::new(*config.robot)?;
-    let speed = f64::from(config.tractor.speed_m_per_s);
-    if !(speed.is_finite() && speed > 0.0 && speed <= 10.0) {
-        return Err(SimError::InvalidParameter { name: "tractor.speed_m_per_s", value: speed, reason: "must be in (0, 10] m/s" });
-    }
+    let speed = checked_tractor_speed(config.tractor)?;
     let rig = RigMotion { start_x_m: f64::from(config.tractor.start_x_m), speed_m_per_s: speed };
-    let planner = SwingPlanner { robot: &robot, rig };
-    let mut scheduler = Scheduler::new();
-    let start = planner.hover_state(-scheduler.next_side());
-    let mut traj = Trajectory::resting(start.position_m);
-    let mut world = HarvesterWorld::new(config.bed, config.tractor, &robot, config.physics, &start);
-    let dt = world.dt_s();
-
-    // Run until the last spear has left the workspace, plus time to land.
-    let reach = robot.params.limits.working_radius_m;
-    let last_x = config.bed.spears.iter().map(|s| f64::from(s.base_m.x)).fold(f64::NEG_INFINITY, f64::max);
-    let end_s = if last_x.is_finite() { ((last_x - rig.start_x_m - robot.mount_m().x + reach) / speed).max(0.0) } else { 0.0 } + SETTLE_S;
-    let end_s = config.duration_s.filter(|d| d.is_finite() && *d > 0.0).map_or(end_s, |d| d.min(end_s));
-    let steps = (end_s / dt).ceil() as usize;
-
-    let spear_at = |p: DVec3, world: &HarvesterWorld| -> Option<usize> {
-        world
-            .spears
-            .iter()
-            .enumerate()
-            .map(|(i, s)| (i, (s.spear.base_m.as_dvec3() - p).truncate().length()))
-            .filter(|&(_, d)| d < MATCH_RADIUS_M)
-            .min_by(|a, b| a.1.total_cmp(&b.1))
-            .map(|(i, _)| i)
-    };
-    let mut targeted = vec![false; world.spears.len()];
-    let mut target_spear: std::collections::BTreeMap<u32, usize> = std::collections::BTreeMap::new();
-    let mut done_targets: Vec<u32> = Vec::new();
-    let mut active: Option<(SwingPlan, Option<usize>, bool)> = None;
-    let mut cycle_times = Vec::new();
-    let mut window = (f64::INFINITY, f64::NEG_INFINITY);
-    let mut limits = LimitsLog { min_joint_rad: f64::INFINITY, max_joint_rad: f64::NEG_INFINITY, ..LimitsLog::default() };
-    let mut next_decision = 0.0;
-    let mut swings = 0;
-    let mut misses_reported = 0;
-    let mut last_progress = 0;
+    let mut run = RunLoop::new(config, &robot, rig);
+    let end_s = end_time_s(config, &robot, rig);
+    let steps = (end_s / run.dt).ceil() as usize;
     let frame_period = source.frame_period_s().filter(|p| p.is_finite() && *p > 0.0);
     let mut frame = 0_u64;
-
+    let mut last_progress = 0;
     for step in 0..steps {
-        let t = world.time_s();
+        let t = run.world.time_s();
         if let Some(p) = frame_period
-            && t + 0.5 * dt >= frame as f64 * p
+            && t + 0.5 * run.dt >= frame as f64 * p
         {
-            source.observe(&world.view(traj.state_at(t).position_m))?;
+            source.observe(&run.world.view(run.traj.state_at(t).position_m))?;
             frame += 1;
         }
-        for target in source.poll(t) {
-            if let Some(i) = spear_at(target.cut_point_m.as_dvec3(), &world) {
-                targeted[i] = true;
-                target_spear.insert(target.id, i);
-            }
-            let before = scheduler.pending().len();
-            scheduler.add(target, &planner, t);
-            if let Some(p) = scheduler.pending().iter().find(|p| p.target.id == target.id).filter(|_| scheduler.pending().len() > before) {
-                window.0 = window.0.min(target.available_s.max(p.enters_s));
-                window.1 = window.1.max(p.deadline_s);
-            }
-        }
-        // Targets severed by someone else's swing are gone.
-        for (&id, &i) in &target_spear {
-            if world.spears[i].status == SpearStatus::Severed && !done_targets.contains(&id) {
-                done_targets.push(id);
-                scheduler.remove(id);
-            }
-        }
-        // Free once the carried spear has been let go (never before the release).
-        let free = active.as_ref().is_none_or(|(p, _, released)| *released && t >= p.release_s);
-        if free && t >= next_decision && !scheduler.pending().is_empty() {
-            next_decision = t + DECISION_PERIOD_S;
-            let obstacles: Vec<_> = source.obstacles().iter().filter(|o| !done_targets.contains(&o.id)).copied().collect();
-            let state = traj.state_at(t);
-            let decided = scheduler.decide(t, &state, &planner, &obstacles);
-            if decided.is_none() {
-                // Nothing to start (or only swings worth waiting for): look again a
-                // little later rather than at every step.
-                next_decision = t + RETRY_PERIOD_S;
-            }
-            if let Some(plan) = decided {
-                traj.truncate_at(t);
-                for seg in &plan.segments {
-                    traj.push(*seg);
-                }
-                world.events.push(Event::Swing {
-                    t_s: t,
-                    target_id: plan.target_id,
-                    side: plan.side,
-                    cut_s: plan.cut_s,
-                    release_s: plan.release_s,
-                    predicted_contacts: plan.predicted_contacts,
-                });
-                cycle_times.push(plan.release_s - t);
-                swings += 1;
-                done_targets.push(plan.target_id);
-                let idx = target_spear.get(&plan.target_id).copied();
-                active = Some((plan, idx, false));
-            }
-        }
-        for &(id, t_miss, reason) in &scheduler.missed()[misses_reported..] {
-            world.events.push(Event::Miss { t_s: t_miss, target_id: id, reason });
-        }
-        misses_reported = scheduler.missed().len();
-
-        let t_next = t + dt;
-        let next = traj.state_at(t_next);
-        let jerk = traj.jerk_at(t_next).length();
-        limits.steps += 1;
-        limits.max_speed_m_per_s = limits.max_speed_m_per_s.max(next.velocity_m_per_s.length());
-        limits.max_acceleration_m_per_s2 = limits.max_acceleration_m_per_s2.max(next.acceleration_m_per_s2.length());
-        limits.max_jerk_m_per_s3 = limits.max_jerk_m_per_s3.max(jerk);
-        match robot.joint_state(&next, 0.0) {
-            Ok(js) => {
-                for i in 0..3 {
-                    limits.max_joint_speed_rad_per_s = limits.max_joint_speed_rad_per_s.max(js.rates_rad_per_s[i].abs());
-                    limits.max_joint_torque_n_m = limits.max_joint_torque_n_m.max(js.torques_n_m[i].abs());
-                    limits.min_joint_rad = limits.min_joint_rad.min(js.angles_rad[i]);
-                    limits.max_joint_rad = limits.max_joint_rad.max(js.angles_rad[i]);
-                }
-                if robot.check(&next, jerk, 0.0, 1.0).is_err() {
-                    limits.violations += 1;
-                }
-            }
-            Err(_) => limits.violations += 1,
-        }
-        let mut release_now = false;
-        let (mut target_index, mut carrying) = (None, false);
-        if let Some((plan, idx, released)) = active.as_mut() {
-            let pass_start = plan.segments.get(2).map_or(plan.cut_s, |s| s.start_s);
-            if !*released && plan.release_s <= t + 0.5 * dt {
-                release_now = true;
-                *released = true;
-            }
-            if t_next <= plan.release_s + dt {
-                target_index = *idx;
-                carrying = t_next >= pass_start - 0.05 && !*released;
-            }
-        }
-        world.step(&next, target_index, carrying, release_now);
-        traj.forget_before(t - 1.0);
+        run.add_targets(source.poll(t), t);
+        run.drop_severed_targets();
+        run.decide_swing(t, source);
+        run.report_misses();
+        run.advance(t);
         let pct = step * 100 / steps.max(1);
         if pct != last_progress {
             last_progress = pct;
@@ -239,25 +120,278 @@ pub fn run(config: &RunConfig<'_>, source: &mut dyn TargetSource, progress: &mut
         }
     }
     progress(1.0);
-    scheduler.expire(f64::INFINITY, 0.0);
-    for &(id, t_miss, reason) in &scheduler.missed()[misses_reported..] {
-        world.events.push(Event::Miss { t_s: t_miss.min(world.time_s()), target_id: id, reason });
+    Ok(run.finish())
+}
+
+/// The tractor's speed, m/s, if it is one the run supports.
+fn checked_tractor_speed(tractor: &scenes::TractorParams) -> Result<f64, SimError> {
+    let speed = f64::from(tractor.speed_m_per_s);
+    if !(speed.is_finite() && speed > 0.0 && speed <= 10.0) {
+        return Err(SimError::InvalidParameter { name: "tractor.speed_m_per_s", value: speed, reason: "must be in (0, 10] m/s" });
+    }
+    Ok(speed)
+}
+
+/// When the run stops, s: once the last spear has left the workspace, plus time to
+/// land, or earlier at the configured duration.
+fn end_time_s(config: &RunConfig<'_>, robot: &Robot, rig: RigMotion) -> f64 {
+    let reach = robot.params.limits.working_radius_m;
+    let last_x = config.bed.spears.iter().map(|s| f64::from(s.base_m.x)).fold(f64::NEG_INFINITY, f64::max);
+    let end_s = if last_x.is_finite() { ((last_x - rig.start_x_m - robot.mount_m().x + reach) / rig.speed_m_per_s).max(0.0) } else { 0.0 }
+        + SETTLE_S;
+    config.duration_s.filter(|d| d.is_finite() && *d > 0.0).map_or(end_s, |d| d.min(end_s))
+}
+
+/// The spear of the world whose base lies within [`MATCH_RADIUS_M`] of `p` (nearest
+/// first), if any.
+fn spear_at(p: DVec3, world: &HarvesterWorld) -> Option<usize> {
+    world
+        .spears
+        .iter()
+        .enumerate()
+        .map(|(i, s)| (i, (s.spear.base_m.as_dvec3() - p).truncate().length()))
+        .filter(|&(_, d)| d < MATCH_RADIUS_M)
+        .min_by(|a, b| a.1.total_cmp(&b.1))
+        .map(|(i, _)| i)
+}
+
+/// The swing under way.
+struct ActiveSwing {
+    /// Its plan.
+    plan: SwingPlan,
+    /// The spear of the world it aims at, if its target matched one.
+    spear_index: Option<usize>,
+    /// Whether the carried spear has been let go.
+    released: bool,
+}
+
+/// What the tool does during one physics step.
+struct ToolCommand {
+    /// The spear the current swing aims at (its contacts are not collateral).
+    target_index: Option<usize>,
+    /// Whether the glove may pick up a cut spear.
+    carrying: bool,
+    /// Whether the carried spear is let go at the start of the step.
+    release_now: bool,
+}
+
+/// The state of a run between physics steps: the world, the commanded trajectory, the
+/// scheduler and the bookkeeping of targets, swings and limits.
+struct RunLoop<'r> {
+    robot: &'r Robot,
+    planner: SwingPlanner<'r>,
+    scheduler: Scheduler,
+    traj: Trajectory,
+    world: HarvesterWorld,
+    /// Physics step, s.
+    dt: f64,
+    /// Per spear of the world: whether a target matched it.
+    targeted: Vec<bool>,
+    /// Target id to the spear it matched.
+    target_spear: BTreeMap<u32, usize>,
+    /// Targets swung at or severed by another swing.
+    done_targets: Vec<u32>,
+    active: Option<ActiveSwing>,
+    /// Time from each swing's start to its release, s.
+    cycle_times: Vec<f64>,
+    /// Earliest entry and latest deadline of the scheduled targets, s.
+    window: (f64, f64),
+    limits: LimitsLog,
+    /// Earliest time of the scheduler's next decision, s.
+    next_decision: f64,
+    swings: usize,
+    /// Misses of the scheduler already turned into events.
+    misses_reported: usize,
+}
+
+impl<'r> RunLoop<'r> {
+    /// The robot hovering at rest over its first throw's side, the world built around it.
+    fn new(config: &RunConfig<'_>, robot: &'r Robot, rig: RigMotion) -> Self {
+        let planner = SwingPlanner { robot, rig };
+        let scheduler = Scheduler::new();
+        let start = planner.hover_state(-scheduler.next_side());
+        let traj = Trajectory::resting(start.position_m);
+        let world = HarvesterWorld::new(config.bed, config.tractor, robot, config.physics, &start);
+        let dt = world.dt_s();
+        let targeted = vec![false; world.spears.len()];
+        Self {
+            robot,
+            planner,
+            scheduler,
+            traj,
+            world,
+            dt,
+            targeted,
+            target_spear: BTreeMap::new(),
+            done_targets: Vec::new(),
+            active: None,
+            cycle_times: Vec::new(),
+            window: (f64::INFINITY, f64::NEG_INFINITY),
+            limits: LimitsLog { min_joint_rad: f64::INFINITY, max_joint_rad: f64::NEG_INFINITY, ..LimitsLog::default() },
+            next_decision: 0.0,
+            swings: 0,
+            misses_reported: 0,
+        }
     }
 
-    let trays = robot.params.trays;
-    let cut = robot.params.cut;
-    let bent: std::collections::BTreeSet<u32> =
+    /// Matches new targets with spears and hands them to the scheduler; widens the
+    /// harvest window by those it accepted.
+    fn add_targets(&mut self, targets: Vec<Target>, t: f64) {
+        for target in targets {
+            if let Some(i) = spear_at(target.cut_point_m.as_dvec3(), &self.world) {
+                self.targeted[i] = true;
+                self.target_spear.insert(target.id, i);
+            }
+            let before = self.scheduler.pending().len();
+            self.scheduler.add(target, &self.planner, t);
+            if let Some(p) =
+                self.scheduler.pending().iter().find(|p| p.target.id == target.id).filter(|_| self.scheduler.pending().len() > before)
+            {
+                self.window.0 = self.window.0.min(target.available_s.max(p.enters_s));
+                self.window.1 = self.window.1.max(p.deadline_s);
+            }
+        }
+    }
+
+    /// Targets severed by someone else's swing are gone.
+    fn drop_severed_targets(&mut self) {
+        for (&id, &i) in &self.target_spear {
+            if self.world.spears[i].status == SpearStatus::Severed && !self.done_targets.contains(&id) {
+                self.done_targets.push(id);
+                self.scheduler.remove(id);
+            }
+        }
+    }
+
+    /// Asks the scheduler for a swing when the robot is free and a decision is due.
+    fn decide_swing(&mut self, t: f64, source: &dyn TargetSource) {
+        // Free once the carried spear has been let go (never before the release).
+        let free = self.active.as_ref().is_none_or(|a| a.released && t >= a.plan.release_s);
+        if free && t >= self.next_decision && !self.scheduler.pending().is_empty() {
+            self.next_decision = t + DECISION_PERIOD_S;
+            let obstacles: Vec<_> = source.obstacles().iter().filter(|o| !self.done_targets.contains(&o.id)).copied().collect();
+            let state = self.traj.state_at(t);
+            let decided = self.scheduler.decide(t, &state, &self.planner, &obstacles);
+            if decided.is_none() {
+                // Nothing to start (or only swings worth waiting for): look again a
+                // little later rather than at every step.
+                self.next_decision = t + RETRY_PERIOD_S;
+            }
+            if let Some(plan) = decided {
+                self.start_swing(t, plan);
+            }
+        }
+    }
+
+    /// Replaces the trajectory from `t` on by the swing's and records it.
+    fn start_swing(&mut self, t: f64, plan: SwingPlan) {
+        self.traj.truncate_at(t);
+        for seg in &plan.segments {
+            self.traj.push(*seg);
+        }
+        self.world.events.push(Event::Swing {
+            t_s: t,
+            target_id: plan.target_id,
+            side: plan.side,
+            cut_s: plan.cut_s,
+            release_s: plan.release_s,
+            predicted_contacts: plan.predicted_contacts,
+        });
+        self.cycle_times.push(plan.release_s - t);
+        self.swings += 1;
+        self.done_targets.push(plan.target_id);
+        let spear_index = self.target_spear.get(&plan.target_id).copied();
+        self.active = Some(ActiveSwing { plan, spear_index, released: false });
+    }
+
+    /// Turns the scheduler's new misses into events.
+    fn report_misses(&mut self) {
+        for &(id, t_miss, reason) in &self.scheduler.missed()[self.misses_reported..] {
+            self.world.events.push(Event::Miss { t_s: t_miss, target_id: id, reason });
+        }
+        self.misses_reported = self.scheduler.missed().len();
+    }
+
+    /// Checks the commanded state at the end of the step against the limits, then
+    /// steps the physics to it.
+    fn advance(&mut self, t: f64) {
+        let t_next = t + self.dt;
+        let next = self.traj.state_at(t_next);
+        let jerk = self.traj.jerk_at(t_next).length();
+        self.limits.record(self.robot, &next, jerk);
+        let command = self.tool_command(t, t_next);
+        self.world.step(&next, command.target_index, command.carrying, command.release_now);
+        self.traj.forget_before(t - 1.0);
+    }
+
+    /// What the tool does in the step from `t` to `t_next`; marks the active swing's
+    /// spear released at its release time.
+    fn tool_command(&mut self, t: f64, t_next: f64) -> ToolCommand {
+        let dt = self.dt;
+        let mut release_now = false;
+        let (mut target_index, mut carrying) = (None, false);
+        if let Some(ActiveSwing { plan, spear_index, released }) = self.active.as_mut() {
+            let pass_start = plan.segments.get(2).map_or(plan.cut_s, |s| s.start_s);
+            if !*released && plan.release_s <= t + 0.5 * dt {
+                release_now = true;
+                *released = true;
+            }
+            if t_next <= plan.release_s + dt {
+                target_index = *spear_index;
+                carrying = t_next >= pass_start - 0.05 && !*released;
+            }
+        }
+        ToolCommand { target_index, carrying, release_now }
+    }
+
+    /// Gives up on what is still pending and gathers the outcome.
+    fn finish(mut self) -> RunOutcome {
+        self.scheduler.expire(f64::INFINITY, 0.0);
+        for &(id, t_miss, reason) in &self.scheduler.missed()[self.misses_reported..] {
+            self.world.events.push(Event::Miss { t_s: t_miss.min(self.world.time_s()), target_id: id, reason });
+        }
+        let outcomes = spear_outcomes(&self.world, &self.robot.params, &self.targeted);
+        let window_s = if self.window.1 > self.window.0 { self.window.1 - self.window.0 } else { 0.0 };
+        let scores = HarvestScores::from_outcomes(&outcomes, self.robot.params.swing.cut_height_m, window_s, &self.cycle_times);
+        let mut events = std::mem::take(&mut self.world.events);
+        events.sort_by(|a, b| event_time(a).total_cmp(&event_time(b)));
+        RunOutcome { spears: outcomes, scores, events, sim_s: self.world.time_s(), limits: self.limits, swings: self.swings }
+    }
+}
+
+impl LimitsLog {
+    /// Widens the log by one commanded state (`jerk` is its jerk's magnitude).
+    fn record(&mut self, robot: &Robot, next: &MotionState, jerk: f64) {
+        self.steps += 1;
+        self.max_speed_m_per_s = self.max_speed_m_per_s.max(next.velocity_m_per_s.length());
+        self.max_acceleration_m_per_s2 = self.max_acceleration_m_per_s2.max(next.acceleration_m_per_s2.length());
+        self.max_jerk_m_per_s3 = self.max_jerk_m_per_s3.max(jerk);
+        match robot.joint_state(next, 0.0) {
+            Ok(js) => {
+                for i in 0..3 {
+                    self.max_joint_speed_rad_per_s = self.max_joint_speed_rad_per_s.max(js.rates_rad_per_s[i].abs());
+                    self.max_joint_torque_n_m = self.max_joint_torque_n_m.max(js.torques_n_m[i].abs());
+                    self.min_joint_rad = self.min_joint_rad.min(js.angles_rad[i]);
+                    self.max_joint_rad = self.max_joint_rad.max(js.angles_rad[i]);
+                }
+                if robot.check(next, jerk, 0.0, 1.0).is_err() {
+                    self.violations += 1;
+                }
+            }
+            Err(_) => self.violations += 1,
+        }
+    }
+}
+
+/// Each spear's outcome at the end of the run; `targeted` says per spear whether a
+/// target matched it.
+fn spear_outcomes(world: &HarvesterWorld, params: &RobotParams, targeted: &[bool]) -> Vec<SpearOutcome> {
+    let cut = params.cut;
+    let bent: BTreeSet<u32> =
         world.events.iter().filter_map(|e| if let Event::Damage { spear_id, .. } = e { Some(*spear_id) } else { None }).collect();
     let mut outcomes = Vec::with_capacity(world.spears.len());
     for (i, s) in world.spears.iter().enumerate() {
-        let fate = match (s.part, s.carry) {
-            (None, _) => Fate::Standing,
-            (Some(_), Some(_)) => Fate::OnBed,
-            (Some(_), None) => match world.part_position_rig(i) {
-                Some(p) if trays.contains(p.to_array()) => Fate::InTray,
-                _ => Fate::OnBed,
-            },
-        };
+        let fate = spear_fate(world, i, &params.trays);
         let landing_speed = s.landing.map(|l| l.2);
         let bruised =
             s.max_impact_m_per_s > cut.bruise_speed_m_per_s || s.landing.is_some_and(|l| l.1 && l.2 > cut.water_entry_damage_speed_m_per_s);
@@ -275,11 +409,21 @@ pub fn run(config: &RunConfig<'_>, source: &mut dyn TargetSource, progress: &mut
             tool_soil_contact: s.soil_contact,
         });
     }
-    let window_s = if window.1 > window.0 { window.1 - window.0 } else { 0.0 };
-    let scores = HarvestScores::from_outcomes(&outcomes, robot.params.swing.cut_height_m, window_s, &cycle_times);
-    let mut events = std::mem::take(&mut world.events);
-    events.sort_by(|a, b| event_time(a).total_cmp(&event_time(b)));
-    Ok(RunOutcome { spears: outcomes, scores, events, sim_s: world.time_s(), limits, swings })
+    outcomes
+}
+
+/// Where spear `i` of the world ended: standing, in a tray or on the bed (a part
+/// still carried at the end counts as on the bed).
+fn spear_fate(world: &HarvesterWorld, i: usize, trays: &TrayParams) -> Fate {
+    let s = &world.spears[i];
+    match (s.part, s.carry) {
+        (None, _) => Fate::Standing,
+        (Some(_), Some(_)) => Fate::OnBed,
+        (Some(_), None) => match world.part_position_rig(i) {
+            Some(p) if trays.contains(p.to_array()) => Fate::InTray,
+            _ => Fate::OnBed,
+        },
+    }
 }
 
 /// The time stamp of an event, s.
