@@ -187,17 +187,27 @@ impl Default for WeedParams {
     }
 }
 
+/// Reason for a value that must be positive.
+const POSITIVE: &str = "must be > 0";
+/// Reason for a value that must not be negative.
+const NON_NEGATIVE: &str = "must be >= 0";
+/// Reason for a fraction or a colour channel.
+const FRACTION: &str = "must be in [0, 1]";
+
 impl BedParams {
     /// Checks every value; the error names the offending key (`bed.…`).
     ///
     /// # Errors
     /// [`SceneError::OutOfRange`] for the first invalid value.
     pub fn validate(&self) -> Result<(), SceneError> {
-        let s = &self.soil;
-        let p = &self.spears;
-        let pos = "must be > 0";
-        let nonneg = "must be >= 0";
-        let frac = "must be in [0, 1]";
+        self.validate_extent()?;
+        self.soil.validate()?;
+        self.spears.validate()?;
+        self.weeds.validate()
+    }
+
+    /// The bed's length, width and crown-free margin.
+    fn validate_extent(&self) -> Result<(), SceneError> {
         check(self.length_m > 0.0 && self.length_m <= 1000.0, "bed.length_m", self.length_m.into(), "must be in (0, 1000] m")?;
         check(
             self.width_m > 0.0 && self.width_m <= 1.4,
@@ -211,91 +221,122 @@ impl BedParams {
             self.margin_m.into(),
             "must be >= 0 and leave room for crowns",
         )?;
-        check(s.grid_m >= 0.002 && s.grid_m <= 0.1, "bed.soil.grid_m", s.grid_m.into(), "must be in [0.002, 0.1] m")?;
+        Ok(())
+    }
+}
+
+impl SoilParams {
+    /// Relief, clods, stones, straw and albedo (`bed.soil.…`).
+    fn validate(&self) -> Result<(), SceneError> {
+        check(self.grid_m >= 0.002 && self.grid_m <= 0.1, "bed.soil.grid_m", self.grid_m.into(), "must be in [0.002, 0.1] m")?;
         check(
-            s.relief_amplitude_m >= 0.0 && s.relief_amplitude_m < 0.05,
+            self.relief_amplitude_m >= 0.0 && self.relief_amplitude_m < 0.05,
             "bed.soil.relief_amplitude_m",
-            s.relief_amplitude_m.into(),
+            self.relief_amplitude_m.into(),
             "must be in [0, 0.05) m",
         )?;
-        check(s.relief_scale_m > 0.0, "bed.soil.relief_scale_m", s.relief_scale_m.into(), pos)?;
-        check(s.ridge_drop_m >= 0.0 && s.ridge_drop_m < 0.1, "bed.soil.ridge_drop_m", s.ridge_drop_m.into(), "must be in [0, 0.1) m")?;
-        check(s.clods_per_m2 >= 0.0, "bed.soil.clods_per_m2", s.clods_per_m2.into(), nonneg)?;
-        check(s.clod_radius_m > 0.0 && s.clod_radius_m < 0.1, "bed.soil.clod_radius_m", s.clod_radius_m.into(), "must be in (0, 0.1) m")?;
-        check(s.stones_per_m2 >= 0.0, "bed.soil.stones_per_m2", s.stones_per_m2.into(), nonneg)?;
-        check(s.straw_per_m2 >= 0.0, "bed.soil.straw_per_m2", s.straw_per_m2.into(), nonneg)?;
-        for (i, c) in s.albedo_rgb.iter().enumerate() {
-            check((0.0..=1.0).contains(c), &format!("bed.soil.albedo_rgb[{i}]"), (*c).into(), frac)?;
-        }
-        check((0.0..=1.0).contains(&s.albedo_variation), "bed.soil.albedo_variation", s.albedo_variation.into(), frac)?;
-        check((0.0..=1.0).contains(&s.moisture), "bed.soil.moisture", s.moisture.into(), frac)?;
-        check(p.crown_spacing_min_m > 0.0, "bed.spears.crown_spacing_min_m", p.crown_spacing_min_m.into(), pos)?;
+        check(self.relief_scale_m > 0.0, "bed.soil.relief_scale_m", self.relief_scale_m.into(), POSITIVE)?;
         check(
-            p.crown_spacing_max_m >= p.crown_spacing_min_m,
+            self.ridge_drop_m >= 0.0 && self.ridge_drop_m < 0.1,
+            "bed.soil.ridge_drop_m",
+            self.ridge_drop_m.into(),
+            "must be in [0, 0.1) m",
+        )?;
+        check(self.clods_per_m2 >= 0.0, "bed.soil.clods_per_m2", self.clods_per_m2.into(), NON_NEGATIVE)?;
+        check(
+            self.clod_radius_m > 0.0 && self.clod_radius_m < 0.1,
+            "bed.soil.clod_radius_m",
+            self.clod_radius_m.into(),
+            "must be in (0, 0.1) m",
+        )?;
+        check(self.stones_per_m2 >= 0.0, "bed.soil.stones_per_m2", self.stones_per_m2.into(), NON_NEGATIVE)?;
+        check(self.straw_per_m2 >= 0.0, "bed.soil.straw_per_m2", self.straw_per_m2.into(), NON_NEGATIVE)?;
+        for (i, c) in self.albedo_rgb.iter().enumerate() {
+            check((0.0..=1.0).contains(c), &format!("bed.soil.albedo_rgb[{i}]"), (*c).into(), FRACTION)?;
+        }
+        check((0.0..=1.0).contains(&self.albedo_variation), "bed.soil.albedo_variation", self.albedo_variation.into(), FRACTION)?;
+        check((0.0..=1.0).contains(&self.moisture), "bed.soil.moisture", self.moisture.into(), FRACTION)?;
+        Ok(())
+    }
+}
+
+impl SpearParams {
+    /// Crowns, heights, diameters, poses and colours of the spears (`bed.spears.…`).
+    fn validate(&self) -> Result<(), SceneError> {
+        check(self.crown_spacing_min_m > 0.0, "bed.spears.crown_spacing_min_m", self.crown_spacing_min_m.into(), POSITIVE)?;
+        check(
+            self.crown_spacing_max_m >= self.crown_spacing_min_m,
             "bed.spears.crown_spacing_max_m",
-            p.crown_spacing_max_m.into(),
+            self.crown_spacing_max_m.into(),
             "must be >= crown_spacing_min_m",
         )?;
-        check(p.crown_offset_sd_m >= 0.0, "bed.spears.crown_offset_sd_m", p.crown_offset_sd_m.into(), nonneg)?;
+        check(self.crown_offset_sd_m >= 0.0, "bed.spears.crown_offset_sd_m", self.crown_offset_sd_m.into(), NON_NEGATIVE)?;
         check(
-            p.spears_per_crown >= 0.0 && p.spears_per_crown <= 20.0,
+            self.spears_per_crown >= 0.0 && self.spears_per_crown <= 20.0,
             "bed.spears.spears_per_crown",
-            p.spears_per_crown.into(),
+            self.spears_per_crown.into(),
             "must be in [0, 20]",
         )?;
-        check(p.cluster_radius_m >= 0.0, "bed.spears.cluster_radius_m", p.cluster_radius_m.into(), nonneg)?;
-        check((0.0..=1.0).contains(&p.ready_fraction), "bed.spears.ready_fraction", p.ready_fraction.into(), frac)?;
-        check(p.height_min_m > 0.0, "bed.spears.height_min_m", p.height_min_m.into(), pos)?;
+        check(self.cluster_radius_m >= 0.0, "bed.spears.cluster_radius_m", self.cluster_radius_m.into(), NON_NEGATIVE)?;
+        check((0.0..=1.0).contains(&self.ready_fraction), "bed.spears.ready_fraction", self.ready_fraction.into(), FRACTION)?;
+        check(self.height_min_m > 0.0, "bed.spears.height_min_m", self.height_min_m.into(), POSITIVE)?;
         check(
-            p.height_max_m >= p.height_min_m && p.height_max_m < 1.0,
+            self.height_max_m >= self.height_min_m && self.height_max_m < 1.0,
             "bed.spears.height_max_m",
-            p.height_max_m.into(),
+            self.height_max_m.into(),
             "must be >= height_min_m and < 1 m",
         )?;
-        check(p.harvest_min_m > 0.0, "bed.spears.harvest_min_m", p.harvest_min_m.into(), pos)?;
-        check(p.harvest_max_m > p.harvest_min_m, "bed.spears.harvest_max_m", p.harvest_max_m.into(), "must be > harvest_min_m")?;
+        check(self.harvest_min_m > 0.0, "bed.spears.harvest_min_m", self.harvest_min_m.into(), POSITIVE)?;
+        check(self.harvest_max_m > self.harvest_min_m, "bed.spears.harvest_max_m", self.harvest_max_m.into(), "must be > harvest_min_m")?;
         check(
-            p.upright_tolerance_rad >= 0.0 && p.upright_tolerance_rad < 1.6,
+            self.upright_tolerance_rad >= 0.0 && self.upright_tolerance_rad < 1.6,
             "bed.spears.upright_tolerance_rad",
-            p.upright_tolerance_rad.into(),
+            self.upright_tolerance_rad.into(),
             "must be in [0, pi/2]",
         )?;
-        check(p.diameter_min_m > 0.0, "bed.spears.diameter_min_m", p.diameter_min_m.into(), pos)?;
+        check(self.diameter_min_m > 0.0, "bed.spears.diameter_min_m", self.diameter_min_m.into(), POSITIVE)?;
         check(
-            p.diameter_max_m >= p.diameter_min_m && p.diameter_max_m < 0.1,
+            self.diameter_max_m >= self.diameter_min_m && self.diameter_max_m < 0.1,
             "bed.spears.diameter_max_m",
-            p.diameter_max_m.into(),
+            self.diameter_max_m.into(),
             "must be >= diameter_min_m and < 0.1 m",
         )?;
-        check(p.diameter_mean_m > 0.0, "bed.spears.diameter_mean_m", p.diameter_mean_m.into(), pos)?;
-        check(p.diameter_sd_m >= 0.0, "bed.spears.diameter_sd_m", p.diameter_sd_m.into(), nonneg)?;
-        check(p.taper > 0.0 && p.taper <= 1.0, "bed.spears.taper", p.taper.into(), "must be in (0, 1]")?;
-        check(p.tilt_sd_rad >= 0.0, "bed.spears.tilt_sd_rad", p.tilt_sd_rad.into(), nonneg)?;
-        check((0.0..=1.0).contains(&p.leaning_fraction), "bed.spears.leaning_fraction", p.leaning_fraction.into(), frac)?;
+        check(self.diameter_mean_m > 0.0, "bed.spears.diameter_mean_m", self.diameter_mean_m.into(), POSITIVE)?;
+        check(self.diameter_sd_m >= 0.0, "bed.spears.diameter_sd_m", self.diameter_sd_m.into(), NON_NEGATIVE)?;
+        check(self.taper > 0.0 && self.taper <= 1.0, "bed.spears.taper", self.taper.into(), "must be in (0, 1]")?;
+        check(self.tilt_sd_rad >= 0.0, "bed.spears.tilt_sd_rad", self.tilt_sd_rad.into(), NON_NEGATIVE)?;
+        check((0.0..=1.0).contains(&self.leaning_fraction), "bed.spears.leaning_fraction", self.leaning_fraction.into(), FRACTION)?;
         check(
-            (0.0..=1.0).contains(&p.fallen_fraction) && p.fallen_fraction + p.leaning_fraction <= 1.0,
+            (0.0..=1.0).contains(&self.fallen_fraction) && self.fallen_fraction + self.leaning_fraction <= 1.0,
             "bed.spears.fallen_fraction",
-            p.fallen_fraction.into(),
+            self.fallen_fraction.into(),
             "must be in [0, 1 - leaning_fraction]",
         )?;
         check(
-            p.curvature_max_per_m >= 0.0 && p.curvature_max_per_m < 5.0,
+            self.curvature_max_per_m >= 0.0 && self.curvature_max_per_m < 5.0,
             "bed.spears.curvature_max_per_m",
-            p.curvature_max_per_m.into(),
+            self.curvature_max_per_m.into(),
             "must be in [0, 5) 1/m",
         )?;
-        check((0.0..=1.0).contains(&p.purple_fraction), "bed.spears.purple_fraction", p.purple_fraction.into(), frac)?;
-        for (i, c) in p.colour_rgb.iter().enumerate() {
-            check((0.0..=1.0).contains(c), &format!("bed.spears.colour_rgb[{i}]"), (*c).into(), frac)?;
+        check((0.0..=1.0).contains(&self.purple_fraction), "bed.spears.purple_fraction", self.purple_fraction.into(), FRACTION)?;
+        for (i, c) in self.colour_rgb.iter().enumerate() {
+            check((0.0..=1.0).contains(c), &format!("bed.spears.colour_rgb[{i}]"), (*c).into(), FRACTION)?;
         }
-        check(self.weeds.per_m2 >= 0.0, "bed.weeds.per_m2", self.weeds.per_m2.into(), nonneg)?;
+        Ok(())
+    }
+}
+
+impl WeedParams {
+    /// Weeds and fern stubs (`bed.weeds.…`).
+    fn validate(&self) -> Result<(), SceneError> {
+        check(self.per_m2 >= 0.0, "bed.weeds.per_m2", self.per_m2.into(), NON_NEGATIVE)?;
         check(
-            self.weeds.radius_max_m > 0.0 && self.weeds.radius_max_m < 0.3,
+            self.radius_max_m > 0.0 && self.radius_max_m < 0.3,
             "bed.weeds.radius_max_m",
-            self.weeds.radius_max_m.into(),
+            self.radius_max_m.into(),
             "must be in (0, 0.3) m",
         )?;
-        check(self.weeds.stubs_per_m2 >= 0.0, "bed.weeds.stubs_per_m2", self.weeds.stubs_per_m2.into(), nonneg)?;
+        check(self.stubs_per_m2 >= 0.0, "bed.weeds.stubs_per_m2", self.stubs_per_m2.into(), NON_NEGATIVE)?;
         Ok(())
     }
 }
