@@ -10,7 +10,7 @@ use serde::Serialize;
 use crate::enclosure::Enclosure;
 use crate::error::SceneError;
 use crate::noise;
-use crate::params::BedParams;
+use crate::params::{BedParams, SoilParams};
 use crate::soil::{AlbedoTexture, Heightfield, SrgbLut};
 use crate::spear::Spear;
 use crate::weed::{Leaf, WEED_ID_BASE, Weed};
@@ -315,6 +315,30 @@ fn make_albedo(p: &BedParams, soil: &Heightfield, clods: &[Blob], stones: &[Blob
     let width = ((hi.x - lo.x) / MACRO_TEXEL_M).ceil() as usize;
     let height = ((hi.y - lo.y) / MACRO_TEXEL_M).ceil() as usize;
     let nseed: u32 = rng.random();
+    let lin = soil_colour(s, lo, width, height, nseed);
+    let mut canvas = MacroCanvas { origin_m: lo, width, height, lin };
+    stamp_clods(&mut canvas, clods);
+    stamp_stones(&mut canvas, stones, rng);
+    stamp_straw(&mut canvas, s.straw_per_m2, hi, rng);
+    let lut = SrgbLut::new();
+    let macro_srgba8 = canvas.lin.iter().flat_map(|c| [lut.encode(c[0]), lut.encode(c[1]), lut.encode(c[2]), 255]).collect();
+    let gseed: u32 = rng.random();
+    let grain_r8 = grain_tile(gseed, s.albedo_variation);
+    AlbedoTexture {
+        origin_m: lo,
+        texel_m: MACRO_TEXEL_M,
+        width,
+        height,
+        macro_srgba8,
+        grain_size: GRAIN_SIZE,
+        grain_texel_m: 0.001,
+        grain_r8,
+    }
+}
+
+/// The bare soil's linear-RGB macro texels (`width` x `height` from `lo`, row-major):
+/// colour variation at 5 cm, moisture patches at 30 cm, speckle at 4 mm.
+fn soil_colour(s: &SoilParams, lo: Vec2, width: usize, height: usize, nseed: u32) -> Vec<[f32; 3]> {
     let wet = 1.0 - 0.5 * s.moisture;
     let mut lin = vec![[0.0f32; 3]; width * height];
     // Rows in parallel: every texel is a pure function of its position and the seed.
@@ -334,34 +358,57 @@ fn make_albedo(p: &BedParams, soil: &Heightfield, clods: &[Blob], stones: &[Blob
             *px = [s.albedo_rgb[0] * k * warm, s.albedo_rgb[1] * k, s.albedo_rgb[2] * k / warm];
         }
     });
-    let mut stamp = |c: Vec2, r: f32, f: &mut dyn FnMut(&mut [f32; 3], f32, Vec2)| {
+    lin
+}
+
+/// The macro albedo while it is drawn: linear-RGB texels of [`MACRO_TEXEL_M`] from
+/// `origin_m`, row-major.
+struct MacroCanvas {
+    origin_m: Vec2,
+    width: usize,
+    height: usize,
+    lin: Vec<[f32; 3]>,
+}
+
+impl MacroCanvas {
+    /// Calls `f` on every texel whose centre lies within `r` of `c`, with its distance
+    /// from `c` in units of `r` and its offset from `c` divided by `r`.
+    fn stamp(&mut self, c: Vec2, r: f32, f: &mut dyn FnMut(&mut [f32; 3], f32, Vec2)) {
+        let lo = self.origin_m;
         let i0 = ((c.x - r - lo.x) / MACRO_TEXEL_M).floor().max(0.0) as usize;
-        let i1 = (((c.x + r - lo.x) / MACRO_TEXEL_M).ceil() as usize).min(width.saturating_sub(1));
+        let i1 = (((c.x + r - lo.x) / MACRO_TEXEL_M).ceil() as usize).min(self.width.saturating_sub(1));
         let j0 = ((c.y - r - lo.y) / MACRO_TEXEL_M).floor().max(0.0) as usize;
-        let j1 = (((c.y + r - lo.y) / MACRO_TEXEL_M).ceil() as usize).min(height.saturating_sub(1));
+        let j1 = (((c.y + r - lo.y) / MACRO_TEXEL_M).ceil() as usize).min(self.height.saturating_sub(1));
         for j in j0..=j1 {
             for i in i0..=i1 {
                 let q = Vec2::new(lo.x + (i as f32 + 0.5) * MACRO_TEXEL_M, lo.y + (j as f32 + 0.5) * MACRO_TEXEL_M);
                 let d = (q - c).length() / r;
                 if d < 1.0 {
-                    f(&mut lin[j * width + i], d, (q - c) / r);
+                    f(&mut self.lin[j * self.width + i], d, (q - c) / r);
                 }
             }
         }
-    };
-    // Clods: drier (lighter) tops, shaded undersides facing away from the bar.
+    }
+}
+
+/// Clods: drier (lighter) tops, shaded undersides facing away from the bar.
+fn stamp_clods(canvas: &mut MacroCanvas, clods: &[Blob]) {
     for b in clods {
-        stamp(b.c, 1.3 * b.r, &mut |px, d, rel| {
+        canvas.stamp(b.c, 1.3 * b.r, &mut |px, d, rel| {
             let k = 1.0 + 0.35 * (1.0 - d) - 0.25 * (d * d) * (0.5 - 0.5 * rel.x);
             px.iter_mut().for_each(|v| *v *= k);
         });
     }
-    // Stones: light grey, a darker rim.
+}
+
+/// Stones: light grey, a darker rim (three draws per stone: grey, then the ellipse's
+/// two axes).
+fn stamp_stones(canvas: &mut MacroCanvas, stones: &[Blob], rng: &mut ChaCha8Rng) {
     for b in stones {
         let grey = 0.07 + 0.1 * rng.random::<f32>();
         let tint = [grey * 1.05, grey, grey * 0.92];
         let (ex, ey) = (0.7 + 0.6 * rng.random::<f32>(), 0.7 + 0.6 * rng.random::<f32>());
-        stamp(b.c, 1.4 * b.r, &mut |px, _d, rel| {
+        canvas.stamp(b.c, 1.4 * b.r, &mut |px, _d, rel| {
             let e = (rel.x * rel.x * ex * ex + rel.y * rel.y * ey * ey).sqrt();
             if e < 0.7 {
                 let shade = 1.0 - 0.4 * e;
@@ -371,9 +418,14 @@ fn make_albedo(p: &BedParams, soil: &Heightfield, clods: &[Blob], stones: &[Blob
             }
         });
     }
-    // Straw mulch: thin pale yellow strokes.
+}
+
+/// Straw mulch: thin pale yellow strokes, `per_m2` of them over the canvas from its
+/// origin to `hi`.
+fn stamp_straw(canvas: &mut MacroCanvas, per_m2: f32, hi: Vec2, rng: &mut ChaCha8Rng) {
+    let lo = canvas.origin_m;
     let area = (hi.x - lo.x) * (hi.y - lo.y);
-    let n_straw = (s.straw_per_m2 * area).round() as usize;
+    let n_straw = (per_m2 * area).round() as usize;
     for _ in 0..n_straw {
         let c = lo + Vec2::new(rng.random::<f32>() * (hi.x - lo.x), rng.random::<f32>() * (hi.y - lo.y));
         let a = rng.random::<f32>() * std::f32::consts::PI;
@@ -381,7 +433,7 @@ fn make_albedo(p: &BedParams, soil: &Heightfield, clods: &[Blob], stones: &[Blob
         let dir = Vec2::new(a.cos(), a.sin());
         let half_w = 0.0008 + 0.0008 * rng.random::<f32>();
         let col = [0.22 + 0.06 * rng.random::<f32>(), 0.17, 0.07];
-        stamp(c, half_len, &mut |px, _d, rel| {
+        canvas.stamp(c, half_len, &mut |px, _d, rel| {
             let q = rel * half_len;
             let along = q.dot(dir);
             let across = (q - dir * along).length();
@@ -390,27 +442,19 @@ fn make_albedo(p: &BedParams, soil: &Heightfield, clods: &[Blob], stones: &[Blob
             }
         });
     }
-    let lut = SrgbLut::new();
-    let macro_srgba8 = lin.iter().flat_map(|c| [lut.encode(c[0]), lut.encode(c[1]), lut.encode(c[2]), 255]).collect();
-    let gseed: u32 = rng.random();
+}
+
+/// The periodic grain tile ([`GRAIN_SIZE`] texels a side, one byte each, 127.5 = 1).
+fn grain_tile(gseed: u32, albedo_variation: f32) -> Vec<u8> {
     let mut grain_r8 = vec![0u8; GRAIN_SIZE * GRAIN_SIZE];
     for j in 0..GRAIN_SIZE {
         for i in 0..GRAIN_SIZE {
             // Periodic grain: hash the wrapped lattice so the tile repeats seamlessly.
             let g = noise::hash2(gseed, i as i32, j as i32) - 0.5;
             let g2 = noise::hash2(gseed ^ 0x55, (i / 3) as i32, (j / 3) as i32) - 0.5;
-            let k = 1.0 + s.albedo_variation * (0.9 * g + 0.7 * g2);
+            let k = 1.0 + albedo_variation * (0.9 * g + 0.7 * g2);
             grain_r8[j * GRAIN_SIZE + i] = (k * 127.5).clamp(0.0, 255.0) as u8;
         }
     }
-    AlbedoTexture {
-        origin_m: lo,
-        texel_m: MACRO_TEXEL_M,
-        width,
-        height,
-        macro_srgba8,
-        grain_size: GRAIN_SIZE,
-        grain_texel_m: 0.001,
-        grain_r8,
-    }
+    grain_r8
 }
