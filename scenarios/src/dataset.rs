@@ -12,11 +12,11 @@
 //! - depth pairs in the NYU-style layout: `depth/rgb/*.png`, `depth/depth/*.png`
 //!   (16-bit millimetres along the optical axis), `depth/intrinsics.json`;
 //! - `manifest.jsonl`: one line per finished sample (id, seed, split, drawn
-//!   parameters, files, per-spear ground truth). It is the resume log: a re-run skips
-//!   the samples it lists, so an interruption loses at most the sample in flight.
+//!   parameters, files, per-spear ground truth). It is the resume log (a
+//!   [`JsonlLog`]): a re-run skips the samples it lists, so an interruption loses at
+//!   most the sample in flight, and a line torn by a crash is cut away.
 
 use std::collections::BTreeSet;
-use std::io::Write;
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, bail};
@@ -26,6 +26,7 @@ use rand_chacha::ChaCha8Rng;
 use render::{CameraImage, LightingMode, Outputs, Renderer};
 use serde::{Deserialize, Serialize};
 
+use crate::io::jsonl::JsonlLog;
 use crate::render_cmd::{depth_mm_png, rows4, write_png};
 use crate::scenario::Scenario;
 
@@ -738,25 +739,6 @@ pub struct DatasetSummary {
     pub samples_per_s: f64,
 }
 
-fn finished_samples(manifest: &Path) -> Result<BTreeSet<usize>> {
-    let mut done = BTreeSet::new();
-    let Ok(text) = std::fs::read_to_string(manifest) else { return Ok(done) };
-    for (n, line) in text.lines().enumerate() {
-        if line.trim().is_empty() {
-            continue;
-        }
-        match serde_json::from_str::<ManifestLine>(line) {
-            Ok(m) => {
-                done.insert(m.id);
-            }
-            // A torn last line (killed mid-write) is ignored: that sample is redone.
-            Err(e) if n + 1 == text.lines().count() => eprintln!("warning: {}: ignoring a torn last line ({e})", manifest.display()),
-            Err(e) => bail!("{}: line {}: {e}", manifest.display(), n + 1),
-        }
-    }
-    Ok(done)
-}
-
 /// Generates (or resumes) a dataset.
 ///
 /// # Errors
@@ -781,7 +763,8 @@ pub fn run(opts: &DatasetRun<'_>) -> Result<DatasetSummary> {
         std::fs::create_dir_all(d).with_context(|| format!("cannot create {}", d.display()))?;
     }
     let manifest_path = out.join(if n == 1 { "manifest.jsonl".to_owned() } else { format!("manifest.shard{k}of{n}.jsonl") });
-    let done = finished_samples(&manifest_path)?;
+    let (manifest, finished) = JsonlLog::<ManifestLine>::open(&manifest_path)?;
+    let done: BTreeSet<usize> = finished.iter().map(|m| m.id).collect();
     let todo: Vec<usize> = (0..cfg.samples).filter(|i| i % n == k && !done.contains(i)).collect();
     let skipped = (0..cfg.samples).filter(|i| i % n == k && done.contains(i)).count();
     let mut renderer = Renderer::new(&cfg.scene.cameras, 3)?;
@@ -807,7 +790,7 @@ pub fn run(opts: &DatasetRun<'_>) -> Result<DatasetSummary> {
         });
         for item in &beds_rx {
             let (index, seed, params, sc, bed) = item?;
-            write_sample(cfg, out, &manifest_path, &mut renderer, index, seed, params, &sc, &bed)?;
+            write_sample(cfg, out, &manifest, &mut renderer, index, seed, params, &sc, &bed)?;
             written += 1;
             bar.inc(1);
         }
@@ -825,7 +808,7 @@ pub fn run(opts: &DatasetRun<'_>) -> Result<DatasetSummary> {
 fn write_sample(
     cfg: &DatasetConfig,
     out: &Path,
-    manifest_path: &Path,
+    manifest: &JsonlLog<ManifestLine>,
     renderer: &mut Renderer,
     index: usize,
     seed: u64,
@@ -939,15 +922,7 @@ fn write_sample(
     }
     // The manifest line is the commit point of the sample: appended in one write.
     let line = ManifestLine { id: index, seed, split, params, files, spears: crate::render_cmd::spear_truth(bed) };
-    let mut text = serde_json::to_string(&line)?;
-    text.push('\n');
-    let mut f = std::fs::OpenOptions::new()
-        .create(true)
-        .append(true)
-        .open(manifest_path)
-        .with_context(|| format!("cannot open {}", manifest_path.display()))?;
-    f.write_all(text.as_bytes()).with_context(|| format!("cannot append to {}", manifest_path.display()))?;
-    Ok(())
+    manifest.append(&line)
 }
 
 /// Writes `coco/annotations.json` and `depth/intrinsics.json` from every finished

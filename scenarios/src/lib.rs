@@ -19,6 +19,7 @@ pub mod bench_cmd;
 pub mod closed_loop;
 pub mod dataset;
 pub mod gate;
+pub mod io;
 pub mod mcap_out;
 pub mod online_calibration;
 pub mod perception_score;

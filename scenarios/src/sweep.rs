@@ -35,9 +35,7 @@
 //! from `runs.jsonl`.
 
 use std::collections::{BTreeMap, BTreeSet};
-use std::io::Write;
 use std::path::{Path, PathBuf};
-use std::sync::Mutex;
 use std::time::Instant;
 
 use anyhow::{Context, Result, anyhow, bail};
@@ -46,6 +44,7 @@ use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
 use crate::gate::Gate;
+use crate::io::jsonl::JsonlLog;
 use crate::run_cmd::Perception;
 use crate::scenario::{Scenario, ScenarioError};
 
@@ -520,72 +519,13 @@ pub struct RunRecord {
     pub wall_s: f64,
 }
 
-/// Reads `runs.jsonl`. A torn last line (killed mid-write: no newline, or not JSON) is
-/// dropped, and with `repair` truncated away so that appends start on a fresh line.
+/// Reads `runs.jsonl` ([`crate::io::jsonl::read_records`]): a torn last line is
+/// dropped, and with `repair` truncated away.
 ///
 /// # Errors
 /// An unreadable file, or a malformed line before the last, naming file and line.
 pub fn read_records(path: &Path, repair: bool) -> Result<Vec<RunRecord>> {
-    let bytes = match std::fs::read(path) {
-        Ok(b) => b,
-        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(Vec::new()),
-        Err(e) => return Err(e).with_context(|| format!("cannot read {}", path.display())),
-    };
-    let mut records = Vec::new();
-    let mut good_end = 0;
-    let mut start = 0;
-    let mut line_no = 0;
-    while start < bytes.len() {
-        line_no += 1;
-        let end = bytes[start..].iter().position(|&b| b == b'\n').map(|i| start + i + 1);
-        let last = end.is_none_or(|e| e >= bytes.len());
-        let line = &bytes[start..end.unwrap_or(bytes.len())];
-        let parsed =
-            if end.is_some() { serde_json::from_slice::<RunRecord>(line).map_err(|e| e.to_string()) } else { Err("no newline".into()) };
-        match parsed {
-            Ok(r) => {
-                records.push(r);
-                good_end = end.unwrap_or(bytes.len());
-            }
-            Err(e) if last => {
-                eprintln!("warning: {}: dropping a torn last line {line_no} ({e})", path.display());
-            }
-            Err(e) => bail!("{}: line {line_no}: {e}", path.display()),
-        }
-        start = end.unwrap_or(bytes.len());
-    }
-    if repair && good_end < bytes.len() {
-        let f = std::fs::OpenOptions::new().write(true).open(path).with_context(|| format!("cannot open {}", path.display()))?;
-        f.set_len(good_end as u64).with_context(|| format!("cannot truncate {}", path.display()))?;
-    }
-    Ok(records)
-}
-
-/// Appends whole lines to `runs.jsonl`: each record is serialised first, then written
-/// with one `write_all` on a file opened with O_APPEND, under a mutex, and flushed.
-struct Appender {
-    path: PathBuf,
-    file: Mutex<std::fs::File>,
-}
-
-impl Appender {
-    fn open(path: &Path) -> Result<Self> {
-        let file = std::fs::OpenOptions::new()
-            .create(true)
-            .append(true)
-            .open(path)
-            .with_context(|| format!("cannot open {} for appending", path.display()))?;
-        Ok(Self { path: path.to_owned(), file: Mutex::new(file) })
-    }
-
-    fn append(&self, record: &RunRecord) -> Result<()> {
-        let mut line = serde_json::to_string(record).with_context(|| format!("cannot serialise run {}", record.run))?;
-        line.push('\n');
-        let mut f = self.file.lock().map_err(|_| anyhow!("{}: a writer panicked", self.path.display()))?;
-        f.write_all(line.as_bytes()).with_context(|| format!("cannot append to {}", self.path.display()))?;
-        f.flush().with_context(|| format!("cannot append to {}", self.path.display()))?;
-        Ok(())
-    }
+    crate::io::jsonl::read_records(path, repair)
 }
 
 /// Options of [`run_sweep`].
@@ -751,7 +691,8 @@ pub fn run_sweep(opts: &SweepOptions) -> Result<SweepSummary> {
     let plan = sweep.plan();
     check_or_write_plan(out, &plan)?;
     let runs_path = out.join("runs.jsonl");
-    let existing = ordered(&plan, read_records(&runs_path, true)?, &runs_path)?;
+    let (log, existing) = JsonlLog::<RunRecord>::open(&runs_path)?;
+    let existing = ordered(&plan, existing, &runs_path)?;
     let done: BTreeSet<&str> = existing.iter().map(|r| r.key.as_str()).collect();
     let mine: Vec<&Run> = sweep.runs.iter().filter(|r| r.index % n == k).collect();
     let mut todo: Vec<&Run> = mine.iter().copied().filter(|r| !done.contains(r.key.as_str())).collect();
@@ -759,7 +700,6 @@ pub fn run_sweep(opts: &SweepOptions) -> Result<SweepSummary> {
     if let Some(m) = opts.max_runs {
         todo.truncate(m);
     }
-    let appender = Appender::open(&runs_path)?;
     let pool = rayon::ThreadPoolBuilder::new().num_threads(opts.jobs.max(1)).build().context("cannot start the worker threads")?;
     let bar = crate::progress::bar(opts.progress, todo.len() as u64, "sweep");
     let wall = Instant::now();
@@ -768,7 +708,7 @@ pub fn run_sweep(opts: &SweepOptions) -> Result<SweepSummary> {
         todo.par_iter()
             .map(|run| {
                 let rec = execute(run, perception, &sweep.file.gate);
-                appender.append(&rec)?;
+                log.append(&rec)?;
                 bar.inc(1);
                 Ok((rec.error.is_none(), f64::from(run.scenario.bed.length_m)))
             })
@@ -888,31 +828,5 @@ mod tests {
         assert_eq!(r.gates_failed.len(), 2, "{:?}", r.gates_failed);
         assert!(r.gates_failed[0].starts_with("sweep gate collateral_damage_rate_max"), "{:?}", r.gates_failed);
         assert!(r.gates_failed[1].starts_with("scenario gate success_rate_min"), "{:?}", r.gates_failed);
-    }
-
-    #[test]
-    fn a_torn_last_line_is_dropped_and_truncated() {
-        let dir = std::env::temp_dir().join(format!("sweep_torn_{}", std::process::id()));
-        std::fs::create_dir_all(&dir).unwrap();
-        let path = dir.join("runs.jsonl");
-        let rec = RunRecord {
-            run: 0,
-            key: "seed=1".into(),
-            seed: 1,
-            params: serde_json::Map::new(),
-            report: None,
-            error: Some("x".into()),
-            gates_failed: vec![],
-            wall_s: 0.5,
-        };
-        let line = serde_json::to_string(&rec).unwrap() + "\n";
-        std::fs::write(&path, format!("{line}{}", &line[..20])).unwrap();
-        assert_eq!(read_records(&path, false).unwrap(), vec![rec.clone()]);
-        assert_eq!(std::fs::read_to_string(&path).unwrap().len(), line.len() + 20, "no repair without asking");
-        assert_eq!(read_records(&path, true).unwrap(), vec![rec]);
-        assert_eq!(std::fs::read_to_string(&path).unwrap(), line);
-        std::fs::write(&path, format!("{{not json\n{line}")).unwrap();
-        assert!(read_records(&path, true).unwrap_err().to_string().contains("line 1"));
-        std::fs::remove_dir_all(&dir).unwrap();
     }
 }

@@ -1,5 +1,6 @@
 //! Synthetic datasets: COCO read back by pycocotools against the id images and the
-//! ground truth, determinism, resumption, sharding, randomisation spread, bad ranges.
+//! ground truth, determinism, resumption (also after a torn manifest line), sharding,
+//! randomisation spread, bad ranges.
 #![allow(clippy::unwrap_used, clippy::expect_used, missing_docs)]
 
 use std::path::{Path, PathBuf};
@@ -80,6 +81,31 @@ fn same_config_and_seed_give_the_same_bytes_and_resume_loses_nothing() {
     let s = run(&DatasetRun { config: &cfg, out: &b, shard: (0, 1), progress: false, limit: None }).unwrap();
     assert_eq!((s.written, s.skipped), (0, 4));
     let _ = (std::fs::remove_dir_all(&a), std::fs::remove_dir_all(&b));
+}
+
+#[test]
+fn a_manifest_line_torn_by_a_crash_is_cut_and_the_sample_redone_once() {
+    let cfg = small_config(3);
+    let out = tmp("torn");
+    generate(&cfg, &out, (0, 1), Some(2));
+    let manifest = out.join("manifest.jsonl");
+    let whole = std::fs::read_to_string(&manifest).unwrap();
+    let lines: Vec<&str> = whole.lines().collect();
+    assert_eq!(lines.len(), 2);
+    // Killed while appending sample 1's line: half of it on disk, no newline.
+    std::fs::write(&manifest, format!("{}\n{}", lines[0], &lines[1][..lines[1].len() / 2])).unwrap();
+    let resume = || run(&DatasetRun { config: &cfg, out: &out, shard: (0, 1), progress: false, limit: None }).unwrap();
+    let s = resume();
+    assert_eq!((s.written, s.skipped), (2, 1), "sample 1 is redone");
+    // The next resume reads every line: a record appended onto the torn one would stop it.
+    let s = resume();
+    assert_eq!((s.written, s.skipped), (0, 3));
+    let text = std::fs::read_to_string(&manifest).unwrap();
+    assert!(text.ends_with('\n'), "{text}");
+    let ids: Vec<u64> = text.lines().map(|l| serde_json::from_str::<serde_json::Value>(l).unwrap()["id"].as_u64().unwrap()).collect();
+    assert_eq!(ids, [0, 1, 2], "every sample exactly once");
+    assert_eq!(text.lines().take(2).collect::<Vec<_>>(), lines, "the redone sample's line is the one that was torn");
+    let _ = std::fs::remove_dir_all(&out);
 }
 
 #[test]
