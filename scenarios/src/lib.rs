@@ -3,6 +3,18 @@
 //! A scenario (TOML, strict) deserialises straight into the parameter structs of the
 //! crates that own each section: `[bed]` into [`scenes::BedParams`], `[lighting]` and
 //! `[cameras]` into the renderer's, `[tractor]` into [`scenes::TractorParams`].
+//!
+//! The modules, by command and by shared concern:
+//! - [`cli`]: the command line, one argument struct and a thin `run` per command;
+//! - the commands: [`render_pass`] (`render`), [`run`], [`sweep`] (`sweep`,
+//!   `sweep-merge`), [`dataset`], [`calibrate`] and [`bench`](mod@bench); `perceive` is the
+//!   pipeline crate's offline runner;
+//! - shared by the commands: [`scenario`] (scenario files), [`closed_loop`] (the
+//!   simulated run with the pipeline or the oracle, and its report), [`gate`] (pass
+//!   criteria), [`perception_score`] (scores against ground truth), [`io`] (ground
+//!   truth, calibration TOML, PNG, the resumable JSONL log, MCAP) and [`progress`].
+//!
+//! No command module uses another's; what two commands share lives in a shared module.
 
 /// `println!` for the commands' summaries that does not panic when stdout is closed
 /// (`harvest-twin ... | head`): the results are in files already, so a summary line
@@ -15,20 +27,18 @@ macro_rules! outln {
     }};
 }
 
-pub mod bench_cmd;
+pub mod bench;
+pub mod calibrate;
+pub mod cli;
 pub mod closed_loop;
 pub mod dataset;
 pub mod gate;
 pub mod io;
-pub mod mcap_out;
-pub mod online_calibration;
 pub mod perception_score;
 pub mod progress;
-pub mod render_cmd;
-pub mod run_cmd;
-pub mod run_report;
+pub mod render_pass;
+pub mod run;
 pub mod scenario;
 pub mod sweep;
-pub mod sweep_report;
 
 pub use scenario::{RunParams, Scenario, ScenarioError};

@@ -5,7 +5,8 @@
 use std::path::PathBuf;
 
 use scenarios::Scenario;
-use scenarios::run_cmd::{Perception, run, simulate, simulate_full};
+use scenarios::closed_loop::{Perception, simulate, simulate_full};
+use scenarios::run::run;
 use sim::outcome::Fate;
 
 fn root() -> PathBuf {
@@ -89,7 +90,7 @@ fn pipeline_in_the_loop_harvests_the_default_bed_and_is_scored_against_ground_tr
     let _ = std::fs::remove_dir_all(&out);
 }
 
-fn without_timing(r: &scenarios::run_cmd::Report) -> serde_json::Value {
+fn without_timing(r: &scenarios::closed_loop::Report) -> serde_json::Value {
     let mut v = serde_json::to_value(r).unwrap();
     v.as_object_mut().unwrap().remove("timing");
     v
@@ -163,7 +164,7 @@ fn a_recorded_closed_loop_reads_back_with_foxglove_schemas() {
     let out = tmp("record");
     std::fs::create_dir_all(&out).unwrap();
     let path = out.join("run.mcap");
-    let r = scenarios::run_cmd::simulate_recorded(&sc, Perception::Pipeline, false, Some(&path)).expect("recorded run");
+    let r = scenarios::closed_loop::simulate_recorded(&sc, Perception::Pipeline, false, Some(&path)).expect("recorded run");
     let frames = r.report.perception.frames as usize;
     assert!(frames > 30);
     let bytes = std::fs::read(&path).expect("run.mcap");

@@ -5,7 +5,8 @@
 use std::path::Path;
 
 use scenarios::Scenario;
-use scenarios::run_cmd::{Perception, Report, run, simulate};
+use scenarios::closed_loop::{Perception, Report, simulate};
+use scenarios::run::run;
 
 fn default_scenario() -> Scenario {
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios/default.toml");

@@ -114,7 +114,8 @@ fn render_perceive_score() -> Score {
     let _ = std::fs::remove_dir_all(&out);
     let sc = scenarios::Scenario::load(&root.join("scenarios/default.toml")).unwrap();
     let summary =
-        scenarios::render_cmd::run(&scenarios::render_cmd::RenderPass { scenario: &sc, out: &out, frames: None, progress: false }).unwrap();
+        scenarios::render_pass::run(&scenarios::render_pass::RenderPass { scenario: &sc, out: &out, frames: None, progress: false })
+            .unwrap();
     let mut opts = pipeline::offline::PerceiveOptions::new(out.join("frames"), out.join("calibration.toml"), out.join("perceive"));
     opts.overlay_every = 0;
     opts.progress = false;

@@ -6,7 +6,7 @@
 
 use std::path::PathBuf;
 
-use scenarios::render_cmd::{RenderPass, run};
+use scenarios::render_pass::{RenderPass, run};
 
 fn mat4(v: &serde_json::Value) -> [[f64; 4]; 4] {
     let mut m = [[0.0; 4]; 4];

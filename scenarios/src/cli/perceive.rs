@@ -1,5 +1,5 @@
 //! `harvest-twin perceive`: the perception pipeline over a folder of frames
-//! (the offline runner of the `pipeline` crate).
+//! (the offline runner of the `pipeline` crate, [`pipeline::offline`]).
 
 use std::path::PathBuf;
 
@@ -49,7 +49,7 @@ pub fn run(a: &PerceiveArgs) -> Result<()> {
     opts.progress = !a.quiet;
     let report = pipeline::offline::perceive_folder(&opts).with_context(|| format!("perceive {}", a.images.display()))?;
     let t = &report.tracks.timing_ms;
-    scenarios::outln!(
+    crate::outln!(
         "perceived {}/{} frames: {} targets, {} valid tracks, median {:.1} ms per timestep -> {}",
         report.frames_ok,
         report.frames_total,
@@ -59,7 +59,7 @@ pub fn run(a: &PerceiveArgs) -> Result<()> {
         report.tracks_path.display()
     );
     for (name, ms) in &t.per_stage_median {
-        scenarios::outln!("  {name:18} {ms:8.2} ms");
+        crate::outln!("  {name:18} {ms:8.2} ms");
     }
     if !report.failures.is_empty() {
         for (i, e) in &report.failures {

@@ -28,7 +28,9 @@ use sim::target::{Obstacle, Target};
 use sim::world::WorldView;
 
 use crate::Scenario;
-use crate::mcap_out::{Cylinder, Recorder, SPEARS_TOPIC, TARGETS_TOPIC, TRACKS_TOPIC};
+use crate::closed_loop::online_calibration::OnlineCalibrator;
+use crate::io::calibration::calibration_toml;
+use crate::io::mcap_out::{Cylinder, Recorder, SPEARS_TOPIC, TARGETS_TOPIC, TRACKS_TOPIC};
 
 /// JPEG quality of the camera images in a run's recording.
 pub const RECORD_JPEG_QUALITY: u8 = 90;
@@ -122,7 +124,7 @@ pub struct PipelineTargets<'b> {
     overlay_at: Vec<u64>,
     log: PerceptionLog,
     recorder: Option<(std::path::PathBuf, Recorder<std::io::BufWriter<std::fs::File>>)>,
-    online: Option<crate::online_calibration::OnlineCalibrator>,
+    online: Option<OnlineCalibrator>,
 }
 
 impl<'b> PipelineTargets<'b> {
@@ -136,11 +138,11 @@ impl<'b> PipelineTargets<'b> {
         let mounts = &bed.enclosure.rig.cameras;
         let mut renderer = Renderer::new(&scenario.cameras, mounts.len()).context("creating the renderer")?;
         renderer.load_bed(bed);
-        let calibration = Calibration::from_toml_str(&crate::render_cmd::calibration_toml(scenario, bed))
+        let calibration = Calibration::from_toml_str(&calibration_toml(scenario, bed))
             .context("building the true calibration of the rendered cameras")?;
         let config: PipelineConfig = scenario.pipeline.clone();
         let cut_height_m = config.decision.cut_height_m;
-        let online = crate::online_calibration::OnlineCalibrator::new(scenario, &calibration)?;
+        let online = OnlineCalibrator::new(scenario, &calibration)?;
         let pipeline = Pipeline::new(online.as_ref().map_or(&calibration, |o| o.current()), config).context("scenario [pipeline]")?;
         Ok(Self {
             bed,
@@ -167,7 +169,7 @@ impl<'b> PipelineTargets<'b> {
 
     /// The online calibration of a `run.calibration = "online"` run (its attempts so far).
     #[must_use]
-    pub fn online_calibration(&self) -> Option<&crate::online_calibration::OnlineCalibrator> {
+    pub fn online_calibration(&self) -> Option<&OnlineCalibrator> {
         self.online.as_ref()
     }
 

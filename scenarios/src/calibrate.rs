@@ -12,31 +12,34 @@ use pipeline::calib::Calibration;
 use pipeline::online_calib::{self, CalibReport, OnlineCalibConfig};
 use serde::Serialize;
 
-/// Arguments of `harvest-twin calibrate`.
-#[derive(clap::Args)]
-pub struct CalibrateArgs {
-    /// Folder of frame folders `NNNNNN/cam0.png, cam1.png, cam2.png` (OUT/frames of
-    /// `harvest-twin render`; a render output folder holding `frames/` is accepted too).
-    #[arg(long)]
+/// What to calibrate from, and where to write (the arguments of `harvest-twin calibrate`).
+#[derive(Debug, Clone)]
+pub struct CalibrateOptions {
+    /// Folder of frame folders `NNNNNN/cam0.png, ...`, or a render output folder
+    /// holding `frames/`.
     pub images: PathBuf,
-    /// Prior calibration TOML (nominal or previous poses, the known K and distortion).
-    /// Its `[rig] baseline_m`, when present, is the camera-bar baseline that fixes the scale.
-    #[arg(long)]
+    /// Prior calibration TOML.
     pub prior: PathBuf,
     /// Output folder: calibration.toml and report.json.
-    #[arg(long)]
     pub out: PathBuf,
     /// First frame index to calibrate from (default: the first frame folder).
-    #[arg(long)]
     pub frame: Option<u64>,
-    /// Consecutive frames (from `--frame` on) adjusted together; the calibration is that
-    /// of the last. Default: 6, or as many consecutive frame folders as there are.
-    #[arg(long)]
+    /// Consecutive frames adjusted together (default: 6, or as many consecutive frame
+    /// folders as there are).
     pub timesteps: Option<usize>,
-    /// Calibration parameters (TOML of `pipeline::online_calib::OnlineCalibConfig`;
-    /// unknown keys are errors).
-    #[arg(long)]
+    /// Calibration parameters (TOML of `pipeline::online_calib::OnlineCalibConfig`).
     pub config: Option<PathBuf>,
+}
+
+/// What [`run`] did.
+#[derive(Debug)]
+pub struct CalibrateSummary {
+    /// The frame calibrated (the last of the timesteps).
+    pub frame: u64,
+    /// Timesteps adjusted together.
+    pub timesteps: usize,
+    /// The calibration's report (also in report.json).
+    pub report: CalibReport,
 }
 
 /// `report.json`.
@@ -70,12 +73,9 @@ fn load_grey(path: &Path) -> Result<image::GrayImage> {
     Ok(image::open(path).with_context(|| format!("cannot read image {}", path.display()))?.to_luma8())
 }
 
-/// Runs the command; prints a summary.
-///
-/// # Errors
-/// Unreadable or malformed inputs (the error names the file or key), and a calibration
-/// that fails (e.g. blank images, too few matches: the prior stays the calibration).
-pub fn run(a: &CalibrateArgs) -> Result<()> {
+/// The prior calibration and the calibration parameters (the baseline from the prior's
+/// `[rig]` when the parameters have none).
+fn load_prior_and_config(a: &CalibrateOptions) -> Result<(Calibration, OnlineCalibConfig)> {
     let prior_text = std::fs::read_to_string(&a.prior).with_context(|| format!("cannot read prior {}", a.prior.display()))?;
     let prior = Calibration::from_toml_str(&prior_text).with_context(|| format!("prior {}", a.prior.display()))?;
     let mut cfg = match &a.config {
@@ -88,9 +88,13 @@ pub fn run(a: &CalibrateArgs) -> Result<()> {
     if cfg.baseline_m.is_none() {
         cfg.baseline_m = rig_baseline_m(&a.prior, &prior_text)?;
     }
-    let frames_dir = if a.images.join("frames").is_dir() { a.images.join("frames") } else { a.images.clone() };
-    let frames = pipeline::offline::list_frames(&frames_dir).with_context(|| format!("images {}", frames_dir.display()))?;
-    let start = match a.frame {
+    Ok((prior, cfg))
+}
+
+/// The frame folders to calibrate from: `--timesteps` consecutive ones from `--frame`.
+fn select_frames(frames_dir: &Path, frame: Option<u64>, timesteps: Option<usize>) -> Result<Vec<(u64, PathBuf)>> {
+    let frames = pipeline::offline::list_frames(frames_dir).with_context(|| format!("images {}", frames_dir.display()))?;
+    let start = match frame {
         Some(f) => frames.iter().position(|(i, _)| *i == f).with_context(|| format!("{}: no frame folder {f:06}", frames_dir.display()))?,
         None => {
             if frames.is_empty() {
@@ -101,7 +105,7 @@ pub fn run(a: &CalibrateArgs) -> Result<()> {
     };
     // Consecutive frame folders from the first on.
     let run = frames[start..].iter().enumerate().take_while(|(k, (i, _))| *i == frames[start].0 + *k as u64).count();
-    let timesteps = match a.timesteps {
+    let timesteps = match timesteps {
         Some(0) => bail!("--timesteps 0: at least one frame is needed"),
         Some(t) if t > run => {
             bail!("--timesteps {t}: {} has only {run} consecutive frame folder(s) from {:06}", frames_dir.display(), frames[start].0)
@@ -109,10 +113,13 @@ pub fn run(a: &CalibrateArgs) -> Result<()> {
         Some(t) => t,
         None => run.min(6),
     };
-    let used = &frames[start..start + timesteps];
-    let index = used[timesteps - 1].0;
-    let mut paths: Vec<PathBuf> = Vec::with_capacity(3 * timesteps);
-    let mut images: Vec<[image::GrayImage; 3]> = Vec::with_capacity(timesteps);
+    Ok(frames[start..start + timesteps].to_vec())
+}
+
+/// The grey images of each used frame, in the prior's camera order, and their paths.
+fn load_images(a: &CalibrateOptions, prior: &Calibration, used: &[(u64, PathBuf)]) -> Result<(Vec<[image::GrayImage; 3]>, Vec<PathBuf>)> {
+    let mut paths: Vec<PathBuf> = Vec::with_capacity(3 * used.len());
+    let mut images: Vec<[image::GrayImage; 3]> = Vec::with_capacity(used.len());
     for (_, dir) in used {
         let p: Vec<PathBuf> = prior.cameras.iter().map(|c| dir.join(format!("{}.png", c.name))).collect();
         let grey = p.iter().map(|p| load_grey(p)).collect::<Result<Vec<_>>>()?;
@@ -120,6 +127,21 @@ pub fn run(a: &CalibrateArgs) -> Result<()> {
         images.push(grey.try_into().map_err(|_| anyhow::anyhow!("prior {}: {n} cameras, the calibration needs 3", a.prior.display()))?);
         paths.extend(p);
     }
+    Ok((images, paths))
+}
+
+/// Runs one calibration update and writes OUT/calibration.toml and OUT/report.json.
+///
+/// # Errors
+/// Unreadable or malformed inputs (the error names the file or key), and a calibration
+/// that fails (e.g. blank images, too few matches: the prior stays the calibration).
+pub fn run(a: &CalibrateOptions) -> Result<CalibrateSummary> {
+    let (prior, cfg) = load_prior_and_config(a)?;
+    let frames_dir = if a.images.join("frames").is_dir() { a.images.join("frames") } else { a.images.clone() };
+    let used = select_frames(&frames_dir, a.frame, a.timesteps)?;
+    let timesteps = used.len();
+    let index = used[timesteps - 1].0;
+    let (images, paths) = load_images(a, &prior, &used)?;
     let refs: Vec<[&image::GrayImage; 3]> = images.iter().map(|[x, y, z]| [x, y, z]).collect();
     let (calib, report) = online_calib::calibrate_sequence(&refs, &prior, &cfg).with_context(|| {
         format!("calibrating frames {:06}..={index:06} of {} (the prior stays the calibration)", used[0].0, frames_dir.display())
@@ -146,17 +168,5 @@ pub fn run(a: &CalibrateArgs) -> Result<()> {
     let report_path = a.out.join("report.json");
     let json = serde_json::to_string_pretty(&doc).context("serialising report.json")?;
     std::fs::write(&report_path, json).with_context(|| format!("cannot write {}", report_path.display()))?;
-    println!(
-        "calibrated frame {index:06} ({timesteps} timesteps): {} views, {} tracks, {} residuals, RMSE {:.3} -> {:.3} px, {:.1} ms; features {:?}, matches {:?} -> {}",
-        report.views,
-        report.tracks,
-        report.residuals,
-        report.rmse_initial_px,
-        report.rmse_final_px,
-        report.time_s * 1e3,
-        report.features_per_image,
-        report.matches_per_pair,
-        a.out.display()
-    );
-    Ok(())
+    Ok(CalibrateSummary { frame: index, timesteps, report })
 }

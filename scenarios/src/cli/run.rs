@@ -1,0 +1,71 @@
+//! `harvest-twin run`.
+
+use std::path::PathBuf;
+
+use anyhow::Result;
+
+use crate::Scenario;
+use crate::closed_loop::Perception;
+
+/// Arguments of `harvest-twin run`.
+#[derive(clap::Args)]
+pub struct RunArgs {
+    /// Scenario file (TOML), e.g. scenarios/default.toml.
+    scenario: PathBuf,
+    /// Where the robot's targets come from: the perception pipeline on the rendered
+    /// cameras (closed loop), or the ground truth (no rendering).
+    #[arg(long, value_enum, default_value = "pipeline")]
+    perception: Perception,
+    /// Output folder (created if missing).
+    #[arg(long)]
+    out: PathBuf,
+    /// Seed (overrides the scenario's run.seed).
+    #[arg(long)]
+    seed: Option<u64>,
+    /// Record the closed loop into this MCAP file (Foxglove schemas): camera images,
+    /// calibration, transforms with the robot, ground truth, tracks and targets.
+    #[arg(long)]
+    record: Option<PathBuf>,
+    /// No progress bar.
+    #[arg(long)]
+    quiet: bool,
+}
+
+/// Runs the scenario, prints a summary and the failed gates.
+///
+/// # Errors
+/// As [`crate::run::run_recorded`]; a failed gate of the scenario.
+pub fn run(a: &RunArgs) -> Result<()> {
+    let mut sc = Scenario::load(&a.scenario)?;
+    if let Some(seed) = a.seed {
+        sc.run.seed = seed;
+    }
+    let r = crate::run::run_recorded(&sc, a.perception, &a.out, !a.quiet, a.record.as_deref())?;
+    crate::outln!(
+        "`{}` seed {} ({}): success {:.1} % ({} of {}), collateral {:.1} %, harvested damage {:.1} %, {:.2} spears/s; recall {:.1} %, precision {:.1} %; real-time factor {:.2}; economic bar {}",
+        r.scenario,
+        r.seed,
+        r.targets_source,
+        100.0 * r.harvest.success_rate,
+        r.harvest.harvested,
+        r.spears.harvestable,
+        100.0 * r.harvest.collateral_damage_rate,
+        100.0 * r.harvest.harvested_damage_rate,
+        r.harvest.throughput_spears_per_s,
+        100.0 * r.perception.recall,
+        100.0 * r.perception.precision,
+        r.timing.real_time_factor,
+        if r.economic_bar_cleared { "cleared" } else { "not cleared" },
+    );
+    crate::outln!("report: {}", a.out.join("report.html").display());
+    if let Some(path) = &a.record {
+        crate::outln!("recording: {}", path.display());
+    }
+    if !r.gates_failed.is_empty() {
+        for g in &r.gates_failed {
+            eprintln!("FAILED {g}");
+        }
+        anyhow::bail!("{} gate(s) of {} failed", r.gates_failed.len(), a.scenario.display());
+    }
+    Ok(())
+}

@@ -1,0 +1,100 @@
+//! `harvest-twin sweep` and `harvest-twin sweep-merge`.
+
+use std::path::PathBuf;
+
+use anyhow::Result;
+
+use crate::sweep::{GateFailure, SweepOptions};
+
+/// Arguments of `harvest-twin sweep`.
+#[derive(clap::Args)]
+pub struct SweepArgs {
+    /// Sweep file (TOML), e.g. sweeps/speed.toml.
+    sweep: PathBuf,
+    /// Output folder (created if missing; a re-run resumes, skipping finished runs).
+    #[arg(long)]
+    out: PathBuf,
+    /// Runs in parallel (default: the number of cores).
+    #[arg(long)]
+    jobs: Option<usize>,
+    /// Only this deterministic slice K/N of the runs (run index % N == K), for job arrays.
+    #[arg(long, value_parser = super::args::parse_shard, default_value = "0/1")]
+    shard: (usize, usize),
+    /// Run at most this many of the runs still to do, then write the outputs.
+    #[arg(long)]
+    max_runs: Option<usize>,
+    /// No progress bar.
+    #[arg(long)]
+    quiet: bool,
+}
+
+/// Arguments of `harvest-twin sweep-merge`.
+#[derive(clap::Args)]
+pub struct SweepMergeArgs {
+    /// Output folder of the merged sweep.
+    out: PathBuf,
+    /// Output folders of the shards.
+    #[arg(required = true)]
+    dirs: Vec<PathBuf>,
+}
+
+/// Runs (or resumes) the sweep, prints a summary and the failed gates.
+///
+/// # Errors
+/// As [`crate::sweep::run_sweep`]; a failed gate of a recorded run.
+pub fn run(a: &SweepArgs) -> Result<()> {
+    let jobs = a.jobs.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, std::num::NonZero::get));
+    let s = crate::sweep::run_sweep(&SweepOptions {
+        sweep: a.sweep.clone(),
+        out: a.out.clone(),
+        jobs,
+        shard: a.shard,
+        max_runs: a.max_runs,
+        progress: !a.quiet,
+    })?;
+    crate::outln!(
+        "sweep {}: {} runs done, {} skipped (already recorded), {} failed, of {} in shard {}/{}; {:.1} bed-metres in {:.1} s = {:.1} simulated bed-metres per wall-minute ({jobs} jobs) -> {}",
+        a.sweep.display(),
+        s.done,
+        s.skipped,
+        s.failed,
+        s.planned,
+        a.shard.0,
+        a.shard.1,
+        s.bed_m,
+        s.wall_s,
+        s.bed_m_per_wall_min,
+        s.report.display()
+    );
+    print_gate_failures(&s.gate_failures)
+}
+
+/// Merges the shards, prints a summary and the failed gates.
+///
+/// # Errors
+/// As [`crate::sweep::merge`]; a failed gate of a recorded run.
+pub fn merge(a: &SweepMergeArgs) -> Result<()> {
+    let s = crate::sweep::merge(&a.out, &a.dirs)?;
+    crate::outln!(
+        "sweep-merge: {} of {} runs recorded ({} missing, {} duplicates dropped, {} failed) -> {}",
+        s.recorded,
+        s.planned,
+        s.planned - s.recorded,
+        s.duplicates,
+        s.failed,
+        s.report.display()
+    );
+    print_gate_failures(&s.gate_failures)
+}
+
+/// Prints each failed gate; an error when there is one.
+fn print_gate_failures(failures: &[GateFailure]) -> Result<()> {
+    if failures.is_empty() {
+        return Ok(());
+    }
+    for f in failures {
+        eprintln!("FAILED run {} ({}): {}", f.run, f.key, f.message);
+    }
+    let runs: std::collections::BTreeSet<usize> = failures.iter().map(|f| f.run).collect();
+    anyhow::bail!("{} gate failure(s) in {} run(s)", failures.len(), runs.len())
+}

@@ -1,0 +1,16 @@
+//! The closed loop (DESIGN §1) shared by `run` and `sweep`: the robot's targets
+//! ([`perception`]) from the perception pipeline on the rendered cameras ([`targets`],
+//! with the online calibration of [`online_calibration`]) or from the ground truth (the
+//! oracle), one simulated run of a scenario ([`simulation`]) and its `report.json`
+//! ([`report`]).
+
+pub mod online_calibration;
+pub mod perception;
+pub mod report;
+pub mod simulation;
+pub mod targets;
+
+pub use perception::Perception;
+pub use report::{HarvestReport, Report, SpearCounts, SpearFate, Timing};
+pub use simulation::{RunResult, simulate, simulate_full, simulate_recorded};
+pub use targets::{IssuedTarget, OverlayFrame, PerceptionLog, PipelineTargets, TrackSeen};

@@ -1,0 +1,112 @@
+//! `report.json` of a closed-loop run: spear counts, the harvest and perception scores
+//! (DESIGN §6), timing, the calibration's history, the gates and each spear's fate.
+
+use serde::Serialize;
+
+use crate::closed_loop::online_calibration::CalibrationSummary;
+use crate::perception_score::PerceptionReport;
+
+/// `report.json`.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Report {
+    /// Scenario name.
+    pub scenario: String,
+    /// Seed used.
+    pub seed: u64,
+    /// Targets source (`pipeline` or `oracle`), also `perception.source`.
+    pub targets_source: String,
+    /// Spear counts.
+    pub spears: SpearCounts,
+    /// Harvest scores (DESIGN §6).
+    pub harvest: HarvestReport,
+    /// Perception scores against ground truth (DESIGN §6).
+    pub perception: PerceptionReport,
+    /// Timing (wall-clock figures: the only part of the report that differs between
+    /// two runs of the same scenario and seed, with a fixed `run.pipeline_latency_s`).
+    pub timing: Timing,
+    /// The pipeline's calibration: `true`, or `online` with its attempts and its pose
+    /// errors against the true mounts (`run.calibration`); `none` for the oracle.
+    pub calibration: CalibrationSummary,
+    /// > 85 % success, <= 5 % collateral, <= 5 % harvested damage.
+    pub economic_bar_cleared: bool,
+    /// The scenario's `[gate]` checks that failed (empty: passed or no gate).
+    pub gates_failed: Vec<String>,
+    /// Each spear's fate, in the bed's order.
+    pub fates: Vec<SpearFate>,
+}
+
+/// Spear counts.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct SpearCounts {
+    /// All spears.
+    pub total: usize,
+    /// Harvestable spears.
+    pub harvestable: usize,
+}
+
+/// Harvest scores.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct HarvestReport {
+    /// Harvestable spears in a tray undamaged / harvestable spears.
+    pub success_rate: f64,
+    /// Harvestable spears in a tray undamaged.
+    pub harvested: usize,
+    /// Harvestable spears not harvested.
+    pub missed: usize,
+    /// Non-target spears touched or cut / non-target spears.
+    pub collateral_damage_rate: f64,
+    /// Damaged / spears in a tray.
+    pub harvested_damage_rate: f64,
+    /// Harvested spears per second of the harvesting window.
+    pub throughput_spears_per_s: f64,
+    /// Mean swing duration (decision to release), s.
+    pub mean_cycle_time_s: f64,
+    /// RMS cut-height error of cut targets, mm.
+    pub cut_height_error_mm_rmse: f64,
+}
+
+/// Timing.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Timing {
+    /// Wall-clock time of the run, s.
+    pub wall_s: f64,
+    /// Simulated time, s.
+    pub sim_s: f64,
+    /// sim_s / wall_s.
+    pub real_time_factor: f64,
+    /// Median wall time of a three-camera render, ms (null for the oracle).
+    pub render_ms_median: Option<f64>,
+    /// Median wall time of a pipeline step, ms (null for the oracle).
+    pub pipeline_ms_median: Option<f64>,
+    /// Median of each pipeline stage, ms.
+    pub pipeline_stage_ms_median: std::collections::BTreeMap<String, f64>,
+    /// GPU adapter that rendered (null for the oracle).
+    pub adapter: Option<String>,
+}
+
+/// One spear's fate.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct SpearFate {
+    /// Spear id.
+    pub id: u32,
+    /// Base position, world frame, m.
+    pub base_m: [f64; 2],
+    /// True height, m.
+    pub height_m: f64,
+    /// In the harvest window and upright enough.
+    pub harvestable: bool,
+    /// Where it ended.
+    pub fate: sim::outcome::Fate,
+    /// Damaged (bent, bruised, or hit water too fast).
+    pub damaged: bool,
+    /// A target of the source was associated with it.
+    pub targeted: bool,
+    /// A target matched it within the perception match radius.
+    pub detected: bool,
+    /// Estimated height of the matched target, m.
+    pub estimated_height_m: Option<f64>,
+    /// Cut height above the base, m.
+    pub cut_height_m: Option<f64>,
+    /// Touched by the tool while not the target.
+    pub collateral_contact: bool,
+}

@@ -1,0 +1,217 @@
+//! One closed-loop run of a scenario, nothing written: the bed generated, the harvester
+//! simulated with the robot's targets from the chosen source (the pipeline on the
+//! rendered cameras, or the oracle), and the run scored into its [`Report`].
+
+use std::collections::BTreeMap;
+use std::path::Path;
+use std::time::Instant;
+
+use anyhow::{Context, Result};
+use sim::oracle::OracleTargets;
+use sim::runner::{RunConfig, RunOutcome};
+
+use crate::Scenario;
+use crate::closed_loop::online_calibration::CalibrationSummary;
+use crate::closed_loop::perception::Perception;
+use crate::closed_loop::report::{HarvestReport, Report, SpearCounts, SpearFate, Timing};
+use crate::closed_loop::targets::{PerceptionLog, PipelineTargets};
+use crate::perception_score::{Estimate, PerceptionReport, percentile};
+
+/// A whole run: the report, the simulation's outcome and the perception's log.
+#[derive(Debug, Clone)]
+pub struct RunResult {
+    /// The report (also report.json).
+    pub report: Report,
+    /// Per-spear outcomes and events.
+    pub outcome: RunOutcome,
+    /// The pipeline's log (empty for the oracle).
+    pub log: PerceptionLog,
+}
+
+/// Overlays kept for the report: frames at these fractions of the pass.
+const OVERLAY_FRACTIONS: [f64; 4] = [0.2, 0.4, 0.6, 0.8];
+
+/// What the harvester did with one targets source, before scoring.
+struct Perceived {
+    outcome: RunOutcome,
+    /// The targets the robot got.
+    targets: Vec<Estimate>,
+    /// The pipeline's valid tracks (none for the oracle).
+    tracks: Vec<Estimate>,
+    /// Latency of each step or target, ms.
+    latencies_ms: Vec<f64>,
+    log: PerceptionLog,
+    adapter: Option<String>,
+    calibration: CalibrationSummary,
+}
+
+/// Runs a scenario and returns the report and the full outcome (nothing written).
+///
+/// # Errors
+/// Bed generation, renderer or pipeline set-up, invalid robot/tractor parameters.
+pub fn simulate(scenario: &Scenario, perception: Perception, progress: bool) -> Result<(Report, RunOutcome)> {
+    let r = simulate_full(scenario, perception, progress)?;
+    Ok((r.report, r.outcome))
+}
+
+/// Runs a scenario and returns everything it produced (nothing written).
+///
+/// # Errors
+/// As [`simulate`].
+pub fn simulate_full(scenario: &Scenario, perception: Perception, progress: bool) -> Result<RunResult> {
+    simulate_recorded(scenario, perception, progress, None)
+}
+
+/// As [`simulate_full`], and with the pipeline records every frame into the MCAP file
+/// `record` (camera images, calibration, transforms including the robot's platform,
+/// ground-truth spear pieces, the pipeline's tracks and targets).
+///
+/// # Errors
+/// As [`simulate`]; a recording asked of the oracle (it renders nothing); a recording
+/// that cannot be written.
+pub fn simulate_recorded(scenario: &Scenario, perception: Perception, progress: bool, record: Option<&Path>) -> Result<RunResult> {
+    if record.is_some() && perception == Perception::Oracle {
+        anyhow::bail!("--record needs the cameras: use --perception pipeline (the oracle renders nothing)");
+    }
+    let seed = scenario.run.seed;
+    let bed = scenes::generate(&scenario.bed, seed).context("generating the bed")?;
+    let bar = crate::progress::bar(progress, 1000, perception.name());
+    let config = RunConfig {
+        bed: &bed,
+        tractor: &scenario.tractor,
+        robot: &scenario.robot,
+        physics: &scenario.physics,
+        duration_s: scenario.run.duration_s.map(f64::from),
+    };
+    let wall = Instant::now();
+    let mut on_progress = |f: f64| bar.set_position((f * 1000.0) as u64);
+    let perceived = match perception {
+        Perception::Oracle => run_oracle(scenario, &config, &mut on_progress)?,
+        Perception::Pipeline => run_pipeline(scenario, &config, &mut on_progress, record)?,
+    };
+    let wall_s = wall.elapsed().as_secs_f64();
+    bar.finish_and_clear();
+    let (mut perception_report, matched) =
+        crate::perception_score::score(perception.name(), &bed, &perceived.targets, &perceived.tracks, &perceived.latencies_ms);
+    perception_report.frames = perceived.log.frames;
+    perception_report.frames_failed = perceived.log.failures.len();
+    let fates = spear_fates(&bed, &perceived, &matched);
+    let mut report = build_report(scenario, perception, perceived.outcome.sim_s, wall_s, perception_report, fates, &perceived);
+    report.gates_failed = scenario.gate.failures(&serde_json::to_value(&report)?);
+    Ok(RunResult { report, outcome: perceived.outcome, log: perceived.log })
+}
+
+/// The run with ground-truth targets (the scenario's `[oracle]` noise and latency).
+fn run_oracle(scenario: &Scenario, config: &RunConfig<'_>, on_progress: &mut dyn FnMut(f64)) -> Result<Perceived> {
+    let mut source = OracleTargets::new(config.bed, &scenario.tractor, &scenario.oracle, scenario.run.seed);
+    let outcome = sim::runner::run(config, &mut source, on_progress).context("running the harvester")?;
+    let targets: Vec<Estimate> = source
+        .targets()
+        .iter()
+        .map(|t| Estimate { xy_m: [f64::from(t.cut_point_m.x), f64::from(t.cut_point_m.y)], height_m: f64::from(t.height_m) })
+        .collect();
+    let latencies_ms = vec![scenario.oracle.latency_s * 1e3; targets.len()];
+    let mut calibration = CalibrationSummary::truth();
+    calibration.source = "none".into();
+    Ok(Perceived { outcome, targets, tracks: Vec::new(), latencies_ms, log: PerceptionLog::default(), adapter: None, calibration })
+}
+
+/// The closed loop: the pipeline on the rendered cameras, recorded into `record`.
+fn run_pipeline(scenario: &Scenario, config: &RunConfig<'_>, on_progress: &mut dyn FnMut(f64), record: Option<&Path>) -> Result<Perceived> {
+    let frames = f64::from(scenario.duration_s()) * f64::from(scenario.run.camera_rate_hz);
+    let overlay_frames = OVERLAY_FRACTIONS.iter().map(|f| (f * frames).round() as u64).collect();
+    let mut source = PipelineTargets::new(scenario, config.bed, overlay_frames)?;
+    if let Some(path) = record {
+        source.record_to(path)?;
+    }
+    let adapter = source.adapter_name().to_owned();
+    let outcome = sim::runner::run(config, &mut source, on_progress).context("running the closed loop")?;
+    source.finish_recording()?;
+    let calibration = source.online_calibration().map_or_else(CalibrationSummary::truth, |online| online.summary());
+    let log = source.into_log();
+    let targets: Vec<Estimate> = log.targets.iter().map(|t| Estimate { xy_m: t.xy_m, height_m: t.height_m }).collect();
+    let tracks: Vec<Estimate> = log.tracks.values().map(|t| Estimate { xy_m: t.xy_m, height_m: t.height_m }).collect();
+    let latencies_ms: Vec<f64> = match scenario.run.pipeline_latency_s {
+        Some(l) => vec![l * 1e3; log.step_ms.len()],
+        None => log.step_ms.clone(),
+    };
+    Ok(Perceived { outcome, targets, tracks, latencies_ms, log, adapter: Some(adapter), calibration })
+}
+
+/// Each spear's fate, in the bed's order; `matched` is the target matched to each spear.
+fn spear_fates(bed: &scenes::Bed, p: &Perceived, matched: &[Option<usize>]) -> Vec<SpearFate> {
+    bed.spears
+        .iter()
+        .zip(&p.outcome.spears)
+        .zip(matched)
+        .map(|((sp, o), m)| SpearFate {
+            id: sp.id,
+            base_m: [f64::from(sp.base_m.x), f64::from(sp.base_m.y)],
+            height_m: f64::from(sp.height_m),
+            harvestable: sp.harvestable,
+            fate: o.fate,
+            damaged: o.damaged,
+            targeted: o.targeted,
+            detected: m.is_some(),
+            estimated_height_m: m.and_then(|j| p.targets.get(j)).map(|t| t.height_m),
+            cut_height_m: o.cut_height_m,
+            collateral_contact: o.collateral_contact,
+        })
+        .collect()
+}
+
+/// The median of each pipeline stage over the steps, ms.
+fn stage_medians(log: &PerceptionLog) -> BTreeMap<String, f64> {
+    let mut stage_ms = BTreeMap::new();
+    if !log.stages.is_empty() {
+        for (k, name) in log.stages[0].named().iter().map(|(n, _)| *n).enumerate() {
+            let v: Vec<f64> = log.stages.iter().map(|st| st.named()[k].1).collect();
+            stage_ms.insert(name.to_owned(), percentile(&v, 0.5));
+        }
+    }
+    stage_ms
+}
+
+/// The report of a run, its gates not yet checked.
+fn build_report(
+    scenario: &Scenario,
+    perception: Perception,
+    sim_s: f64,
+    wall_s: f64,
+    perception_report: PerceptionReport,
+    fates: Vec<SpearFate>,
+    p: &Perceived,
+) -> Report {
+    let s = &p.outcome.scores;
+    let log = &p.log;
+    Report {
+        scenario: scenario.name.clone(),
+        seed: scenario.run.seed,
+        targets_source: perception.name().into(),
+        spears: SpearCounts { total: s.total, harvestable: s.harvestable },
+        harvest: HarvestReport {
+            success_rate: s.success_rate,
+            harvested: s.harvested,
+            missed: s.missed,
+            collateral_damage_rate: s.collateral_damage_rate,
+            harvested_damage_rate: s.harvested_damage_rate,
+            throughput_spears_per_s: s.throughput_spears_per_s,
+            mean_cycle_time_s: s.mean_cycle_time_s,
+            cut_height_error_mm_rmse: s.cut_height_error_mm_rmse,
+        },
+        perception: perception_report,
+        timing: Timing {
+            wall_s,
+            sim_s,
+            real_time_factor: if wall_s > 0.0 { sim_s / wall_s } else { 0.0 },
+            render_ms_median: (!log.render_ms.is_empty()).then(|| percentile(&log.render_ms, 0.5)),
+            pipeline_ms_median: (!log.step_ms.is_empty()).then(|| percentile(&log.step_ms, 0.5)),
+            pipeline_stage_ms_median: stage_medians(log),
+            adapter: p.adapter.clone(),
+        },
+        calibration: p.calibration.clone(),
+        economic_bar_cleared: s.economic_bar_cleared,
+        gates_failed: Vec::new(),
+        fates,
+    }
+}
