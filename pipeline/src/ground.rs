@@ -177,6 +177,18 @@ fn check_size(camera: &Camera, w: u32, h: u32) -> Result<(), GroundError> {
 /// Marker of a grid cell the camera does not see.
 const OUTSIDE: u32 = u32::MAX;
 
+/// The fixed-point bilinear blend of a 2x2 neighbourhood `[top-left, top-right,
+/// bottom-left, bottom-right]` with weights `(wx, wy)` in 1/256 (towards the right and
+/// the bottom), rounded to nearest: the one kernel of every gather of [`GroundWarpMap`].
+/// For samples of at most 255 the result is at most 255.
+#[inline]
+fn bilinear(quad: [u32; 4], w: [u8; 2]) -> u32 {
+    let (wx, wy) = (u32::from(w[0]), u32::from(w[1]));
+    let top = quad[0] * (256 - wx) + quad[1] * wx;
+    let bot = quad[2] * (256 - wx) + quad[3] * wx;
+    (top * (256 - wy) + bot * wy + (1 << 15)) >> 16
+}
+
 /// A precomputed backward warp of one camera onto a ground grid: for every cell the
 /// top-left source pixel (inside a crop rectangle) and 8-bit bilinear weights.
 #[derive(Debug, Clone)]
@@ -309,12 +321,10 @@ impl GroundWarpMap {
                     *d = 0;
                     continue;
                 };
-                let (wx, wy) = (u32::from(w[0]), u32::from(w[1]));
-                let top = u32::from(top_row[0]) * (256 - wx) + u32::from(top_row[1]) * wx;
-                let bot = u32::from(bot_row[0]) * (256 - wx) + u32::from(bot_row[1]) * wx;
+                let quad = [top_row[0], top_row[1], bot_row[0], bot_row[1]].map(u32::from);
                 #[allow(clippy::cast_possible_truncation)]
                 {
-                    *d = ((top * (256 - wy) + bot * wy + (1 << 15)) >> 16) as u8;
+                    *d = bilinear(quad, *w) as u8;
                 }
             }
         });
@@ -331,12 +341,10 @@ impl GroundWarpMap {
                 continue;
             }
             let i = i as usize;
-            let (wx, wy) = (u32::from(w[0]), u32::from(w[1]));
-            let top = sample(i) * (256 - wx) + sample(i + 1) * wx;
-            let bot = sample(i + cw) * (256 - wx) + sample(i + cw + 1) * wx;
+            let quad = [sample(i), sample(i + 1), sample(i + cw), sample(i + cw + 1)];
             #[allow(clippy::cast_possible_truncation)]
             {
-                *d = ((top * (256 - wy) + bot * wy + (1 << 15)) >> 16).min(255) as u8;
+                *d = bilinear(quad, *w).min(255) as u8;
             }
         }
     }
@@ -381,14 +389,12 @@ impl GroundWarpMap {
                     *d = 0;
                     continue;
                 };
-                let (wx, wy) = (u32::from(w[0]), u32::from(w[1]));
                 let mut rgb = [0u8; 3];
                 for (c, v) in rgb.iter_mut().enumerate() {
-                    let top = u32::from(p0[c]) * (256 - wx) + u32::from(p0[3 + c]) * wx;
-                    let bot = u32::from(p1[c]) * (256 - wx) + u32::from(p1[3 + c]) * wx;
+                    let quad = [p0[c], p0[3 + c], p1[c], p1[3 + c]].map(u32::from);
                     #[allow(clippy::cast_possible_truncation)]
                     {
-                        *v = ((top * (256 - wy) + bot * wy + (1 << 15)) >> 16).min(255) as u8;
+                        *v = bilinear(quad, *w).min(255) as u8;
                     }
                 }
                 *d = colour(rgb);
