@@ -97,10 +97,7 @@ pub fn adjust(
     if let Some(o) = obs.iter().find(|o| o.camera >= nc || o.timestep >= nk || o.point >= points.len()) {
         return Err(format!("observation {o:?} out of range"));
     }
-    let np = 6 * (nc - 1 + nk - 1);
-    // Column offsets of the free pose blocks.
-    let mount_col = |c: usize| (c > 0).then(|| 6 * (c - 1));
-    let motion_col = |k: usize| (k > 0).then(|| 6 * (nc - 1) + 6 * (k - 1));
+    let layout = Layout { nc, np: 6 * (nc - 1 + nk - 1) };
     let mut by_point: Vec<Vec<usize>> = vec![Vec::new(); points.len()];
     for (i, o) in obs.iter().enumerate() {
         by_point[o.point].push(i);
@@ -111,121 +108,19 @@ pub fn adjust(
     let mut current = cost(mounts, motions, points, obs, k);
     let mut lambda = 1e-4;
     let mut iterations = 0;
-    // Normal equations, allocated once and cleared per iteration; Wᵀ per point (3 × np)
-    // holds the point–pose blocks.
-    let mut hpp = DMatrix::<f64>::zeros(np, np);
-    let mut gp = DVector::<f64>::zeros(np);
-    let mut v_blocks = vec![Matrix3::<f64>::zeros(); points.len()];
-    let mut gl = vec![Vector3::<f64>::zeros(); points.len()];
-    let mut wt_blocks = vec![DMatrix::<f64>::zeros(3, np); points.len()];
+    let mut eq = NormalEquations::new(layout.np, points.len());
     for _ in 0..params.max_iterations {
         iterations += 1;
-        // Huber-reweighted normal equations at the current estimate.
-        hpp.fill(0.0);
-        gp.fill(0.0);
-        v_blocks.iter_mut().for_each(|v| v.fill(0.0));
-        gl.iter_mut().for_each(|g| g.fill(0.0));
-        wt_blocks.iter_mut().for_each(|w| w.fill(0.0));
-        for (j, list) in by_point.iter().enumerate() {
-            for &i in list {
-                let o = &obs[i];
-                let (mount, motion) = (&mounts[o.camera], &motions[o.timestep]);
-                let q = motion.r * points[j] + motion.t;
-                let y = mount.r * q + mount.t;
-                if y.z <= 1e-9 {
-                    continue;
-                }
-                let r = Vector2::new(y.x / y.z, y.y / y.z) - o.x;
-                let n = r.norm();
-                let w = if n <= k { 1.0 } else { k / n };
-                let jp = Matrix2x3::new(1.0 / y.z, 0.0, -y.x / (y.z * y.z), 0.0, 1.0 / y.z, -y.y / (y.z * y.z));
-                // d y / d point, d y / d mount increment, d y / d motion increment.
-                let jl = jp * (mount.r * motion.r);
-                let mut blocks: [(Option<usize>, SMatrix<f64, 2, 6>); 2] = [(None, SMatrix::zeros()), (None, SMatrix::zeros())];
-                if let Some(col) = mount_col(o.camera) {
-                    let mut d = SMatrix::<f64, 3, 6>::zeros();
-                    d.fixed_view_mut::<3, 3>(0, 0).copy_from(&Matrix3::identity());
-                    d.fixed_view_mut::<3, 3>(0, 3).copy_from(&(-y.cross_matrix()));
-                    blocks[0] = (Some(col), jp * d);
-                }
-                if let Some(col) = motion_col(o.timestep) {
-                    let mut d = SMatrix::<f64, 3, 6>::zeros();
-                    d.fixed_view_mut::<3, 3>(0, 0).copy_from(&mount.r);
-                    d.fixed_view_mut::<3, 3>(0, 3).copy_from(&(-mount.r * q.cross_matrix()));
-                    blocks[1] = (Some(col), jp * d);
-                }
-                v_blocks[j] += w * jl.transpose() * jl;
-                gl[j] += w * jl.transpose() * r;
-                for (ca, ja) in blocks.iter().filter_map(|(c, m)| c.map(|c| (c, m))) {
-                    let mut g = gp.rows_mut(ca, 6);
-                    g += w * ja.transpose() * r;
-                    let mut wb = wt_blocks[j].view_mut((0, ca), (3, 6));
-                    wb += w * jl.transpose() * ja;
-                    for (cb, jb) in blocks.iter().filter_map(|(c, m)| c.map(|c| (c, m))) {
-                        let mut h = hpp.view_mut((ca, cb), (6, 6));
-                        h += w * ja.transpose() * jb;
-                    }
-                }
-            }
-        }
+        eq.build(mounts, motions, points, obs, &by_point, k, &layout);
         // Levenberg–Marquardt: damp, reduce, solve; retry with more damping until the
         // cost decreases.
         let mut accepted = false;
         for _ in 0..10 {
-            let mut s = hpp.clone();
-            for d in 0..np {
-                s[(d, d)] += lambda * (hpp[(d, d)] + 1e-9);
-            }
-            let mut b = -gp.clone();
-            let mut v_inv = Vec::with_capacity(points.len());
-            for j in 0..points.len() {
-                let mut v = v_blocks[j];
-                for d in 0..3 {
-                    v[(d, d)] += lambda * v[(d, d)] + 1e-12;
-                }
-                let inv = v.try_inverse().unwrap_or_else(Matrix3::zeros);
-                if np > 0 {
-                    // S -= W V⁻¹ Wᵀ and b += W V⁻¹ g_l, in place (V⁻¹ is symmetric).
-                    let a = inv * &wt_blocks[j];
-                    s.gemm_tr(-1.0, &a, &wt_blocks[j], 1.0);
-                    b.gemv_tr(1.0, &a, &gl[j], 1.0);
-                }
-                v_inv.push(inv);
-            }
-            let dp = if np > 0 {
-                match s.cholesky() {
-                    Some(ch) => ch.solve(&b),
-                    None => {
-                        lambda *= 10.0;
-                        continue;
-                    }
-                }
-            } else {
-                DVector::zeros(0)
+            let Some((dp, v_inv)) = eq.solve(lambda) else {
+                lambda *= 10.0;
+                continue;
             };
-            let new_mounts: Vec<CamFromWorld> = mounts
-                .iter()
-                .enumerate()
-                .map(|(c, m)| mount_col(c).map_or(*m, |col| apply_step(m, &dp.as_slice()[col..col + 6])))
-                .collect();
-            let new_motions: Vec<CamFromWorld> = motions
-                .iter()
-                .enumerate()
-                .map(|(t, m)| motion_col(t).map_or(*m, |col| apply_step(m, &dp.as_slice()[col..col + 6])))
-                .collect();
-            let new_points: Vec<Vector3<f64>> = points
-                .iter()
-                .enumerate()
-                .map(|(j, p)| {
-                    let wtd = if np > 0 {
-                        let v = &wt_blocks[j] * &dp;
-                        Vector3::new(v[0], v[1], v[2])
-                    } else {
-                        Vector3::zeros()
-                    };
-                    p - v_inv[j] * (gl[j] + wtd)
-                })
-                .collect();
+            let (new_mounts, new_motions, new_points) = eq.stepped(mounts, motions, points, &dp, &v_inv, &layout);
             let new_cost = cost(&new_mounts, &new_motions, &new_points, obs, k);
             if new_cost.is_finite() && new_cost < current {
                 mounts.copy_from_slice(&new_mounts);
@@ -248,6 +143,179 @@ pub fn adjust(
         }
     }
     finite(mounts, motions, points).map(|()| iterations)
+}
+
+/// Where the free pose blocks sit among the `np` pose parameters: mounts 1.. first, then
+/// motions 1.. (mount 0 and motion 0 are the gauge).
+struct Layout {
+    /// Cameras (mounts).
+    nc: usize,
+    /// Free pose parameters, 6 per free mount and motion.
+    np: usize,
+}
+
+impl Layout {
+    /// Column of mount `c`'s block, `None` for the fixed mount 0.
+    fn mount_col(&self, c: usize) -> Option<usize> {
+        (c > 0).then(|| 6 * (c - 1))
+    }
+
+    /// Column of motion `k`'s block, `None` for the fixed motion 0.
+    fn motion_col(&self, k: usize) -> Option<usize> {
+        (k > 0).then(|| 6 * (self.nc - 1) + 6 * (k - 1))
+    }
+}
+
+/// The Huber-reweighted normal equations at the current estimate, allocated once per
+/// adjustment and refilled per iteration: the pose block `hpp` and gradient `gp`, per
+/// point its 3 × 3 block V, gradient and Wᵀ (3 × np, the point–pose blocks).
+struct NormalEquations {
+    hpp: DMatrix<f64>,
+    gp: DVector<f64>,
+    v_blocks: Vec<Matrix3<f64>>,
+    gl: Vec<Vector3<f64>>,
+    wt_blocks: Vec<DMatrix<f64>>,
+}
+
+impl NormalEquations {
+    fn new(np: usize, n_points: usize) -> Self {
+        Self {
+            hpp: DMatrix::<f64>::zeros(np, np),
+            gp: DVector::<f64>::zeros(np),
+            v_blocks: vec![Matrix3::<f64>::zeros(); n_points],
+            gl: vec![Vector3::<f64>::zeros(); n_points],
+            wt_blocks: vec![DMatrix::<f64>::zeros(3, np); n_points],
+        }
+    }
+
+    /// Clears and accumulates the equations of every observation (point by point).
+    #[allow(clippy::too_many_arguments)]
+    fn build(
+        &mut self,
+        mounts: &[CamFromWorld],
+        motions: &[CamFromWorld],
+        points: &[Vector3<f64>],
+        obs: &[RigObservation],
+        by_point: &[Vec<usize>],
+        k: f64,
+        layout: &Layout,
+    ) {
+        self.hpp.fill(0.0);
+        self.gp.fill(0.0);
+        self.v_blocks.iter_mut().for_each(|v| v.fill(0.0));
+        self.gl.iter_mut().for_each(|g| g.fill(0.0));
+        self.wt_blocks.iter_mut().for_each(|w| w.fill(0.0));
+        for (j, list) in by_point.iter().enumerate() {
+            for &i in list {
+                let o = &obs[i];
+                let (mount, motion) = (&mounts[o.camera], &motions[o.timestep]);
+                let q = motion.r * points[j] + motion.t;
+                let y = mount.r * q + mount.t;
+                if y.z <= 1e-9 {
+                    continue;
+                }
+                let r = Vector2::new(y.x / y.z, y.y / y.z) - o.x;
+                let n = r.norm();
+                let w = if n <= k { 1.0 } else { k / n };
+                let jp = Matrix2x3::new(1.0 / y.z, 0.0, -y.x / (y.z * y.z), 0.0, 1.0 / y.z, -y.y / (y.z * y.z));
+                // d y / d point, d y / d mount increment, d y / d motion increment.
+                let jl = jp * (mount.r * motion.r);
+                let mut blocks: [(Option<usize>, SMatrix<f64, 2, 6>); 2] = [(None, SMatrix::zeros()), (None, SMatrix::zeros())];
+                if let Some(col) = layout.mount_col(o.camera) {
+                    let mut d = SMatrix::<f64, 3, 6>::zeros();
+                    d.fixed_view_mut::<3, 3>(0, 0).copy_from(&Matrix3::identity());
+                    d.fixed_view_mut::<3, 3>(0, 3).copy_from(&(-y.cross_matrix()));
+                    blocks[0] = (Some(col), jp * d);
+                }
+                if let Some(col) = layout.motion_col(o.timestep) {
+                    let mut d = SMatrix::<f64, 3, 6>::zeros();
+                    d.fixed_view_mut::<3, 3>(0, 0).copy_from(&mount.r);
+                    d.fixed_view_mut::<3, 3>(0, 3).copy_from(&(-mount.r * q.cross_matrix()));
+                    blocks[1] = (Some(col), jp * d);
+                }
+                self.v_blocks[j] += w * jl.transpose() * jl;
+                self.gl[j] += w * jl.transpose() * r;
+                for (ca, ja) in blocks.iter().filter_map(|(c, m)| c.map(|c| (c, m))) {
+                    let mut g = self.gp.rows_mut(ca, 6);
+                    g += w * ja.transpose() * r;
+                    let mut wb = self.wt_blocks[j].view_mut((0, ca), (3, 6));
+                    wb += w * jl.transpose() * ja;
+                    for (cb, jb) in blocks.iter().filter_map(|(c, m)| c.map(|c| (c, m))) {
+                        let mut h = self.hpp.view_mut((ca, cb), (6, 6));
+                        h += w * ja.transpose() * jb;
+                    }
+                }
+            }
+        }
+    }
+
+    /// The pose step at damping `lambda`: the points eliminated by their damped 3 × 3
+    /// blocks (Schur complement) and the reduced system solved by Cholesky; with the damped
+    /// blocks' inverses for the back-substitution. `None` when the reduced system is not
+    /// positive definite.
+    fn solve(&self, lambda: f64) -> Option<(DVector<f64>, Vec<Matrix3<f64>>)> {
+        let np = self.gp.len();
+        let mut s = self.hpp.clone();
+        for d in 0..np {
+            s[(d, d)] += lambda * (self.hpp[(d, d)] + 1e-9);
+        }
+        let mut b = -self.gp.clone();
+        let mut v_inv = Vec::with_capacity(self.v_blocks.len());
+        for j in 0..self.v_blocks.len() {
+            let mut v = self.v_blocks[j];
+            for d in 0..3 {
+                v[(d, d)] += lambda * v[(d, d)] + 1e-12;
+            }
+            let inv = v.try_inverse().unwrap_or_else(Matrix3::zeros);
+            if np > 0 {
+                // S -= W V⁻¹ Wᵀ and b += W V⁻¹ g_l, in place (V⁻¹ is symmetric).
+                let a = inv * &self.wt_blocks[j];
+                s.gemm_tr(-1.0, &a, &self.wt_blocks[j], 1.0);
+                b.gemv_tr(1.0, &a, &self.gl[j], 1.0);
+            }
+            v_inv.push(inv);
+        }
+        let dp = if np > 0 { s.cholesky()?.solve(&b) } else { DVector::zeros(0) };
+        Some((dp, v_inv))
+    }
+
+    /// The mounts, motions and points moved by the pose step `dp` (the points
+    /// back-substituted through `v_inv`).
+    fn stepped(
+        &self,
+        mounts: &[CamFromWorld],
+        motions: &[CamFromWorld],
+        points: &[Vector3<f64>],
+        dp: &DVector<f64>,
+        v_inv: &[Matrix3<f64>],
+        layout: &Layout,
+    ) -> (Vec<CamFromWorld>, Vec<CamFromWorld>, Vec<Vector3<f64>>) {
+        let np = layout.np;
+        let new_mounts: Vec<CamFromWorld> = mounts
+            .iter()
+            .enumerate()
+            .map(|(c, m)| layout.mount_col(c).map_or(*m, |col| apply_step(m, &dp.as_slice()[col..col + 6])))
+            .collect();
+        let new_motions: Vec<CamFromWorld> = motions
+            .iter()
+            .enumerate()
+            .map(|(t, m)| layout.motion_col(t).map_or(*m, |col| apply_step(m, &dp.as_slice()[col..col + 6])))
+            .collect();
+        let new_points: Vec<Vector3<f64>> = points
+            .iter()
+            .enumerate()
+            .map(|(j, p)| {
+                let wtd = if np > 0 {
+                    let v = &self.wt_blocks[j] * dp;
+                    Vector3::new(v[0], v[1], v[2])
+                } else {
+                    Vector3::zeros()
+                };
+                p - v_inv[j] * (self.gl[j] + wtd)
+            })
+            .collect();
+        (new_mounts, new_motions, new_points)
+    }
 }
 
 fn baseline(mounts: &[CamFromWorld]) -> f64 {
