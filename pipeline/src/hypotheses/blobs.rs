@@ -1,0 +1,237 @@
+//! Blobs of one camera's ground image: threshold and closing with a line element along
+//! the camera's toe direction, connected components (kornia-imgproc), the split of each
+//! component by bearing from the camera's ground foot, and each blob's measures.
+
+use super::{Blob, CameraGeometry, HypothesisError};
+use crate::config::HypothesisConfig;
+use crate::ground::GroundGrid;
+use image::{GrayImage, Luma};
+use imageproc::morphology::{Mask, grayscale_close};
+use kornia_image::{Image, ImageSize};
+use nalgebra::{Matrix2, SymmetricEigen, Vector2};
+
+/// A line structuring element of `length_px` at `angle_rad` (image coordinates, from +col
+/// towards +row).
+#[must_use]
+pub fn line_mask(length_px: u32, angle_rad: f64) -> Mask {
+    let len = length_px.clamp(1, 255);
+    let half = f64::from(len - 1) / 2.0;
+    let size = len;
+    let mut img = GrayImage::new(size, size);
+    let c = half;
+    let steps = len * 4;
+    for s in 0..=steps {
+        let t = -half + f64::from(s) * (2.0 * half) / f64::from(steps.max(1));
+        let x = (c + t * angle_rad.cos()).round();
+        let y = (c + t * angle_rad.sin()).round();
+        if x >= 0.0 && y >= 0.0 && x < f64::from(size) && y < f64::from(size) {
+            #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
+            img.put_pixel(x as u32, y as u32, Luma([255]));
+        }
+    }
+    #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
+    let centre = c.round() as u8;
+    Mask::from_image(&img, centre, centre)
+}
+
+/// Threshold (p >= threshold → 255) and closing with a line element.
+#[must_use]
+pub fn threshold_and_close(ground: &GrayImage, threshold: f64, mask: &Mask) -> GrayImage {
+    #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
+    let t = (threshold.clamp(0.0, 1.0) * 255.0).round().max(1.0) as u8;
+    let mut bin = ground.clone();
+    for p in bin.iter_mut() {
+        *p = if *p >= t { 255 } else { 0 };
+    }
+    grayscale_close(&bin, mask)
+}
+
+/// Labels a binary image (8-connectivity) and measures its blobs: area, centroid,
+/// eccentricity, TLS line, extent along the line. Blobs below `min_area_px` are dropped.
+///
+/// A vertical spear's toe lies on a ray from the camera's ground foot point, so toes of
+/// neighbouring spears that touch in the image still differ in bearing from the foot:
+/// each component is split by the bearing histogram of its pixels (seen from the foot),
+/// and thinly spread bearings (a horizontal spear crossing the rays) are dropped.
+///
+/// # Errors
+/// [`HypothesisError::Labelling`] when labelling fails.
+pub fn extract_blobs(
+    binary: &GrayImage,
+    camera: usize,
+    geometry: &CameraGeometry,
+    grid: &GroundGrid,
+    cfg: &HypothesisConfig,
+) -> Result<Vec<Blob>, HypothesisError> {
+    let (w, h) = (binary.width() as usize, binary.height() as usize);
+    let size = ImageSize { width: w, height: h };
+    let src = Image::<u8, 1>::new(size, binary.as_raw().clone()).map_err(|e| HypothesisError::Labelling(e.to_string()))?;
+    let mut labels = Image::<i32, 1>::from_size_val(size, 0).map_err(|e| HypothesisError::Labelling(e.to_string()))?;
+    let n = kornia_imgproc::connected_components::connected_components(
+        &src,
+        &mut labels,
+        kornia_imgproc::connected_components::Connectivity::Eight,
+    )
+    .map_err(|e| HypothesisError::Labelling(e.to_string()))?;
+    let n = usize::try_from(n.max(1)).unwrap_or(1);
+    // Pixel lists per label (pixel-centre coordinates), and border flags.
+    let mut pixels: Vec<Vec<(f64, f64)>> = vec![Vec::new(); n];
+    let mut border = vec![false; n];
+    let lab = labels.as_slice();
+    for (row, line) in lab.chunks_exact(w).enumerate() {
+        let at_border_row = row == 0 || row + 1 == h;
+        for (col, &l) in line.iter().enumerate() {
+            if l <= 0 {
+                continue;
+            }
+            let li = usize::try_from(l).unwrap_or(0);
+            if let Some(list) = pixels.get_mut(li) {
+                #[allow(clippy::cast_precision_loss)]
+                list.push((col as f64 + 0.5, row as f64 + 0.5));
+                border[li] |= at_border_row || col == 0 || col + 1 == w;
+            }
+        }
+    }
+    let min_area = cfg.min_blob_area_px.max(3) as usize;
+    let mut blobs = Vec::new();
+    for (label, px) in pixels.iter().enumerate().skip(1) {
+        if px.len() < min_area {
+            continue;
+        }
+        for part in split_by_bearing(px, geometry, grid, cfg.split_gap_rad) {
+            if part.len() < min_area {
+                continue;
+            }
+            if let Some(b) = measure_blob(&part, camera, geometry, grid, cfg, border[label]) {
+                blobs.push(b);
+            }
+        }
+    }
+    Ok(blobs)
+}
+
+/// Splits a component's pixels by their bearing from the camera foot: a histogram in
+/// bins of `bin_rad`; bins holding fewer than a fifth of the fullest bin's pixels (and
+/// at least [`MIN_TOE_BIN_PX`]) are not toe (a horizontal spear or a leaf crossing the
+/// rays spreads thinly over many bins) and their pixels are dropped; each run of the
+/// remaining bins is one toe.
+fn split_by_bearing(px: &[(f64, f64)], geometry: &CameraGeometry, grid: &GroundGrid, bin_rad: f64) -> Vec<Vec<(f64, f64)>> {
+    if bin_rad.is_nan() || bin_rad <= 0.0 || px.len() < 2 {
+        return vec![px.to_vec()];
+    }
+    let bearing = |p: &(f64, f64)| {
+        let g = grid.ground_from_pixel(p.0, p.1) - geometry.foot_m;
+        g.y.atan2(g.x)
+    };
+    let tagged: Vec<(f64, (f64, f64))> = px.iter().map(|p| (bearing(p), *p)).collect();
+    let lo = tagged.iter().map(|t| t.0).fold(f64::INFINITY, f64::min);
+    let hi = tagged.iter().map(|t| t.0).fold(f64::NEG_INFINITY, f64::max);
+    #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
+    let nbins = (((hi - lo) / bin_rad).floor() as usize + 1).min(100_000);
+    #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
+    let bin_of = |b: f64| (((b - lo) / bin_rad).floor() as usize).min(nbins - 1);
+    let mut counts = vec![0usize; nbins];
+    for t in &tagged {
+        counts[bin_of(t.0)] += 1;
+    }
+    let peak = counts.iter().copied().max().unwrap_or(0);
+    let keep_min = (peak / 5).max(MIN_TOE_BIN_PX);
+    // Run id per bin (usize::MAX: dropped).
+    let mut run_of = vec![usize::MAX; nbins];
+    let mut runs = 0usize;
+    let mut in_run = false;
+    for (i, &c) in counts.iter().enumerate() {
+        if c >= keep_min {
+            if !in_run {
+                runs += 1;
+                in_run = true;
+            }
+            run_of[i] = runs - 1;
+        } else {
+            in_run = false;
+        }
+    }
+    let mut parts = vec![Vec::new(); runs];
+    for (b, p) in tagged {
+        let r = run_of[bin_of(b)];
+        if let Some(part) = parts.get_mut(r) {
+            part.push(p);
+        }
+    }
+    parts
+}
+
+/// Fewest pixels a bearing bin of a toe holds (see `split_by_bearing`).
+const MIN_TOE_BIN_PX: usize = 8;
+
+/// Moments, eccentricity, TLS line, extent and score of one blob's pixels.
+fn measure_blob(
+    px: &[(f64, f64)],
+    camera: usize,
+    geometry: &CameraGeometry,
+    grid: &GroundGrid,
+    cfg: &HypothesisConfig,
+    truncated: bool,
+) -> Option<Blob> {
+    #[allow(clippy::cast_precision_loss)]
+    let cnt = px.len() as f64;
+    let (cx, cy) = px.iter().fold((0.0, 0.0), |a, p| (a.0 + p.0, a.1 + p.1));
+    let (cx, cy) = (cx / cnt, cy / cnt);
+    let (mut sxx, mut sxy, mut syy) = (0.0, 0.0, 0.0);
+    for p in px {
+        let (dx, dy) = (p.0 - cx, p.1 - cy);
+        sxx += dx * dx;
+        sxy += dx * dy;
+        syy += dy * dy;
+    }
+    // Second central moments, plus 1/12 for the pixel's own extent.
+    let cov = Matrix2::new(sxx / cnt + 1.0 / 12.0, sxy / cnt, sxy / cnt, syy / cnt + 1.0 / 12.0);
+    let eig = SymmetricEigen::new(cov);
+    let (i_max, i_min) = if eig.eigenvalues[0] >= eig.eigenvalues[1] { (0, 1) } else { (1, 0) };
+    let (l1, l2) = (eig.eigenvalues[i_max].max(0.0), eig.eigenvalues[i_min].max(0.0));
+    if l1 <= 0.0 || !l1.is_finite() {
+        return None;
+    }
+    let ecc = (1.0 - l2 / l1).max(0.0).sqrt();
+    if ecc < cfg.min_eccentricity {
+        return None;
+    }
+    let v = eig.eigenvectors.column(i_max);
+    let centroid_m = grid.ground_from_pixel(cx, cy);
+    // Pixel (dcol, drow) -> ground (dx, dy) = (-drow, -dcol).
+    let direction = Vector2::new(-v[1], -v[0]).try_normalize(1e-12)?;
+    let direction = if direction.dot(&(centroid_m - geometry.foot_m)) < 0.0 { -direction } else { direction };
+    let res = grid.m_per_px;
+    let mut extent_m = (0.0f64, 0.0f64);
+    for p in px {
+        let s = (grid.ground_from_pixel(p.0, p.1) - centroid_m).dot(&direction);
+        // Half a pixel for the pixel's own extent.
+        if s < 0.0 {
+            extent_m.0 = extent_m.0.max(-s + 0.5 * res);
+        } else {
+            extent_m.1 = extent_m.1.max(s + 0.5 * res);
+        }
+    }
+    let score = (1.0 - (ecc + cnt / cfg.typical_blob_area_px.max(1.0)) / 2.0).abs();
+    Some(Blob {
+        camera,
+        area_px: u32::try_from(px.len()).unwrap_or(u32::MAX),
+        centroid_m,
+        eccentricity: ecc,
+        direction,
+        extent_m,
+        truncated,
+        score,
+        pixels_m: px.iter().map(|p| grid.ground_from_pixel(p.0, p.1)).collect(),
+    })
+}
+
+/// Direction (image angle, rad) of the toes of a camera at the region's centre: the
+/// orientation of its line structuring element.
+#[must_use]
+pub fn toe_angle_px(geometry: &CameraGeometry, grid: &GroundGrid) -> f64 {
+    let centre = grid.ground_from_pixel(f64::from(grid.width_px) / 2.0, f64::from(grid.height_px) / 2.0);
+    let d = centre - geometry.foot_m;
+    // Ground (dx, dy) -> pixel (dcol, drow) = (-dy, -dx).
+    (-d.x).atan2(-d.y)
+}
