@@ -48,13 +48,9 @@ impl GroundMotion {
     }
 }
 
+/// The median of `v` (mean of the middle pair), 0 for an empty list.
 fn median(v: &mut [f64]) -> f64 {
-    let n = v.len();
-    if n == 0 {
-        return 0.0;
-    }
-    v.sort_by(f64::total_cmp);
-    if n % 2 == 1 { v[n / 2] } else { 0.5 * (v[n / 2 - 1] + v[n / 2]) }
+    crate::stats::median(v).unwrap_or(0.0)
 }
 
 /// Measures U_k from `prev` to `next` (luminance on `grid`, row-major u8).

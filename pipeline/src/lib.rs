@@ -29,6 +29,7 @@ pub mod online_calib;
 pub mod overlay;
 pub mod pipeline;
 pub mod probability;
+pub mod stats;
 pub mod synthetic;
 pub mod tracking;
 

@@ -186,13 +186,9 @@ fn load_rgb(path: &Path) -> Result<RgbImage, String> {
     image::open(path).map(|i| i.to_rgb8()).map_err(|e| format!("{}: {e}", path.display()))
 }
 
+/// The median of `v` (mean of the middle pair), 0 for an empty list (no timesteps).
 fn median(v: &mut [f64]) -> f64 {
-    if v.is_empty() {
-        return 0.0;
-    }
-    v.sort_by(f64::total_cmp);
-    let n = v.len();
-    if n % 2 == 1 { v[n / 2] } else { 0.5 * (v[n / 2 - 1] + v[n / 2]) }
+    crate::stats::median(v).unwrap_or(0.0)
 }
 
 /// Summarises timings into medians.
