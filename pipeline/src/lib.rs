@@ -31,6 +31,7 @@ pub mod pipeline;
 pub mod probability;
 pub mod stats;
 pub mod synthetic;
+pub mod track_report;
 pub mod tracking;
 
 pub use calib::{CalibError, Calibration, Camera};

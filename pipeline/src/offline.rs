@@ -11,6 +11,7 @@ use crate::calib::Calibration;
 use crate::config::PipelineConfig;
 use crate::decision::HarvestTarget;
 use crate::pipeline::{Pipeline, PipelineError, StageTimings, TrackReport};
+use crate::track_report::TrackRecord;
 use image::RgbImage;
 use serde::Serialize;
 use std::collections::BTreeMap;
@@ -86,18 +87,8 @@ pub fn load_config(path: &Path) -> Result<PipelineConfig, OfflineError> {
     toml::from_str(&text).map_err(|e| OfflineError::Config { path: path.display().to_string(), message: e.to_string() })
 }
 
-/// A track in `tracks.json`.
-#[derive(Debug, Clone, PartialEq, Serialize)]
-pub struct TrackJson {
-    /// Track id.
-    pub track_id: u64,
-    /// Associated detections.
-    pub length: u32,
-    /// (x, y, l) at the track's last step, m.
-    pub state: [f64; 3],
-    /// 3x3 covariance, m^2.
-    pub covariance: [[f64; 3]; 3],
-}
+/// A track in `tracks.json` (the shared [`TrackRecord`]; the name is kept for callers).
+pub type TrackJson = TrackRecord;
 
 /// Timing summary in `tracks.json`.
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -114,7 +105,7 @@ pub struct TracksJson {
     /// One entry per harvest decision.
     pub targets: Vec<HarvestTarget>,
     /// Every track that became valid, at its last step (sorted by id).
-    pub tracks: Vec<TrackJson>,
+    pub tracks: Vec<TrackRecord>,
     /// Timings.
     pub timing_ms: TimingJson,
 }
@@ -294,14 +285,7 @@ pub fn perceive_folder(opts: &PerceiveOptions) -> Result<PerceiveReport, Offline
         }
     }
     bar.finish_and_clear();
-    let doc = TracksJson {
-        targets,
-        tracks: valid_tracks
-            .into_values()
-            .map(|t| TrackJson { track_id: t.track_id, length: t.length, state: t.state, covariance: t.covariance })
-            .collect(),
-        timing_ms: timing_summary(&timings),
-    };
+    let doc = TracksJson { targets, tracks: valid_tracks.into_values().map(|t| t.record).collect(), timing_ms: timing_summary(&timings) };
     let tracks_path = opts.out_dir.join("tracks.json");
     let text = serde_json::to_string_pretty(&doc).map_err(|e| io_err(&tracks_path, e))?;
     std::fs::write(&tracks_path, text).map_err(|e| io_err(&tracks_path, e))?;

@@ -13,6 +13,7 @@ use crate::flow::{FlowError, GroundMotion, ground_motion};
 use crate::ground::{GroundError, GroundGrid, GroundWarpMap};
 use crate::hypotheses::{CameraGeometry, HypothesisError, HypothesisOutput, find_hypotheses};
 use crate::probability::{ColourModel, ProbabilityError};
+pub use crate::track_report::TrackReport;
 use crate::tracking::{Tracker, TrackingError};
 use image::{GrayImage, RgbImage};
 use nalgebra::Matrix3;
@@ -101,35 +102,6 @@ impl StageTimings {
     }
 }
 
-/// A track as reported by a step.
-#[derive(Debug, Clone, PartialEq, Serialize)]
-pub struct TrackReport {
-    /// Track id.
-    pub track_id: u64,
-    /// Associated detections m_h.
-    pub length: u32,
-    /// (x, y, l), m.
-    pub state: [f64; 3],
-    /// 3x3 covariance, row-major, m^2.
-    pub covariance: [[f64; 3]; 3],
-    /// Valid (m_h reached).
-    pub valid: bool,
-    /// In the region of interest.
-    pub in_view: bool,
-    /// Marked for harvest.
-    pub targeted: bool,
-}
-
-impl TrackReport {
-    /// The track's current estimate as a harvest mark at `frame` / `t_s` (for drawing
-    /// the targeted tracks of a step), cut point `cut_height_m` above the ground.
-    #[must_use]
-    pub fn as_harvest_target(&self, frame: u64, t_s: f64, cut_height_m: f64) -> HarvestTarget {
-        let [x, y, l] = self.state;
-        HarvestTarget { track_id: self.track_id, frame, t_s, x_m: x, y_m: y, height_m: l, cut_point_m: [x, y, cut_height_m] }
-    }
-}
-
 /// The result of one timestep.
 #[derive(Debug, Clone)]
 pub struct StepOutput {
@@ -186,6 +158,20 @@ fn luma_u8(c: [u8; 3]) -> u8 {
 fn ms(since: Instant) -> f64 {
     since.elapsed().as_secs_f64() * 1e3
 }
+
+/// Stage 2's output: the per-camera probability ground images, the mean luminance on the
+/// flow grid, and stage 1's colour models passed through.
+struct GroundImages {
+    ground: Vec<GrayImage>,
+    flow_img: Vec<u8>,
+    models: Vec<ColourModel>,
+}
+
+/// Stage 3's result with its wall time (ms).
+type TimedHypotheses = (Result<HypothesisOutput, HypothesisError>, f64);
+
+/// Stage 4a's result with its wall time (ms).
+type TimedMotion = (Result<GroundMotion, FlowError>, f64);
 
 /// What the pipeline derives from a calibration: the warp maps onto the ground grid and
 /// the flow grid, and each camera's foot point and height.
@@ -288,6 +274,66 @@ impl Pipeline {
     /// (e.g. [`GroundError::ImageSize`] for an image of the wrong size).
     pub fn step(&mut self, images: &[&RgbImage], t_s: f64) -> Result<StepOutput, PipelineError> {
         let t_all = Instant::now();
+        self.check_step_inputs(images, t_s)?;
+        let mut timings = StageTimings::default();
+
+        // Stage 1: colour model (PCA) of each camera's ROI crop, and the map of the
+        // pixels the ground warp samples.
+        let t = Instant::now();
+        let stage1 = self.probability_maps(images)?;
+        timings.probability_ms = ms(t);
+
+        // Stage 2: ground projection of the maps (precomputed bilinear gathers) and of the
+        // luminance for the flow.
+        let t = Instant::now();
+        let GroundImages { ground, flow_img, models } = self.ground_images(images, stage1)?;
+        timings.ground_projection_ms = ms(t);
+
+        // Stage 3 and 4a are independent: run them side by side.
+        let t = Instant::now();
+        let ((hyp, hyp_ms), (motion, flow_ms)) = self.hypotheses_and_motion(&ground, &flow_img);
+        let hyp = hyp?;
+        let motion = motion?;
+        timings.hypotheses_ms = hyp_ms;
+        timings.flow_ms = flow_ms;
+        let _ = ms(t);
+
+        // Stage 4b: tracking.
+        let t = Instant::now();
+        let diag = self.tracker.step(&hyp.hypotheses, &motion, &self.grid, &self.config.tracking)?;
+        timings.tracking_ms = ms(t);
+
+        // Stage 5: decision.
+        let t = Instant::now();
+        let new_targets = decide(&mut self.tracker, self.frame, t_s, &self.config.decision);
+        timings.decision_ms = ms(t);
+
+        if motion.measured {
+            self.last_motion_m = motion.displacement_m;
+        }
+        self.prev_flow = Some(flow_img);
+        self.prev_t_s = Some(t_s);
+        let frame = self.frame;
+        self.frame += 1;
+        let tracks = self.tracker.tracks.iter().map(TrackReport::of).collect();
+        timings.total_ms = ms(t_all);
+        Ok(StepOutput {
+            frame,
+            t_s,
+            hypotheses: hyp,
+            motion,
+            tracks,
+            new_targets,
+            associations: diag.associations,
+            timings,
+            ground,
+            colour_models: models,
+        })
+    }
+
+    /// The checks of [`Pipeline::step`]'s inputs: a finite time after the previous step's,
+    /// one image per camera, each of its camera's size.
+    fn check_step_inputs(&self, images: &[&RgbImage], t_s: f64) -> Result<(), PipelineError> {
         if !t_s.is_finite() {
             return Err(PipelineError::Time { t_s, prev_s: self.prev_t_s.unwrap_or(f64::NAN) });
         }
@@ -311,13 +357,14 @@ impl Pipeline {
                 .into());
             }
         }
-        let mut timings = StageTimings::default();
+        Ok(())
+    }
 
-        // Stage 1: colour model (PCA) of each camera's ROI crop, and the map of the
-        // pixels the ground warp samples.
-        let t = Instant::now();
+    /// Stage 1 per camera (in parallel): the colour model fitted on the ROI crop and the
+    /// probability map of the crop pixels the warp samples, in the camera's reused buffer.
+    fn probability_maps(&self, images: &[&RgbImage]) -> Result<Vec<(ColourModel, Vec<u8>)>, PipelineError> {
         let pcfg = &self.config.probability;
-        let stage1: Vec<(ColourModel, Vec<u8>)> = (0..3)
+        (0..3)
             .into_par_iter()
             .map(|i| {
                 let wm = &self.warp[i];
@@ -328,12 +375,13 @@ impl Pipeline {
                 model.map_crop_spans(images[i], wm.crop, &wm.row_spans, &mut buf).map_err(err)?;
                 Ok((model, buf))
             })
-            .collect::<Result<Vec<_>, PipelineError>>()?;
-        timings.probability_ms = ms(t);
+            .collect::<Result<Vec<_>, PipelineError>>()
+    }
 
-        // Stage 2: ground projection of the maps (precomputed bilinear gathers) and of the
-        // luminance for the flow.
-        let t = Instant::now();
+    /// Stage 2: each camera's probability map warped onto the ground grid and the mean of
+    /// the three cameras' luminance on the flow grid; the colour models are passed
+    /// through and the probability buffers go back to their slots for the next step.
+    fn ground_images(&self, images: &[&RgbImage], stage1: Vec<(ColourModel, Vec<u8>)>) -> Result<GroundImages, PipelineError> {
         let (gw, gh) = (self.grid.width_px, self.grid.height_px);
         let fsize = self.flow_grid.width_px as usize * self.flow_grid.height_px as usize;
         let stage2: Vec<(GrayImage, Vec<u8>)> = (0..3)
@@ -363,80 +411,27 @@ impl Pipeline {
         }
         #[allow(clippy::cast_possible_truncation)]
         let flow_img: Vec<u8> = flow_img.iter().map(|v| (v / 3) as u8).collect();
-        timings.ground_projection_ms = ms(t);
+        Ok(GroundImages { ground, flow_img, models })
+    }
 
-        // Stage 3 and 4a are independent: run them side by side.
-        let t = Instant::now();
+    /// Stages 3 and 4a side by side: the hypotheses of the ground images and U_k from the
+    /// previous step's flow image to this one's (unmeasured at the first step), each
+    /// with its wall time (ms).
+    fn hypotheses_and_motion(&self, ground: &[GrayImage], flow_img: &[u8]) -> (TimedHypotheses, TimedMotion) {
         let flow_cfg = &self.config.flow;
-        let (hyp, motion) = rayon::join(
+        rayon::join(
             || {
                 let t = Instant::now();
-                (find_hypotheses(&ground, &self.geometry, &self.grid, &self.config.hypotheses), ms(t))
+                (find_hypotheses(ground, &self.geometry, &self.grid, &self.config.hypotheses), ms(t))
             },
             || {
                 let t = Instant::now();
                 let m = match &self.prev_flow {
-                    Some(prev) => ground_motion(prev, &flow_img, &self.flow_grid, self.last_motion_m, flow_cfg),
+                    Some(prev) => ground_motion(prev, flow_img, &self.flow_grid, self.last_motion_m, flow_cfg),
                     None => Ok(GroundMotion::unmeasured([0.0, 0.0], flow_cfg.min_motion_variance_m2)),
                 };
                 (m, ms(t))
             },
-        );
-        let (hyp, hyp_ms) = hyp;
-        let (motion, flow_ms) = motion;
-        let hyp = hyp?;
-        let motion = motion?;
-        timings.hypotheses_ms = hyp_ms;
-        timings.flow_ms = flow_ms;
-        let _ = ms(t);
-
-        // Stage 4b: tracking.
-        let t = Instant::now();
-        let diag = self.tracker.step(&hyp.hypotheses, &motion, &self.grid, &self.config.tracking)?;
-        timings.tracking_ms = ms(t);
-
-        // Stage 5: decision.
-        let t = Instant::now();
-        let new_targets = decide(&mut self.tracker, self.frame, t_s, &self.config.decision);
-        timings.decision_ms = ms(t);
-
-        if motion.measured {
-            self.last_motion_m = motion.displacement_m;
-        }
-        self.prev_flow = Some(flow_img);
-        self.prev_t_s = Some(t_s);
-        let frame = self.frame;
-        self.frame += 1;
-        let tracks = self
-            .tracker
-            .tracks
-            .iter()
-            .map(|tr| {
-                let s = tr.estimate.state();
-                let c = tr.estimate.covariance();
-                TrackReport {
-                    track_id: tr.id,
-                    length: tr.length,
-                    state: [s[0], s[1], s[2]],
-                    covariance: std::array::from_fn(|r| std::array::from_fn(|k| c[(r, k)])),
-                    valid: tr.valid,
-                    in_view: tr.in_view,
-                    targeted: tr.targeted,
-                }
-            })
-            .collect();
-        timings.total_ms = ms(t_all);
-        Ok(StepOutput {
-            frame,
-            t_s,
-            hypotheses: hyp,
-            motion,
-            tracks,
-            new_targets,
-            associations: diag.associations,
-            timings,
-            ground,
-            colour_models: models,
-        })
+        )
     }
 }
