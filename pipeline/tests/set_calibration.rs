@@ -25,7 +25,7 @@ fn a_new_calibration_replaces_the_cameras_and_homographies() {
 fn an_invalid_calibration_is_an_error_and_changes_nothing() {
     let nominal = Calibration::nominal(1024, 768).unwrap();
     let mut p = Pipeline::new(&nominal, PipelineConfig::default()).unwrap();
-    let two = Calibration { cameras: nominal.cameras[..2].to_vec() };
+    let two = Calibration::new(nominal.cameras[..2].to_vec(), nominal.rig);
     assert!(matches!(p.set_calibration(&two), Err(PipelineError::CameraCount(2))));
     assert_eq!(p.cameras(), nominal.cameras.as_slice());
 }

@@ -109,7 +109,7 @@ fn render(sc: &scenarios::Scenario, times_s: &[f64]) -> (Calibration, Vec<Shot>)
                     image::DynamicImage::ImageRgb8(rgb).to_luma8()
                 })
                 .collect();
-            Shot { t_s, images: grey.try_into().unwrap(), truth: Calibration { cameras } }
+            Shot { t_s, images: grey.try_into().unwrap(), truth: Calibration::new(cameras, pipeline::calib::Rig::default()) }
         })
         .collect();
     (nominal, shots)

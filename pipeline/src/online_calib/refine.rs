@@ -13,8 +13,9 @@ use image::GrayImage;
 use nalgebra::{Matrix4, Point2, Vector2, Vector3, Vector4};
 use rayon::prelude::*;
 
-use super::Track;
 use super::geometry::CamFromWorld;
+use super::tracks::Track;
+use super::views::normalise;
 use crate::calib::Camera;
 
 /// Half side of the aligned patch (px): 15 x 15 pixels (11 x 11 left the final RMSE at
@@ -50,7 +51,7 @@ fn to_pixel(cam: &Camera, x: f64, y: f64) -> Point2<f64> {
 
 /// Where pixel `q` of view (`cam`, `pose`) meets the plane n·p = d (world), if in front.
 fn on_plane(cam: &Camera, pose: &CamFromWorld, q: &Point2<f64>, n: &Vector3<f64>, d: f64) -> Option<Vector3<f64>> {
-    let x = super::normalise(cam, q);
+    let x = normalise(cam, q);
     let dir = pose.r.transpose() * Vector3::new(x.x, x.y, 1.0);
     let c = pose.centre();
     let denom = n.dot(&dir);
@@ -182,7 +183,7 @@ pub(super) fn refine_ground_observations(
                     && score >= MIN_NCC
                     && (delta - start).norm() <= MAX_MOVE_PX
                 {
-                    *x = super::normalise(&cams[*v], &(centre_q + delta));
+                    *x = normalise(&cams[*v], &(centre_q + delta));
                     moved += 1;
                 }
             }
