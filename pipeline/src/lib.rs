@@ -29,7 +29,9 @@ pub mod online_calib;
 pub mod overlay;
 pub mod pipeline;
 pub mod probability;
+pub mod stats;
 pub mod synthetic;
+pub mod track_report;
 pub mod tracking;
 
 pub use calib::{CalibError, Calibration, Camera};
