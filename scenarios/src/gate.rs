@@ -17,6 +17,9 @@ use serde::{Deserialize, Serialize};
 pub struct Gate {
     /// Lowest harvest success rate (`harvest.success_rate`), fraction.
     pub success_rate_min: Option<f64>,
+    /// Lowest lower bound of the success rate's 95 % Wilson interval
+    /// (`harvest.success_ci95[0]`), fraction: "at least this, with 95 % confidence".
+    pub success_rate_ci_lo_min: Option<f64>,
     /// Highest collateral damage rate (`harvest.collateral_damage_rate`), fraction.
     pub collateral_damage_rate_max: Option<f64>,
     /// Highest damage rate of harvested spears (`harvest.harvested_damage_rate`), fraction.
@@ -45,9 +48,10 @@ impl Gate {
     }
 
     /// The bounds as (gate key, report path, bound, is_min).
-    fn bounds(&self) -> [(&'static str, &'static str, Option<f64>, bool); 9] {
+    fn bounds(&self) -> [(&'static str, &'static str, Option<f64>, bool); 10] {
         [
             ("success_rate_min", "harvest.success_rate", self.success_rate_min, true),
+            ("success_rate_ci_lo_min", "harvest.success_ci95.0", self.success_rate_ci_lo_min, true),
             ("collateral_damage_rate_max", "harvest.collateral_damage_rate", self.collateral_damage_rate_max, false),
             ("harvested_damage_rate_max", "harvest.harvested_damage_rate", self.harvested_damage_rate_max, false),
             ("throughput_spears_per_s_min", "harvest.throughput_spears_per_s", self.throughput_spears_per_s_min, true),
@@ -85,10 +89,14 @@ impl Gate {
     }
 }
 
-/// The value at a dotted path (`harvest.success_rate`) of a JSON object.
+/// The value at a dotted path (`harvest.success_rate`) of a JSON object; a numeric
+/// segment indexes an array (`harvest.success_ci95.0`).
 #[must_use]
 pub fn lookup<'a>(v: &'a serde_json::Value, path: &str) -> Option<&'a serde_json::Value> {
-    path.split('.').try_fold(v, |v, k| v.get(k))
+    path.split('.').try_fold(v, |v, k| match v {
+        serde_json::Value::Array(a) => k.parse::<usize>().ok().and_then(|i| a.get(i)),
+        _ => v.get(k),
+    })
 }
 
 #[cfg(test)]
@@ -106,5 +114,16 @@ mod tests {
         let ok = Gate { success_rate_min: Some(0.8), economic_bar: Some(false), ..Gate::default() };
         assert!(ok.failures(&report).is_empty());
         assert!(Gate::default().is_empty() && !ok.is_empty());
+    }
+
+    #[test]
+    fn the_interval_bound_reads_the_lower_end_of_the_success_interval() {
+        let report = serde_json::json!({"harvest": {"success_rate": 0.9, "success_ci95": [0.62, 0.98]}});
+        let strict = Gate { success_rate_ci_lo_min: Some(0.7), ..Gate::default() };
+        let f = strict.failures(&report);
+        assert_eq!(f.len(), 1, "{f:?}");
+        assert!(f[0].contains("success_rate_ci_lo_min") && f[0].contains("0.6200"), "{f:?}");
+        assert!(Gate { success_rate_ci_lo_min: Some(0.6), ..Gate::default() }.failures(&report).is_empty());
+        assert!(lookup(&report, "harvest.success_ci95.2").is_none());
     }
 }

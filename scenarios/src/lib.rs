@@ -34,11 +34,13 @@ pub mod closed_loop;
 pub mod dataset;
 pub mod gate;
 pub mod io;
+pub mod losses;
 pub mod perception_score;
 pub mod progress;
 pub mod render_pass;
 pub mod run;
 pub mod scenario;
+pub mod stats;
 pub mod sweep;
 
 pub use scenario::{RunParams, Scenario, ScenarioError};

@@ -24,8 +24,12 @@ pub struct PerceptionReport {
     pub source: String,
     /// Matched harvestable spears / harvestable spears.
     pub recall: f64,
+    /// 95 % Wilson score interval of the recall (`matched` of `harvestable`).
+    pub recall_ci95: [f64; 2],
     /// Matched targets / targets (0 when there were harvestable spears and no target).
     pub precision: f64,
+    /// 95 % Wilson interval of the precision (`matched` of `targets`).
+    pub precision_ci95: [f64; 2],
     /// RMS ground-plane distance of matched targets to their spears' bases, mm (null
     /// without a match).
     pub localisation_rmse_mm: Option<f64>,
@@ -124,6 +128,8 @@ pub fn score(
     let report = PerceptionReport {
         source: source.to_owned(),
         recall: if harvestable.is_empty() { 1.0 } else { n as f64 / harvestable.len() as f64 },
+        recall_ci95: crate::stats::wilson95(n, harvestable.len()),
+        precision_ci95: crate::stats::wilson95(n, targets.len()),
         precision: if targets.is_empty() { if harvestable.is_empty() { 1.0 } else { 0.0 } } else { n as f64 / targets.len() as f64 },
         localisation_rmse_mm: rmse(se_loc),
         height_rmse_mm: rmse(se_h),

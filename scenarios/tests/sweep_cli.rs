@@ -46,11 +46,14 @@ fn a_failed_gate_exits_non_zero_after_the_outputs_are_written() {
     let o = Command::new(env!("CARGO_BIN_EXE_harvest-twin")).args(["sweep", "--quiet", "--out"]).arg(&out).arg(&sweep).output().unwrap();
     let stderr = String::from_utf8_lossy(&o.stderr);
     assert_eq!(o.status.code(), Some(1), "{stderr}");
+    // Checked on each point's pooled figures (one seed each here).
     assert!(
-        stderr.contains("FAILED run 0") && stderr.contains("FAILED run 1") && stderr.contains("throughput_spears_per_s_min"),
+        stderr.contains("FAILED point tractor.speed_m_per_s=1.0")
+            && stderr.contains("FAILED point tractor.speed_m_per_s=2.0")
+            && stderr.contains("throughput_spears_per_s_min"),
         "{stderr}"
     );
-    for f in ["runs.jsonl", "summary.csv", "report.html", "sweep.json"] {
+    for f in ["runs.jsonl", "summary.csv", "report.html", "sweep.json", "points.json", "points.csv"] {
         assert!(out.join(f).is_file(), "{f}");
     }
     // sweep-merge of the one folder reports the same failures.

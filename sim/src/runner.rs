@@ -66,6 +66,9 @@ pub struct RunOutcome {
     pub limits: LimitsLog,
     /// Swings executed.
     pub swings: usize,
+    /// Each target id the source issued, with the id of the spear it was associated
+    /// with (its base within 30 mm of the cut point), in target-id order.
+    pub target_spears: std::collections::BTreeMap<u32, u32>,
 }
 
 /// What to run.
@@ -355,7 +358,8 @@ impl<'r> RunLoop<'r> {
         let scores = HarvestScores::from_outcomes(&outcomes, self.robot.params.swing.cut_height_m, window_s, &self.cycle_times);
         let mut events = std::mem::take(&mut self.world.events);
         events.sort_by(|a, b| event_time(a).total_cmp(&event_time(b)));
-        RunOutcome { spears: outcomes, scores, events, sim_s: self.world.time_s(), limits: self.limits, swings: self.swings }
+        let target_spears = self.target_spear.iter().map(|(&t, &i)| (t, self.world.spears[i].spear.id)).collect();
+        RunOutcome { spears: outcomes, scores, events, sim_s: self.world.time_s(), limits: self.limits, swings: self.swings, target_spears }
     }
 }
 

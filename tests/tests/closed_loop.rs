@@ -124,6 +124,26 @@ fn every_shipped_scenario_runs_a_short_closed_loop_pass() {
         );
         assert_eq!(r.scenario, name);
         assert_eq!(r.perception.frames_failed, 0, "{name}");
+        // The loss breakdown names one cause for every harvestable spear not harvested,
+        // and the fates carry the same causes.
+        let losses = &r.harvest.losses;
+        assert_eq!(losses.total(), r.harvest.harvestable - r.harvest.harvested, "{name}: {losses:?}");
+        let mut from_fates = scenarios::losses::Losses::default();
+        for f in &r.fates {
+            assert_eq!(f.loss.is_some(), f.harvestable && !(f.fate == Fate::InTray && !f.damaged), "{name}: spear {} {f:?}", f.id);
+            if let Some(l) = f.loss {
+                from_fates.add(l);
+            }
+            if f.loss == Some(scenarios::losses::Loss::NotDetected) {
+                assert!(!f.targeted && !f.detected, "{name}: spear {} lost as not detected: {f:?}", f.id);
+            }
+        }
+        assert_eq!(&from_fates, losses, "{name}");
+        // The collateral counts reproduce the collateral damage rate.
+        let c = &r.harvest.collateral;
+        let rate = if c.non_target == 0 { 0.0 } else { c.damaged as f64 / c.non_target as f64 };
+        assert!((rate - r.harvest.collateral_damage_rate).abs() < 1e-12, "{name}: {c:?}");
+        assert_eq!(c.hits.len(), c.damaged);
         // The calibration the pipeline ran with is reported; an online one with its updates
         // (at 2 Hz over the run) and its errors against the true mounts.
         let c = &r.calibration;

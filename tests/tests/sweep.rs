@@ -32,7 +32,7 @@ fn sweep_file(dir: &Path, name: &str, body: &str) -> PathBuf {
 const SMALL: &str = "seeds = [1, 2]\n[set]\n\"bed.length_m\" = 1.5\n[[vary]]\nkey = \"tractor.speed_m_per_s\"\nvalues = [0.5, 1.0, 1.5]\n";
 
 fn opts(sweep: &Path, out: &Path) -> SweepOptions {
-    SweepOptions { sweep: sweep.to_owned(), out: out.to_owned(), jobs: 2, shard: (0, 1), max_runs: None, progress: false }
+    SweepOptions { sweep: sweep.to_owned(), out: out.to_owned(), jobs: 2, shard: (0, 1), max_runs: None, progress: false, quick: false }
 }
 
 /// The records of a folder as JSON, sorted by run, without wall-clock figures.
@@ -159,13 +159,13 @@ fn an_unknown_or_invalid_key_is_named_before_anything_runs() {
 #[test]
 fn a_gate_that_cannot_be_met_fails_every_run() {
     let dir = scratch("gate");
-    let body = format!("{SMALL}[gate]\nsuccess_rate_min = 1.01\ncollateral_damage_rate_max = 1.0\n");
+    let body = format!("gate_on = \"run\"\n{SMALL}[gate]\nsuccess_rate_min = 1.01\ncollateral_damage_rate_max = 1.0\n");
     let sweep = sweep_file(&dir, "gated", &body);
     let out = dir.join("out");
     let s = run_sweep(&opts(&sweep, &out)).unwrap();
     assert_eq!(s.done, 6);
     assert_eq!(s.gate_failures.len(), 6, "{:?}", s.gate_failures);
-    assert!(s.gate_failures.iter().all(|f| f.message.contains("success_rate_min")), "{:?}", s.gate_failures);
+    assert!(s.gate_failures.iter().all(|f| f.message.contains("success_rate_min") && !f.pooled), "{:?}", s.gate_failures);
     let runs: BTreeSet<usize> = s.gate_failures.iter().map(|f| f.run).collect();
     assert_eq!(runs, (0..6).collect());
     let html = std::fs::read_to_string(out.join("report.html")).unwrap();
@@ -173,6 +173,89 @@ fn a_gate_that_cannot_be_met_fails_every_run() {
     // A gate every oracle run clears.
     let sweep = sweep_file(&dir, "easy", &format!("{SMALL}[gate]\ncollateral_damage_rate_max = 1.0\n"));
     assert!(run_sweep(&opts(&sweep, &dir.join("easy"))).unwrap().gate_failures.is_empty());
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+/// With the default `gate_on = "pooled"` the gate is checked once per parameter point on
+/// its pooled figures: a bound between the points' pooled success rates fails exactly
+/// the points below it, whatever single runs scored.
+#[test]
+fn a_pooled_gate_fails_the_points_whose_pooled_figures_miss_it() {
+    let dir = scratch("pooled_gate");
+    let sweep = sweep_file(&dir, "pooled", &format!("{SMALL}[gate]\ncollateral_damage_rate_max = 1.0\n"));
+    let out = dir.join("out");
+    let s = run_sweep(&opts(&sweep, &out)).unwrap();
+    assert!(s.gate_failures.is_empty(), "{:?}", s.gate_failures);
+    let points: Vec<serde_json::Value> = serde_json::from_str(&std::fs::read_to_string(out.join("points.json")).unwrap()).unwrap();
+    assert_eq!(points.len(), 3);
+    let rates: Vec<f64> = points.iter().map(|p| p["harvest"]["success_rate"].as_f64().unwrap()).collect();
+    let (lo, hi) = rates.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), &v| (l.min(v), h.max(v)));
+    assert!(hi > lo, "the speeds must differ in pooled success: {rates:?}");
+    let bound = 0.5 * (lo + hi);
+    let sweep = sweep_file(&dir, "pooled2", &format!("{SMALL}[gate]\nsuccess_rate_min = {bound}\n"));
+    let s = run_sweep(&opts(&sweep, &dir.join("out2"))).unwrap();
+    let failed: BTreeSet<String> = s.gate_failures.iter().map(|f| f.key.clone()).collect();
+    let expected: BTreeSet<String> = points
+        .iter()
+        .filter(|p| p["harvest"]["success_rate"].as_f64().unwrap() < bound)
+        .map(|p| p["key"].as_str().unwrap().to_owned())
+        .collect();
+    assert_eq!(failed, expected);
+    assert!(s.gate_failures.iter().all(|f| f.pooled && f.message.contains("pooled over 2 seeds")), "{:?}", s.gate_failures);
+    // A bound on the interval's lower end: the Wilson lower bound of n of n spears is
+    // n / (n + 3.84), below 0.999 for any bed this short, so every point fails it.
+    let sweep = sweep_file(&dir, "pooled3", &format!("{SMALL}[gate]\nsuccess_rate_ci_lo_min = 0.999\n"));
+    let s = run_sweep(&opts(&sweep, &dir.join("out3"))).unwrap();
+    assert_eq!(s.gate_failures.len(), 3, "{:?}", s.gate_failures);
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+/// points.json pools every point's seeds: its counts, rates, intervals and loss
+/// breakdown equal those recomputed here from each run's spear fates in runs.jsonl.
+#[test]
+fn pooled_points_equal_the_figures_recomputed_from_the_runs() {
+    let dir = scratch("points");
+    let body = SMALL.replace("seeds = [1, 2]", "seeds = { count = 3, first = 2 }");
+    let sweep = sweep_file(&dir, "points", &body);
+    let out = dir.join("out");
+    let s = run_sweep(&opts(&sweep, &out)).unwrap();
+    assert_eq!(s.done, 9);
+    let recs = read_records(&out.join("runs.jsonl"), false).unwrap();
+    assert_eq!(recs.iter().map(|r| r.seed).collect::<BTreeSet<_>>(), [2, 3, 4].into_iter().collect());
+    let points: Vec<serde_json::Value> = serde_json::from_str(&std::fs::read_to_string(out.join("points.json")).unwrap()).unwrap();
+    assert_eq!(points.len(), 3);
+    for p in &points {
+        let speed = &p["params"]["tractor.speed_m_per_s"];
+        let runs: Vec<&serde_json::Value> =
+            recs.iter().filter(|r| &r.params["tractor.speed_m_per_s"] == speed).map(|r| r.report.as_ref().unwrap()).collect();
+        assert_eq!(runs.len(), 3);
+        assert_eq!(p["seeds"], 3);
+        let fates: Vec<&serde_json::Value> = runs.iter().flat_map(|r| r["fates"].as_array().unwrap()).collect();
+        let harvestable = fates.iter().filter(|f| f["harvestable"] == true).count();
+        let harvested = fates.iter().filter(|f| f["harvestable"] == true && f["fate"] == "in_tray" && f["damaged"] == false).count();
+        let non_target: Vec<&&serde_json::Value> = fates.iter().filter(|f| f["targeted"] == false).collect();
+        let hit = non_target.iter().filter(|f| f["collateral_contact"] == true || f["fate"] != "standing" || f["damaged"] == true).count();
+        let detected = fates.iter().filter(|f| f["harvestable"] == true && f["detected"] == true).count();
+        let h = &p["harvest"];
+        assert_eq!((h["harvestable"].as_u64(), h["harvested"].as_u64()), (Some(harvestable as u64), Some(harvested as u64)));
+        assert_eq!((h["non_target"].as_u64(), h["collateral_damaged"].as_u64()), (Some(non_target.len() as u64), Some(hit as u64)));
+        assert!((h["success_rate"].as_f64().unwrap() - harvested as f64 / harvestable as f64).abs() < 1e-12);
+        let ci = scenarios::stats::wilson95(harvested, harvestable);
+        assert_eq!(h["success_ci95"], serde_json::json!(ci));
+        assert_eq!(p["perception"]["matched"].as_u64(), Some(detected as u64));
+        // The losses: each fate's cause, summed over the seeds.
+        for (key, n) in h["losses"].as_object().unwrap() {
+            let count = fates.iter().filter(|f| f["loss"] == key.as_str()).count();
+            assert_eq!(n.as_u64(), Some(count as u64), "{key} at {speed}");
+        }
+        assert_eq!(harvestable - harvested, h["losses"].as_object().unwrap().values().map(|v| v.as_u64().unwrap() as usize).sum::<usize>());
+    }
+    let csv = std::fs::read_to_string(out.join("points.csv")).unwrap();
+    let header = csv.lines().next().unwrap();
+    for col in ["params.tractor.speed_m_per_s", "harvest.success_ci95.lo", "harvest.losses.deadline_passed", "perception.recall"] {
+        assert!(header.split(',').any(|c| c == col), "points.csv lacks {col}: {header}");
+    }
+    assert_eq!(csv.lines().count(), 4);
     std::fs::remove_dir_all(&dir).unwrap();
 }
 

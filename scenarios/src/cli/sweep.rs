@@ -23,6 +23,9 @@ pub struct SweepArgs {
     /// Run at most this many of the runs still to do, then write the outputs.
     #[arg(long)]
     max_runs: Option<usize>,
+    /// Run the sweep file's `[quick]` subset (fewer seeds and values) instead.
+    #[arg(long)]
+    quick: bool,
     /// No progress bar.
     #[arg(long)]
     quiet: bool,
@@ -51,6 +54,7 @@ pub fn run(a: &SweepArgs) -> Result<()> {
         shard: a.shard,
         max_runs: a.max_runs,
         progress: !a.quiet,
+        quick: a.quick,
     })?;
     crate::outln!(
         "sweep {}: {} runs done, {} skipped (already recorded), {} failed, of {} in shard {}/{}; {:.1} bed-metres in {:.1} s = {:.1} simulated bed-metres per wall-minute ({jobs} jobs) -> {}",
@@ -93,8 +97,13 @@ fn print_gate_failures(failures: &[GateFailure]) -> Result<()> {
         return Ok(());
     }
     for f in failures {
-        eprintln!("FAILED run {} ({}): {}", f.run, f.key, f.message);
+        if f.pooled {
+            eprintln!("FAILED point {}: {}", f.key, f.message);
+        } else {
+            eprintln!("FAILED run {} ({}): {}", f.run, f.key, f.message);
+        }
     }
-    let runs: std::collections::BTreeSet<usize> = failures.iter().map(|f| f.run).collect();
-    anyhow::bail!("{} gate failure(s) in {} run(s)", failures.len(), runs.len())
+    let runs: std::collections::BTreeSet<usize> = failures.iter().filter(|f| !f.pooled).map(|f| f.run).collect();
+    let points: std::collections::BTreeSet<&str> = failures.iter().filter(|f| f.pooled).map(|f| f.key.as_str()).collect();
+    anyhow::bail!("{} gate failure(s): {} run(s), {} pooled point(s)", failures.len(), runs.len(), points.len())
 }

@@ -49,20 +49,38 @@ pub struct SpearCounts {
 pub struct HarvestReport {
     /// Harvestable spears in a tray undamaged / harvestable spears.
     pub success_rate: f64,
+    /// 95 % Wilson score interval of the success rate (`harvested` of `harvestable`).
+    pub success_ci95: [f64; 2],
     /// Harvestable spears in a tray undamaged.
     pub harvested: usize,
+    /// Harvestable spears.
+    pub harvestable: usize,
     /// Harvestable spears not harvested.
     pub missed: usize,
     /// Non-target spears touched or cut / non-target spears.
     pub collateral_damage_rate: f64,
+    /// 95 % Wilson interval of the collateral damage rate (`collateral.damaged` of
+    /// `collateral.non_target`).
+    pub collateral_damage_ci95: [f64; 2],
     /// Damaged / spears in a tray.
     pub harvested_damage_rate: f64,
+    /// 95 % Wilson interval of the harvested damage rate (`in_tray_damaged` of `in_tray`).
+    pub harvested_damage_ci95: [f64; 2],
+    /// Spears in a tray (harvestable or not).
+    pub in_tray: usize,
+    /// Damaged spears in a tray.
+    pub in_tray_damaged: usize,
     /// Harvested spears per second of the harvesting window.
     pub throughput_spears_per_s: f64,
     /// Mean swing duration (decision to release), s.
     pub mean_cycle_time_s: f64,
     /// RMS cut-height error of cut targets, mm.
     pub cut_height_error_mm_rmse: f64,
+    /// Every harvestable spear not harvested, counted once by its first cause
+    /// (`crate::losses`); the counts add up to `missed`.
+    pub losses: crate::losses::Losses,
+    /// The non-target spears and the swings that hit them.
+    pub collateral: crate::losses::Collateral,
 }
 
 /// Timing.
@@ -109,4 +127,7 @@ pub struct SpearFate {
     pub cut_height_m: Option<f64>,
     /// Touched by the tool while not the target.
     pub collateral_contact: bool,
+    /// Why a harvestable spear was not harvested (`crate::losses::Loss`); null when it
+    /// was, or when it was not harvestable.
+    pub loss: Option<crate::losses::Loss>,
 }

@@ -15,6 +15,7 @@ use crate::closed_loop::online_calibration::CalibrationSummary;
 use crate::closed_loop::perception::Perception;
 use crate::closed_loop::report::{HarvestReport, Report, SpearCounts, SpearFate, Timing};
 use crate::closed_loop::targets::{PerceptionLog, PipelineTargets};
+use crate::losses::{Breakdown, Loss};
 use crate::perception_score::{Estimate, PerceptionReport, percentile};
 
 /// A whole run: the report, the simulation's outcome and the perception's log.
@@ -95,8 +96,10 @@ pub fn simulate_recorded(scenario: &Scenario, perception: Perception, progress: 
         crate::perception_score::score(perception.name(), &bed, &perceived.targets, &perceived.tracks, &perceived.latencies_ms);
     perception_report.frames = perceived.log.frames;
     perception_report.frames_failed = perceived.log.failures.len();
-    let fates = spear_fates(&bed, &perceived, &matched);
-    let mut report = build_report(scenario, perception, perceived.outcome.sim_s, wall_s, perception_report, fates, &perceived);
+    let window = &scenario.pipeline.decision;
+    let breakdown = crate::losses::breakdown(&bed, &perceived.outcome, &perceived.tracks, (window.min_height_m, window.max_height_m));
+    let fates = spear_fates(&bed, &perceived, &matched, &breakdown.per_spear);
+    let mut report = build_report(scenario, perception, (perceived.outcome.sim_s, wall_s), perception_report, fates, breakdown, &perceived);
     report.gates_failed = scenario.gate.failures(&serde_json::to_value(&report)?);
     Ok(RunResult { report, outcome: perceived.outcome, log: perceived.log })
 }
@@ -139,12 +142,13 @@ fn run_pipeline(scenario: &Scenario, config: &RunConfig<'_>, on_progress: &mut d
 }
 
 /// Each spear's fate, in the bed's order; `matched` is the target matched to each spear.
-fn spear_fates(bed: &scenes::Bed, p: &Perceived, matched: &[Option<usize>]) -> Vec<SpearFate> {
+fn spear_fates(bed: &scenes::Bed, p: &Perceived, matched: &[Option<usize>], losses: &[Option<Loss>]) -> Vec<SpearFate> {
     bed.spears
         .iter()
         .zip(&p.outcome.spears)
         .zip(matched)
-        .map(|((sp, o), m)| SpearFate {
+        .zip(losses)
+        .map(|(((sp, o), m), loss)| SpearFate {
             id: sp.id,
             base_m: [f64::from(sp.base_m.x), f64::from(sp.base_m.y)],
             height_m: f64::from(sp.height_m),
@@ -156,6 +160,7 @@ fn spear_fates(bed: &scenes::Bed, p: &Perceived, matched: &[Option<usize>]) -> V
             estimated_height_m: m.and_then(|j| p.targets.get(j)).map(|t| t.height_m),
             cut_height_m: o.cut_height_m,
             collateral_contact: o.collateral_contact,
+            loss: *loss,
         })
         .collect()
 }
@@ -176,14 +181,17 @@ fn stage_medians(log: &PerceptionLog) -> BTreeMap<String, f64> {
 fn build_report(
     scenario: &Scenario,
     perception: Perception,
-    sim_s: f64,
-    wall_s: f64,
+    (sim_s, wall_s): (f64, f64),
     perception_report: PerceptionReport,
     fates: Vec<SpearFate>,
+    breakdown: Breakdown,
     p: &Perceived,
 ) -> Report {
     let s = &p.outcome.scores;
     let log = &p.log;
+    let in_tray = p.outcome.spears.iter().filter(|o| o.fate == sim::outcome::Fate::InTray).count();
+    let in_tray_damaged = p.outcome.spears.iter().filter(|o| o.fate == sim::outcome::Fate::InTray && o.damaged).count();
+    let ci = crate::stats::wilson95;
     Report {
         scenario: scenario.name.clone(),
         seed: scenario.run.seed,
@@ -191,13 +199,21 @@ fn build_report(
         spears: SpearCounts { total: s.total, harvestable: s.harvestable },
         harvest: HarvestReport {
             success_rate: s.success_rate,
+            success_ci95: ci(s.harvested, s.harvestable),
             harvested: s.harvested,
+            harvestable: s.harvestable,
             missed: s.missed,
             collateral_damage_rate: s.collateral_damage_rate,
+            collateral_damage_ci95: ci(breakdown.collateral.damaged, breakdown.collateral.non_target),
             harvested_damage_rate: s.harvested_damage_rate,
+            harvested_damage_ci95: ci(in_tray_damaged, in_tray),
+            in_tray,
+            in_tray_damaged,
             throughput_spears_per_s: s.throughput_spears_per_s,
             mean_cycle_time_s: s.mean_cycle_time_s,
             cut_height_error_mm_rmse: s.cut_height_error_mm_rmse,
+            losses: breakdown.losses,
+            collateral: breakdown.collateral,
         },
         perception: perception_report,
         timing: Timing {

@@ -13,12 +13,13 @@ pub fn esc(s: &str) -> String {
     s.replace('&', "&amp;").replace('<', "&lt;").replace('>', "&gt;").replace('"', "&quot;")
 }
 
-fn pct(v: f64) -> String {
-    format!("{:.1} %", 100.0 * v)
-}
-
 fn opt_mm(v: Option<f64>) -> String {
     v.map_or_else(|| "–".into(), |v| format!("{v:.2} mm"))
+}
+
+/// "90.9 % (10/11, 95 % CI 62–98 %)": a rate, its counts and its interval.
+fn rate(k: usize, n: usize, v: f64, ci95: [f64; 2]) -> String {
+    crate::stats::Rate { k, n, rate: v, ci95 }.text()
 }
 
 /// One row of a figures table.
@@ -101,10 +102,17 @@ fn gates(s: &mut String, scenario: &Scenario, r: &Report) {
 fn harvest(s: &mut String, r: &Report) {
     let h = &r.harvest;
     s.push_str("<div class=\"cols\"><div><h2>Harvest</h2><table>\n");
-    s.push_str(&row("success rate", format!("{} ({} of {})", pct(h.success_rate), h.harvested, r.spears.harvestable)));
+    s.push_str(&row("success rate", rate(h.harvested, h.harvestable, h.success_rate, h.success_ci95)));
     s.push_str(&row("missed", h.missed.to_string()));
-    s.push_str(&row("collateral damage", pct(h.collateral_damage_rate)));
-    s.push_str(&row("damage to harvested spears", pct(h.harvested_damage_rate)));
+    for (loss, n) in h.losses.counts().into_iter().filter(|c| c.1 > 0) {
+        s.push_str(&row(&format!("&nbsp;&nbsp;{}", loss.key().replace('_', " ")), n.to_string()));
+    }
+    let c = &h.collateral;
+    s.push_str(&row("collateral damage", rate(c.damaged, c.non_target, h.collateral_damage_rate, h.collateral_damage_ci95)));
+    if c.damaged > 0 {
+        s.push_str(&row("&nbsp;&nbsp;severed / bent / touched", format!("{} / {} / {}", c.severed, c.bent, c.touched)));
+    }
+    s.push_str(&row("damage to harvested spears", rate(h.in_tray_damaged, h.in_tray, h.harvested_damage_rate, h.harvested_damage_ci95)));
     s.push_str(&row("throughput", format!("{:.2} spears/s", h.throughput_spears_per_s)));
     s.push_str(&row("mean cycle time", format!("{:.0} ms", 1e3 * h.mean_cycle_time_s)));
     s.push_str(&row("cut-height error (RMS)", format!("{:.1} mm", h.cut_height_error_mm_rmse)));
@@ -114,8 +122,8 @@ fn harvest(s: &mut String, r: &Report) {
 fn perception(s: &mut String, r: &Report) {
     let p = &r.perception;
     s.push_str("</table></div><div><h2>Perception</h2><table>\n");
-    s.push_str(&row("recall", format!("{} ({} of {})", pct(p.recall), p.matched, p.harvestable)));
-    s.push_str(&row("precision", format!("{} ({} of {} targets)", pct(p.precision), p.matched, p.targets)));
+    s.push_str(&row("recall", rate(p.matched, p.harvestable, p.recall, p.recall_ci95)));
+    s.push_str(&row("precision", format!("{} targets", rate(p.matched, p.targets, p.precision, p.precision_ci95))));
     s.push_str(&row("localisation RMSE", opt_mm(p.localisation_rmse_mm)));
     s.push_str(&row("height RMSE", opt_mm(p.height_rmse_mm)));
     s.push_str(&row("false tracks", format!("{} of {} valid tracks", p.false_tracks, p.valid_tracks)));
@@ -179,11 +187,11 @@ fn figures(s: &mut String, latency: bool, overlays: &[(String, u64, f64)]) {
 
 /// Each spear's fate, and the page's end.
 fn spears(s: &mut String, r: &Report) {
-    s.push_str("<h2>Spears</h2>\n<details><summary>Each spear's fate</summary><table>\n<tr><th>id</th><th>x (m)</th><th>y (m)</th><th>height (mm)</th><th>harvestable</th><th>detected</th><th>est. height (mm)</th><th>fate</th><th>damaged</th></tr>\n");
+    s.push_str("<h2>Spears</h2>\n<details><summary>Each spear's fate</summary><table>\n<tr><th>id</th><th>x (m)</th><th>y (m)</th><th>height (mm)</th><th>harvestable</th><th>detected</th><th>est. height (mm)</th><th>fate</th><th>damaged</th><th>loss</th></tr>\n");
     for f in &r.fates {
         let _ = writeln!(
             s,
-            "<tr><td>{}</td><td class=\"n\">{:.3}</td><td class=\"n\">{:.3}</td><td class=\"n\">{:.0}</td><td>{}</td><td>{}</td><td class=\"n\">{}</td><td>{:?}</td><td>{}</td></tr>",
+            "<tr><td>{}</td><td class=\"n\">{:.3}</td><td class=\"n\">{:.3}</td><td class=\"n\">{:.0}</td><td>{}</td><td>{}</td><td class=\"n\">{}</td><td>{:?}</td><td>{}</td><td>{}</td></tr>",
             f.id,
             f.base_m[0],
             f.base_m[1],
@@ -192,7 +200,8 @@ fn spears(s: &mut String, r: &Report) {
             if f.detected { "yes" } else { "" },
             f.estimated_height_m.map_or_else(String::new, |h| format!("{:.0}", 1e3 * h)),
             f.fate,
-            if f.damaged { "yes" } else { "" }
+            if f.damaged { "yes" } else { "" },
+            f.loss.map_or("", crate::losses::Loss::key)
         );
     }
     s.push_str("</table></details>\n<p class=\"sub\">Files: report.json, events.jsonl, the SVG plots and overlays/ next to this page.</p>\n</body></html>\n");

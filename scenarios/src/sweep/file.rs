@@ -2,11 +2,12 @@
 //! the `[[vary]]` axes by dotted scenario key, and the dotted-key edits that apply a
 //! point's values to the base scenario's table before it is parsed with the schema.
 
+use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 
 use crate::gate::Gate;
 use crate::scenario::{Scenario, ScenarioError};
@@ -33,9 +34,10 @@ pub struct SweepFile {
     /// Where the robot's targets come from (`closed_loop::Perception`, case-insensitive).
     #[serde(default = "default_perception")]
     pub perception: String,
-    /// Seeds every point is run with (default: the base scenario's `run.seed`).
+    /// Seeds every point is run with: a list, or `{ count = N, first = S }` for S, S+1,
+    /// ..., S+N-1 (default: the base scenario's `run.seed`).
     #[serde(default)]
-    pub seeds: Option<Vec<u64>>,
+    pub seeds: Option<Seeds>,
     /// Seed of the random samples of `samples` axes.
     #[serde(default = "default_sweep_seed")]
     pub seed: u64,
@@ -45,9 +47,78 @@ pub struct SweepFile {
     /// The varied parameters, one axis each.
     #[serde(default)]
     pub vary: Vec<Vary>,
-    /// Pass criteria checked on every run.
+    /// Pass criteria.
     #[serde(default)]
     pub gate: Gate,
+    /// What the `[gate]` is checked on: the pooled figures of each parameter point over
+    /// its seeds (`"pooled"`, the default) or every run on its own (`"run"`).
+    #[serde(default)]
+    pub gate_on: GateOn,
+    /// The subset `--quick` runs instead (fewer seeds, fewer values of some axes).
+    #[serde(default)]
+    pub quick: Option<Quick>,
+}
+
+/// `[quick]`: what `harvest-twin sweep --quick` runs instead of the whole sweep.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Quick {
+    /// Seeds instead of the sweep's.
+    #[serde(default)]
+    pub seeds: Option<Seeds>,
+    /// Per varied key, the values to keep instead of the axis's.
+    #[serde(default)]
+    pub values: BTreeMap<String, Vec<toml::Value>>,
+}
+
+/// The varied key that selects the base scenario file of a point (its values are paths
+/// relative to the sweep file): a sweep over several scenarios.
+pub const SCENARIO_KEY: &str = "scenario";
+
+/// The seeds of a sweep file.
+#[derive(Debug, Clone, PartialEq, Eq, Deserialize)]
+#[serde(untagged)]
+pub enum Seeds {
+    /// An explicit list.
+    List(Vec<u64>),
+    /// `count` consecutive seeds from `first`.
+    Range {
+        /// How many seeds.
+        count: usize,
+        /// The first seed.
+        first: u64,
+    },
+}
+
+impl Seeds {
+    /// The seeds, in order.
+    ///
+    /// # Errors
+    /// An empty list or count, or a range past the largest seed.
+    pub fn list(&self) -> Result<Vec<u64>, String> {
+        match self {
+            Self::List(v) if v.is_empty() => Err("the list is empty".into()),
+            Self::List(v) => Ok(v.clone()),
+            Self::Range { count: 0, .. } => Err("`count` must be at least 1".into()),
+            Self::Range { count, .. } if *count > MAX_RUNS => Err(format!("`count` = {count} exceeds {MAX_RUNS}")),
+            Self::Range { count, first } => {
+                let last =
+                    first.checked_add(*count as u64 - 1).ok_or_else(|| format!("`first` = {first} + `count` = {count} overflows"))?;
+                Ok((*first..=last).collect())
+            }
+        }
+    }
+}
+
+/// What a sweep's gate is checked on.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum GateOn {
+    /// The pooled figures of each parameter point (all of its seeds).
+    #[default]
+    Pooled,
+    /// Every run.
+    Run,
 }
 
 fn default_perception() -> String {
@@ -183,6 +254,16 @@ pub fn run_key(params: &[(String, toml::Value)], seed: u64) -> String {
     let mut parts: Vec<String> = params.iter().map(|(k, v)| format!("{k}={}", value_text(v))).collect();
     parts.push(format!("seed={seed}"));
     parts.join(",")
+}
+
+/// The scenario table and path named by a value of the `scenario` axis (a path
+/// relative to the sweep file's folder).
+pub(crate) fn scenario_base(dir: &Path, v: &toml::Value) -> Result<(toml::Table, PathBuf), String> {
+    let rel = v.as_str().ok_or("a `scenario` value is the path of a scenario file (a string)")?;
+    let path = dir.join(rel);
+    let text = std::fs::read_to_string(&path).map_err(|e| format!("cannot read the scenario {}: {e}", path.display()))?;
+    let table: toml::Table = toml::from_str(&text).map_err(|e| format!("scenario {}: {e}", path.display()))?;
+    Ok((table, path))
 }
 
 /// Applies the assignments to the base scenario table and parses the result with the

@@ -41,6 +41,7 @@ use std::time::Instant;
 use anyhow::{Context, Result, bail};
 use serde::Serialize;
 
+use crate::gate::Gate;
 use crate::io::jsonl::JsonlLog;
 use crate::io::write_atomic;
 
@@ -48,10 +49,13 @@ pub mod file;
 pub mod pareto;
 pub mod plan;
 pub mod plots;
+pub mod points;
 pub mod records;
 pub mod report;
 
-pub use file::{MAX_RUNS, RANGE_END_TOLERANCE, SweepFile, Vary, run_key, set_dotted, toml_to_json, value_text};
+pub use file::{
+    GateOn, MAX_RUNS, Quick, RANGE_END_TOLERANCE, SCENARIO_KEY, Seeds, SweepFile, Vary, run_key, set_dotted, toml_to_json, value_text,
+};
 pub use plan::{Plan, PlannedRun, Run, Sweep};
 pub use records::{RunRecord, read_records};
 
@@ -70,15 +74,19 @@ pub struct SweepOptions {
     pub max_runs: Option<usize>,
     /// Show a progress bar.
     pub progress: bool,
+    /// Run the sweep file's `[quick]` subset.
+    pub quick: bool,
 }
 
-/// A failed gate of one run.
+/// A failed gate of one run, or of the pooled figures of one parameter point.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct GateFailure {
-    /// Run index.
+    /// Run index (for a pooled failure: the point's first run).
     pub run: usize,
-    /// Run key (the parameters and the seed).
+    /// Run key (the parameters and the seed), or the point's key.
     pub key: String,
+    /// Whether the pooled figures of the point failed (not one run).
+    pub pooled: bool,
     /// What failed.
     pub message: String,
 }
@@ -127,9 +135,21 @@ fn check_or_write_plan(out: &Path, plan: &Plan) -> Result<()> {
     write_atomic(&path, (serde_json::to_string_pretty(plan)? + "\n").as_bytes())
 }
 
-/// Failed gates of the records, in run order.
-fn gate_failures(records: &[RunRecord]) -> Vec<GateFailure> {
-    records.iter().flat_map(|r| r.gates_failed.iter().map(|m| GateFailure { run: r.run, key: r.key.clone(), message: m.clone() })).collect()
+/// Failed gates of the records, in run order, then those of the pooled points (with
+/// `gate_on = "pooled"`).
+fn gate_failures(plan: &Plan, records: &[RunRecord]) -> Vec<GateFailure> {
+    let mut out: Vec<GateFailure> = records
+        .iter()
+        .flat_map(|r| r.gates_failed.iter().map(|m| GateFailure { run: r.run, key: r.key.clone(), pooled: false, message: m.clone() }))
+        .collect();
+    if plan.gate_on == GateOn::Pooled {
+        for (point, first_run) in points::pool_records(plan, records) {
+            for m in point.gates_failed {
+                out.push(GateFailure { run: first_run, key: point.key.clone(), pooled: true, message: m });
+            }
+        }
+    }
+    out
 }
 
 /// The records sorted by run index with duplicate keys dropped (the first kept), each
@@ -158,7 +178,7 @@ fn ordered(plan: &Plan, records: Vec<RunRecord>, source: &Path) -> Result<Vec<Ru
 /// that cannot be written. Failed runs and gates are not errors: they are recorded and
 /// returned in the summary.
 pub fn run_sweep(opts: &SweepOptions) -> Result<SweepSummary> {
-    let sweep = Sweep::load(&opts.sweep)?;
+    let sweep = Sweep::load_subset(&opts.sweep, opts.quick)?;
     let perception = sweep.perception()?;
     let (k, n) = opts.shard;
     if n == 0 || k >= n {
@@ -170,6 +190,9 @@ pub fn run_sweep(opts: &SweepOptions) -> Result<SweepSummary> {
     check_or_write_plan(out, &plan)?;
     let runs_path = out.join("runs.jsonl");
     let (log, existing) = JsonlLog::<RunRecord>::open(&runs_path)?;
+    // A pooled gate is checked once every run of a point is in; a run's record carries
+    // the per-run checks only.
+    let run_gate = if sweep.file.gate_on == GateOn::Run { sweep.file.gate } else { Gate::default() };
     let existing = ordered(&plan, existing, &runs_path)?;
     let done: BTreeSet<&str> = existing.iter().map(|r| r.key.as_str()).collect();
     let mine: Vec<&Run> = sweep.runs.iter().filter(|r| r.index % n == k).collect();
@@ -185,7 +208,7 @@ pub fn run_sweep(opts: &SweepOptions) -> Result<SweepSummary> {
         use rayon::prelude::*;
         todo.par_iter()
             .map(|run| {
-                let rec = records::execute(run, perception, &sweep.file.gate);
+                let rec = records::execute(run, perception, &run_gate);
                 log.append(&rec)?;
                 bar.inc(1);
                 Ok((rec.error.is_none(), f64::from(run.scenario.bed.length_m)))
@@ -205,7 +228,7 @@ pub fn run_sweep(opts: &SweepOptions) -> Result<SweepSummary> {
         bed_m,
         wall_s,
         bed_m_per_wall_min: if wall_s > 0.0 { bed_m / (wall_s / 60.0) } else { 0.0 },
-        gate_failures: gate_failures(&records),
+        gate_failures: gate_failures(&plan, &records),
         report,
     })
 }
@@ -268,7 +291,7 @@ pub fn merge(out: &Path, dirs: &[PathBuf]) -> Result<MergeSummary> {
         recorded: records.len(),
         duplicates: total - records.len(),
         failed: records.iter().filter(|r| r.error.is_some()).count(),
-        gate_failures: gate_failures(&records),
+        gate_failures: gate_failures(&plan, &records),
         report,
     })
 }

@@ -2,7 +2,7 @@
 //! parsed into its scenario before anything runs) and `sweep.json`, the plan that
 //! identifies the sweep in its output folder.
 
-use std::collections::BTreeSet;
+use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, anyhow, bail};
@@ -11,7 +11,9 @@ use serde::{Deserialize, Serialize};
 use crate::closed_loop::Perception;
 use crate::gate::Gate;
 use crate::scenario::Scenario;
-use crate::sweep::file::{MAX_RUNS, SweepFile, apply, flatten, run_key, toml_to_json, value_text};
+use crate::sweep::file::{
+    GateOn, MAX_RUNS, SCENARIO_KEY, SweepFile, Vary, apply, flatten, run_key, scenario_base, toml_to_json, value_text,
+};
 
 /// One run of a sweep: a point of the grid with one seed, parsed into its scenario.
 #[derive(Debug, Clone)]
@@ -55,6 +57,15 @@ impl Sweep {
     /// cannot be read, a dotted key or value the scenario schema rejects, duplicate
     /// runs, or too many runs.
     pub fn load(path: &Path) -> Result<Self> {
+        Self::load_subset(path, false)
+    }
+
+    /// As [`Sweep::load`]; with `quick`, the sweep's `[quick]` subset (an error naming
+    /// the file when it has none).
+    ///
+    /// # Errors
+    /// As [`Sweep::load`].
+    pub fn load_subset(path: &Path, quick: bool) -> Result<Self> {
         let text = std::fs::read_to_string(path).with_context(|| format!("cannot read sweep file {}", path.display()))?;
         let de = toml::Deserializer::parse(&text).map_err(|e| anyhow!("{}: {e}", path.display()))?;
         let file: SweepFile = serde_path_to_error::deserialize(de).map_err(|e| {
@@ -62,7 +73,20 @@ impl Sweep {
             anyhow!("{}: key `{key}`: {}", path.display(), e.into_inner().message())
         })?;
         let p = path.display();
-        let base_path = path.parent().unwrap_or(Path::new("")).join(&file.base);
+        let mut file = file;
+        if quick {
+            let q = file.quick.clone().ok_or_else(|| anyhow!("{p}: --quick needs a [quick] table in the sweep file"))?;
+            if let Some(seeds) = q.seeds {
+                file.seeds = Some(seeds);
+            }
+            for (k, values) in q.values {
+                let vary =
+                    file.vary.iter_mut().find(|v| v.key == k).ok_or_else(|| anyhow!("{p}: [quick] values key `{k}` is not varied"))?;
+                *vary = Vary { key: k, values: Some(values), range: None, step: None, samples: None };
+            }
+        }
+        let dir = path.parent().unwrap_or(Path::new("")).to_owned();
+        let base_path = dir.join(&file.base);
         let base_text = std::fs::read_to_string(&base_path)
             .with_context(|| format!("{p}: key `base`: cannot read the base scenario {}", base_path.display()))?;
         let base: toml::Table = toml::from_str(&base_text).map_err(|e| anyhow!("{p}: base scenario {}: {e}", base_path.display()))?;
@@ -78,6 +102,7 @@ impl Sweep {
         let with_set = apply(&base, &base_path, &set).map_err(|e| anyhow!("{p}: [set]: {e}"))?;
         let mut axes: Vec<Vec<toml::Value>> = Vec::new();
         let mut varied: Vec<String> = Vec::new();
+        let mut bases: BTreeMap<String, (toml::Table, PathBuf)> = BTreeMap::new();
         for (i, vary) in file.vary.iter().enumerate() {
             let k = &vary.key;
             if reserved(k) {
@@ -90,6 +115,16 @@ impl Sweep {
                 bail!("{p}: [[vary]] key `{k}` is also in [set]");
             }
             let values = vary.values(file.seed, i).map_err(|e| anyhow!("{p}: [[vary]] key `{k}`: {e}"))?;
+            if k == SCENARIO_KEY {
+                for v in &values {
+                    let (b, bp) = scenario_base(&dir, v).map_err(|e| anyhow!("{p}: [[vary]] key `{k}` = {}: {e}", value_text(v)))?;
+                    apply(&b, &bp, &set).map_err(|e| anyhow!("{p}: [[vary]] key `{k}` = {}: {e}", value_text(v)))?;
+                }
+                bases.extend(values.iter().map(|v| (value_text(v), scenario_base(&dir, v))).filter_map(|(t, r)| r.ok().map(|r| (t, r))));
+                axes.push(values);
+                varied.push(k.clone());
+                continue;
+            }
             for v in &values {
                 let mut a = set.clone();
                 a.push((k.clone(), v.clone()));
@@ -98,10 +133,10 @@ impl Sweep {
             axes.push(values);
             varied.push(k.clone());
         }
-        let seeds = file.seeds.clone().unwrap_or_else(|| vec![with_set.run.seed]);
-        if seeds.is_empty() {
-            bail!("{p}: key `seeds`: the list is empty");
-        }
+        let seeds = match &file.seeds {
+            Some(s) => s.list().map_err(|e| anyhow!("{p}: key `seeds`: {e}"))?,
+            None => vec![with_set.run.seed],
+        };
         let points = axes.iter().try_fold(1usize, |n, a| n.checked_mul(a.len())).unwrap_or(usize::MAX);
         if points.saturating_mul(seeds.len()) > MAX_RUNS {
             bail!("{p}: the sweep expands to more than {MAX_RUNS} runs");
@@ -119,8 +154,13 @@ impl Sweep {
             let params: Vec<(String, toml::Value)> =
                 varied.iter().zip(&axes).zip(&idx).map(|((k, ax), &i)| (k.clone(), ax[i].clone())).collect();
             let mut a = set.clone();
-            a.extend(params.iter().cloned());
-            let scenario = apply(&base, &base_path, &a).map_err(|e| anyhow!("{p}: point {}: {e}", run_key(&params, seeds[0])))?;
+            a.extend(params.iter().filter(|(k, _)| k != SCENARIO_KEY).cloned());
+            let (b, bp) = params
+                .iter()
+                .find(|(k, _)| k == SCENARIO_KEY)
+                .and_then(|(_, v)| bases.get(&value_text(v)))
+                .map_or((&base, &base_path), |(b, bp)| (b, bp));
+            let scenario = apply(b, bp, &a).map_err(|e| anyhow!("{p}: point {}: {e}", run_key(&params, seeds[0])))?;
             for &seed in &seeds {
                 let key = run_key(&params, seed);
                 if !keys.insert(key.clone()) {
@@ -170,6 +210,7 @@ impl Sweep {
             varied: self.varied.clone(),
             set: self.set.iter().map(|(k, v)| (k.clone(), toml_to_json(v))).collect(),
             gate: self.file.gate,
+            gate_on: self.file.gate_on,
             runs: self
                 .runs
                 .iter()
@@ -214,6 +255,9 @@ pub struct Plan {
     pub set: serde_json::Map<String, serde_json::Value>,
     /// The sweep's gate.
     pub gate: Gate,
+    /// What the gate is checked on.
+    #[serde(default)]
+    pub gate_on: GateOn,
     /// Every run of the expansion.
     pub runs: Vec<PlannedRun>,
 }
@@ -244,6 +288,7 @@ impl Plan {
             && self.seeds == other.seeds
             && self.varied == other.varied
             && self.gate == other.gate
+            && self.gate_on == other.gate_on
             && self.runs == other.runs
     }
 

@@ -22,6 +22,7 @@ use crate::io::write_atomic;
 use crate::sweep::pareto::{Pareto, draw_pareto, pareto_recall_precision, pareto_success_damage};
 use crate::sweep::plan::Plan;
 use crate::sweep::plots::metric_plots;
+use crate::sweep::points::{Point, pool_records};
 use crate::sweep::records::{RunRecord, metric};
 
 /// The figures collected from each report (dotted path in the report, unit or kind).
@@ -72,7 +73,15 @@ pub fn write(out: &Path, plan: &Plan, records: &[RunRecord]) -> Result<PathBuf> 
     let csv_path = out.join("summary.csv");
     write_atomic(&csv_path, summary_csv(plan, records, &metrics).as_bytes())?;
     let plots = metric_plots(out, plan, records, &metrics)?;
-    let paretos: Vec<Pareto> = [pareto_recall_precision(records), pareto_success_damage(records)].into_iter().flatten().collect();
+    // points.json and points.csv: the pooled figures of every parameter point.
+    let points: Vec<Point> = pool_records(plan, records).into_iter().map(|(p, _)| p).collect();
+    write_atomic(&out.join("points.json"), (serde_json::to_string_pretty(&points)? + "\n").as_bytes())?;
+    write_atomic(&out.join("points.csv"), crate::sweep::points::csv(&points, &plan.varied).as_bytes())?;
+    let perception_figures = records.iter().any(|r| metric(r, "perception.recall").is_some());
+    let paretos: Vec<Pareto> = [perception_figures.then(|| pareto_recall_precision(&points)).flatten(), pareto_success_damage(&points)]
+        .into_iter()
+        .flatten()
+        .collect();
     for p in &paretos {
         let path = out.join(p.spec.file);
         draw_pareto(p, &path).with_context(|| format!("cannot write {}", path.display()))?;
@@ -82,6 +91,7 @@ pub fn write(out: &Path, plan: &Plan, records: &[RunRecord]) -> Result<PathBuf> 
     html_gates(&mut h, plan, records);
     html_paretos(&mut h, out, &paretos)?;
     html_plots(&mut h, &plots)?;
+    pooled_table(&mut h, &points);
     html_runs(&mut h, plan, records, &metrics);
     let path = out.join("report.html");
     write_atomic(&path, h.as_bytes())?;
@@ -110,6 +120,48 @@ fn summary_csv(plan: &Plan, records: &[RunRecord], metrics: &[(&str, &str)]) -> 
         let _ = writeln!(csv, ",{},{}", r.gates_failed.len(), csv_field(r.error.as_deref().unwrap_or("")));
     }
     csv
+}
+
+/// `x.x % [lo–hi]` of a rate and its interval.
+fn rate_ci(v: f64, ci: [f64; 2]) -> String {
+    format!("{:.1} % [{:.0}–{:.0}]", 100.0 * v, 100.0 * ci[0], 100.0 * ci[1])
+}
+
+/// The pooled points as a table: seeds, spears, the rates with their intervals, the
+/// RMSEs and the two largest loss causes.
+fn pooled_table(h: &mut String, points: &[Point]) {
+    h.push_str(
+        "<h2>Pooled points</h2>\n<p>Each parameter point over all of its seeds: counts summed, rates from the pooled counts with \
+         their 95 % Wilson intervals, RMSEs over all matched pairs. Also in <a href=\"points.csv\">points.csv</a> and \
+         <a href=\"points.json\">points.json</a>.</p>\n<table><tr><th>point</th><th>seeds (failed)</th><th>harvestable</th>\
+         <th>success</th><th>collateral</th><th>recall</th><th>precision</th><th>localisation RMSE (mm)</th>\
+         <th>height RMSE (mm)</th><th>largest losses</th><th>gates</th></tr>\n",
+    );
+    let mm = |v: Option<f64>| v.map_or_else(|| "–".into(), |v| format!("{v:.2}"));
+    for p in points {
+        let losses: Vec<String> = p.harvest.losses.largest(2).iter().map(|(l, n)| format!("{} {n}", l.key())).collect();
+        let gates = if p.gates_failed.is_empty() {
+            "<span class=\"ok\">pass</span>".to_owned()
+        } else {
+            format!("<span class=\"fail\" title=\"{}\">{} failed</span>", html(&p.gates_failed.join("; ")), p.gates_failed.len())
+        };
+        let _ = writeln!(
+            h,
+            "<tr><td style=\"text-align:left\">{}</td><td>{} ({})</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td style=\"text-align:left\">{}</td><td>{gates}</td></tr>",
+            html(&p.key),
+            p.seeds,
+            p.runs_failed,
+            p.harvest.harvestable,
+            rate_ci(p.harvest.success_rate, p.harvest.success_ci95),
+            rate_ci(p.harvest.collateral_damage_rate, p.harvest.collateral_damage_ci95),
+            rate_ci(p.perception.recall, p.perception.recall_ci95),
+            rate_ci(p.perception.precision, p.perception.precision_ci95),
+            mm(p.perception.localisation_rmse_mm),
+            mm(p.perception.height_rmse_mm),
+            html(&losses.join(", ")),
+        );
+    }
+    h.push_str("</table>\n");
 }
 
 /// The page's head: the sweep, its files, seeds, varied and fixed parameters, counts.
@@ -184,13 +236,13 @@ fn html_paretos(h: &mut String, out: &Path, paretos: &[Pareto]) -> Result<()> {
         h.push_str("<p>recall vs precision: the reports have no perception figures (e.g. oracle targets).</p>\n");
     }
     for p in paretos {
-        let front: Vec<String> = p.front.iter().map(|&i| p.dots[i].run.to_string()).collect();
+        let front: Vec<String> = p.front.iter().map(|&i| html(&p.dots[i].key)).collect();
         let _ = writeln!(
             h,
-            "<h3>{}</h3>\n<p>best: {}.<br>front (runs): {}.</p>\n<figure>{}</figure>",
+            "<h3>{}</h3>\n<p>best: {}.<br>front (points): {}.</p>\n<figure>{}</figure>",
             html(p.spec.title),
             html(&p.best_text),
-            front.join(", "),
+            front.join("; "),
             inline_svg(&out.join(p.spec.file))?
         );
     }

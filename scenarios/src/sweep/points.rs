@@ -1,0 +1,311 @@
+//! Pooled figures of a sweep's parameter points (docs/design.md §6.7): `points.json`
+//! and `points.csv`, one entry per point of the grid pooling all of its seeds.
+//!
+//! Counts are summed over the point's runs and every rate is recomputed from the
+//! pooled counts (never a mean of per-run rates), with its 95 % Wilson interval; the
+//! RMSEs are pooled over all matched pairs (each run's RMSE weighted by its number of
+//! matches); the loss breakdowns are summed. Failed runs are counted in `runs_failed`
+//! and contribute nothing else.
+
+use std::collections::BTreeMap;
+
+use serde::{Deserialize, Serialize};
+use serde_json::Value;
+
+use crate::losses::Losses;
+use crate::stats::{pooled_rmse, wilson95};
+
+/// One pooled parameter point.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Point {
+    /// `key=value` of every varied parameter (the run key without its seed).
+    pub key: String,
+    /// The varied parameters.
+    pub params: serde_json::Map<String, Value>,
+    /// Seeds run successfully at this point.
+    pub seeds: usize,
+    /// Runs of this point that failed (error or panic).
+    pub runs_failed: usize,
+    /// Spears on the beds of the successful runs.
+    pub spears: usize,
+    /// Pooled harvest figures.
+    pub harvest: PooledHarvest,
+    /// Pooled perception figures.
+    pub perception: PooledPerception,
+    /// Whether the pooled figures clear the economic bar.
+    pub economic_bar_cleared: bool,
+    /// The sweep's gates that the pooled figures fail (with `gate_on = "pooled"`).
+    pub gates_failed: Vec<String>,
+}
+
+/// Pooled harvest figures of a point.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PooledHarvest {
+    /// Harvestable spears.
+    pub harvestable: usize,
+    /// Harvested (in a tray, undamaged).
+    pub harvested: usize,
+    /// harvested / harvestable.
+    pub success_rate: f64,
+    /// 95 % Wilson interval of the success rate.
+    pub success_ci95: [f64; 2],
+    /// Non-target spears.
+    pub non_target: usize,
+    /// Non-target spears touched, cut or damaged.
+    pub collateral_damaged: usize,
+    /// collateral_damaged / non_target.
+    pub collateral_damage_rate: f64,
+    /// 95 % Wilson interval of the collateral damage rate.
+    pub collateral_damage_ci95: [f64; 2],
+    /// Spears in a tray.
+    pub in_tray: usize,
+    /// Damaged spears in a tray.
+    pub in_tray_damaged: usize,
+    /// in_tray_damaged / in_tray.
+    pub harvested_damage_rate: f64,
+    /// 95 % Wilson interval of the harvested damage rate.
+    pub harvested_damage_ci95: [f64; 2],
+    /// Mean of the runs' throughputs, spears/s.
+    pub throughput_spears_per_s: f64,
+    /// The loss breakdown, summed.
+    pub losses: Losses,
+}
+
+/// Pooled perception figures of a point.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PooledPerception {
+    /// Harvestable spears.
+    pub harvestable: usize,
+    /// Targets matched to a harvestable spear.
+    pub matched: usize,
+    /// Targets issued.
+    pub targets: usize,
+    /// matched / harvestable.
+    pub recall: f64,
+    /// 95 % Wilson interval of the recall.
+    pub recall_ci95: [f64; 2],
+    /// matched / targets.
+    pub precision: f64,
+    /// 95 % Wilson interval of the precision.
+    pub precision_ci95: [f64; 2],
+    /// RMS localisation error over all matched pairs, mm (null without a match).
+    pub localisation_rmse_mm: Option<f64>,
+    /// RMS height error over all matched pairs, mm (null without a match).
+    pub height_rmse_mm: Option<f64>,
+    /// Valid tracks far from every spear.
+    pub false_tracks: usize,
+    /// The largest of the runs' 99th-percentile latencies, ms.
+    pub latency_ms_p99: f64,
+}
+
+fn count(v: &Value, path: &str) -> usize {
+    crate::gate::lookup(v, path).and_then(Value::as_u64).map_or(0, |n| n as usize)
+}
+
+fn number(v: &Value, path: &str) -> Option<f64> {
+    crate::gate::lookup(v, path).and_then(Value::as_f64)
+}
+
+fn ratio(k: usize, n: usize, empty: f64) -> f64 {
+    if n == 0 { empty } else { k as f64 / n as f64 }
+}
+
+/// The point key of a run's parameters: the run key without its seed.
+#[must_use]
+pub fn point_key(params: &serde_json::Map<String, Value>, order: &[String]) -> String {
+    order
+        .iter()
+        .filter_map(|k| params.get(k).map(|v| format!("{k}={}", serde_json::to_string(v).unwrap_or_default())))
+        .collect::<Vec<_>>()
+        .join(",")
+}
+
+/// A run's contribution to its point.
+#[derive(Debug, Clone, Copy, Default)]
+struct Sums {
+    harvestable: usize,
+    harvested: usize,
+    non_target: usize,
+    collateral: usize,
+    in_tray: usize,
+    in_tray_damaged: usize,
+    throughput: f64,
+    p_harvestable: usize,
+    matched: usize,
+    targets: usize,
+    false_tracks: usize,
+    p99: f64,
+}
+
+/// Pools the records of a sweep by parameter point, in the order the points first
+/// appear in `records` (run order). `varied` is the sweep's varied keys in `[[vary]]`
+/// order (the point key's order).
+#[must_use]
+pub fn pool(records: &[(serde_json::Map<String, Value>, Option<&Value>)], varied: &[String]) -> Vec<Point> {
+    let mut order: Vec<String> = Vec::new();
+    let mut groups: BTreeMap<String, Vec<usize>> = BTreeMap::new();
+    for (i, (params, _)) in records.iter().enumerate() {
+        let key = point_key(params, varied);
+        if !groups.contains_key(&key) {
+            order.push(key.clone());
+        }
+        groups.entry(key).or_default().push(i);
+    }
+    order
+        .into_iter()
+        .map(|key| {
+            let idx = &groups[&key];
+            let reports: Vec<&Value> = idx.iter().filter_map(|&i| records[i].1).collect();
+            pool_point(key, records[idx[0]].0.clone(), idx.len() - reports.len(), &reports)
+        })
+        .collect()
+}
+
+/// Pools the reports of one point (`runs_failed` runs of it failed).
+#[must_use]
+pub fn pool_point(key: String, params: serde_json::Map<String, Value>, runs_failed: usize, reports: &[&Value]) -> Point {
+    let mut s = Sums::default();
+    let mut losses = Losses::default();
+    let (mut loc, mut height) = (Vec::new(), Vec::new());
+    let mut spears = 0;
+    for r in reports {
+        spears += count(r, "spears.total");
+        s.harvestable += count(r, "spears.harvestable");
+        s.harvested += count(r, "harvest.harvested");
+        s.non_target += count(r, "harvest.collateral.non_target");
+        s.collateral += count(r, "harvest.collateral.damaged");
+        s.in_tray += count(r, "harvest.in_tray");
+        s.in_tray_damaged += count(r, "harvest.in_tray_damaged");
+        s.throughput += number(r, "harvest.throughput_spears_per_s").unwrap_or(0.0);
+        s.p_harvestable += count(r, "perception.harvestable");
+        s.matched += count(r, "perception.matched");
+        s.targets += count(r, "perception.targets");
+        s.false_tracks += count(r, "perception.false_tracks");
+        s.p99 = s.p99.max(number(r, "perception.latency_ms_p99").unwrap_or(0.0));
+        let n = count(r, "perception.matched");
+        loc.push((number(r, "perception.localisation_rmse_mm"), n));
+        height.push((number(r, "perception.height_rmse_mm"), n));
+        if let Some(l) = crate::gate::lookup(r, "harvest.losses").and_then(|v| serde_json::from_value::<Losses>(v.clone()).ok()) {
+            losses.merge(&l);
+        }
+    }
+    let harvest = PooledHarvest {
+        harvestable: s.harvestable,
+        harvested: s.harvested,
+        success_rate: ratio(s.harvested, s.harvestable, 1.0),
+        success_ci95: wilson95(s.harvested, s.harvestable),
+        non_target: s.non_target,
+        collateral_damaged: s.collateral,
+        collateral_damage_rate: ratio(s.collateral, s.non_target, 0.0),
+        collateral_damage_ci95: wilson95(s.collateral, s.non_target),
+        in_tray: s.in_tray,
+        in_tray_damaged: s.in_tray_damaged,
+        harvested_damage_rate: ratio(s.in_tray_damaged, s.in_tray, 0.0),
+        harvested_damage_ci95: wilson95(s.in_tray_damaged, s.in_tray),
+        throughput_spears_per_s: if reports.is_empty() { 0.0 } else { s.throughput / reports.len() as f64 },
+        losses,
+    };
+    let perception = PooledPerception {
+        harvestable: s.p_harvestable,
+        matched: s.matched,
+        targets: s.targets,
+        recall: ratio(s.matched, s.p_harvestable, 1.0),
+        recall_ci95: wilson95(s.matched, s.p_harvestable),
+        precision: if s.targets == 0 { if s.p_harvestable == 0 { 1.0 } else { 0.0 } } else { ratio(s.matched, s.targets, 0.0) },
+        precision_ci95: wilson95(s.matched, s.targets),
+        localisation_rmse_mm: pooled_rmse(loc),
+        height_rmse_mm: pooled_rmse(height),
+        false_tracks: s.false_tracks,
+        latency_ms_p99: s.p99,
+    };
+    let economic_bar_cleared = harvest.success_rate > sim::outcome::BAR_SUCCESS
+        && harvest.collateral_damage_rate <= sim::outcome::BAR_COLLATERAL
+        && harvest.harvested_damage_rate <= sim::outcome::BAR_HARVESTED_DAMAGE;
+    Point { key, params, seeds: reports.len(), runs_failed, spears, harvest, perception, economic_bar_cleared, gates_failed: Vec::new() }
+}
+
+/// The pooled points of a sweep's records, each with its first run's index; with
+/// `gate_on = "pooled"` each point's `gates_failed` holds the sweep gate's failures on
+/// its pooled figures (a point whose every run failed fails with that message).
+#[must_use]
+pub fn pool_records(plan: &crate::sweep::Plan, records: &[crate::sweep::RunRecord]) -> Vec<(Point, usize)> {
+    let rows: Vec<(serde_json::Map<String, Value>, Option<&Value>)> =
+        records.iter().map(|r| (r.params.clone(), r.report.as_ref())).collect();
+    let mut points = pool(&rows, &plan.varied);
+    let mut first = BTreeMap::new();
+    for r in records {
+        first.entry(point_key(&r.params, &plan.varied)).or_insert(r.run);
+    }
+    for p in &mut points {
+        if plan.gate_on == crate::sweep::GateOn::Pooled && !plan.gate.is_empty() {
+            p.gates_failed = if p.seeds == 0 {
+                vec!["pooled: every run of the point failed".into()]
+            } else {
+                let v = serde_json::to_value(&*p).unwrap_or(Value::Null);
+                plan.gate.failures(&v).into_iter().map(|m| format!("pooled over {} seeds: sweep {m}", p.seeds)).collect()
+            };
+        }
+    }
+    points
+        .into_iter()
+        .map(|p| {
+            let run = first.get(&p.key).copied().unwrap_or(0);
+            (p, run)
+        })
+        .collect()
+}
+
+/// `points.csv`: one row per point, the fields of [`Point`] flattened with dotted names
+/// (an interval as `…_ci95.lo` and `…_ci95.hi`).
+#[must_use]
+pub fn csv(points: &[Point], varied: &[String]) -> String {
+    let rows: Vec<Vec<(String, String)>> = points
+        .iter()
+        .map(|p| {
+            let mut cols = vec![("key".to_owned(), p.key.clone())];
+            for k in varied {
+                let v = p.params.get(k).map(|v| match v {
+                    Value::String(s) => s.clone(),
+                    v => v.to_string(),
+                });
+                cols.push((format!("params.{k}"), v.unwrap_or_default()));
+            }
+            let mut v = serde_json::to_value(p).unwrap_or(Value::Null);
+            if let Some(o) = v.as_object_mut() {
+                o.remove("key");
+                o.remove("params");
+                o.remove("gates_failed");
+            }
+            flatten_json("", &v, &mut cols);
+            cols.push(("gates_failed".into(), p.gates_failed.len().to_string()));
+            cols
+        })
+        .collect();
+    let Some(first) = rows.first() else { return "key\n".into() };
+    let field = |s: &str| if s.contains([',', '"', '\n', '\r']) { format!("\"{}\"", s.replace('"', "\"\"")) } else { s.to_owned() };
+    let mut out = first.iter().map(|c| field(&c.0)).collect::<Vec<_>>().join(",");
+    out.push('\n');
+    for r in &rows {
+        out.push_str(&r.iter().map(|c| field(&c.1)).collect::<Vec<_>>().join(","));
+        out.push('\n');
+    }
+    out
+}
+
+fn flatten_json(prefix: &str, v: &Value, out: &mut Vec<(String, String)>) {
+    let name = |k: &str| if prefix.is_empty() { k.to_owned() } else { format!("{prefix}.{k}") };
+    match v {
+        Value::Object(o) => {
+            for (k, v) in o {
+                flatten_json(&name(k), v, out);
+            }
+        }
+        Value::Array(a) if a.len() == 2 && prefix.ends_with("_ci95") => {
+            out.push((format!("{prefix}.lo"), a[0].to_string()));
+            out.push((format!("{prefix}.hi"), a[1].to_string()));
+        }
+        Value::Null => out.push((prefix.to_owned(), String::new())),
+        Value::String(s) => out.push((prefix.to_owned(), s.clone())),
+        v => out.push((prefix.to_owned(), v.to_string())),
+    }
+}
