@@ -241,7 +241,9 @@ fn pooled_points_equal_the_figures_recomputed_from_the_runs() {
         assert_eq!((h["non_target"].as_u64(), h["collateral_damaged"].as_u64()), (Some(non_target.len() as u64), Some(hit as u64)));
         assert!((h["success_rate"].as_f64().unwrap() - harvested as f64 / harvestable as f64).abs() < 1e-12);
         let ci = scenarios::stats::wilson95(harvested, harvestable);
-        assert_eq!(h["success_ci95"], serde_json::json!(ci));
+        // JSON keeps the interval to the last digit or so (serde_json's float parsing).
+        let got: Vec<f64> = h["success_ci95"].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).collect();
+        assert!((got[0] - ci[0]).abs() < 1e-12 && (got[1] - ci[1]).abs() < 1e-12, "{got:?} vs {ci:?}");
         assert_eq!(p["perception"]["matched"].as_u64(), Some(detected as u64));
         // The losses: each fate's cause, summed over the seeds.
         for (key, n) in h["losses"].as_object().unwrap() {
