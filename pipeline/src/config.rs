@@ -7,7 +7,7 @@
 
 use serde::{Deserialize, Serialize};
 
-/// All thresholds of the per-timestep pipeline (DESIGN.md §5.2).
+/// All thresholds of the per-timestep pipeline (docs/design.md §5.2).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
 #[serde(deny_unknown_fields, default)]
 pub struct PipelineConfig {

@@ -1,4 +1,4 @@
-//! # pipeline — the harvester's perception (thesis chapter 4, DESIGN.md §5.2)
+//! # pipeline — the harvester's perception (thesis chapter 4, docs/design.md §5.2)
 //!
 //! The crate that would run on the real harvester: three RGB images and a time stamp in,
 //! tracks and harvest targets in the rig ground frame out. It depends on image and linear
@@ -11,7 +11,7 @@
 //! 4. [`flow`] + [`tracking`] — U_k from pyramidal LK, Kalman filter per track;
 //! 5. [`decision`] — harvest targets, cut point 2 cm above ground.
 //!
-//! For the extrinsic calibration (DESIGN §5.1), [`akaze`] detects and describes features and
+//! For the extrinsic calibration (docs/design.md §5.1), [`akaze`] detects and describes features and
 //! [`online_calib`] runs Algorithm 1 (essential matrices, bundle adjustment, ground plane).
 //!
 //! [`Pipeline`] runs them per timestep; [`offline`] runs a folder of frames

@@ -2,7 +2,7 @@
 //!
 //! RGB → YCbCr (full range, BT.601 as in JPEG and OpenCV's `COLOR_RGB2YCrCb`), gamma
 //! correction `v^(1/gamma)` per channel (gamma = 1.5), PCA over the pixel colours, and
-//! the second principal axis as the map. Resolutions of DESIGN.md §5.2: the PCA sign is
+//! the second principal axis as the map. Resolutions of docs/design.md §5.2: the PCA sign is
 //! oriented so that a reference plant colour scores high, and the map is normalised to
 //! [0, 1] with the image's median colour (soil) at 0 and the plant reference at 1,
 //! clamped; maps are stored as `u8` = round(255 p).

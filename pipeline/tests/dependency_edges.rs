@@ -1,5 +1,5 @@
 //! The pipeline must run on the real harvester: it may not depend on the twin's
-//! scenes, render, sim or scenarios crates (DESIGN.md §1, ARCHITECTURE edges).
+//! scenes, render, sim or scenarios crates (docs/design.md §1, ARCHITECTURE edges).
 #![allow(clippy::unwrap_used, clippy::expect_used, missing_docs)]
 
 const FORBIDDEN: [&str; 5] = ["scenes", "render", "sim", "scenarios", "e2e-tests"];

@@ -1,4 +1,4 @@
-//! Off-screen wgpu renderer of the harvester's three cameras (DESIGN §3).
+//! Off-screen wgpu renderer of the harvester's three cameras (docs/design.md §3).
 //!
 //! [`Renderer`] uploads a [`scenes::Bed`] once and renders every camera of the rig at
 //! a rig pose: RGB8 (sRGB), metric depth along the optical axis (camera z, metres;

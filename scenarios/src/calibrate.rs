@@ -1,5 +1,5 @@
 //! `harvest-twin calibrate`: one online extrinsic calibration update
-//! ([`pipeline::online_calib`], DESIGN §5.1) from the three images of consecutive frame
+//! ([`pipeline::online_calib`], docs/design.md §5.1) from the three images of consecutive frame
 //! folders (`--timesteps`, adjusted together; the calibration is the last frame's) and a
 //! prior calibration: OUT/calibration.toml (the format [`pipeline::calib`] reads)
 //! and OUT/report.json (thesis table 4.4: views, tracks, residuals, RMSE before and after

@@ -1,4 +1,4 @@
-//! Perception scores against ground truth (DESIGN §6): recall and precision of harvest
+//! Perception scores against ground truth (docs/design.md §6): recall and precision of harvest
 //! targets over the harvestable spears (match radius 15 mm in the ground plane, each
 //! spear and each target matched at most once, closest pairs first), localisation and
 //! height RMSE of the matched pairs, false tracks, and the latency per timestep.

@@ -70,7 +70,7 @@ impl Enclosure {
     /// The nominal harvester: a 2.4 m x 1.4 m x 1.2 m box, the camera bar 0.8 m up
     /// (two thirds of the height), cameras at y = -0.45, 0, +0.45 m whose axes meet at
     /// (0.55, 0, 0) ahead of the bar, so that the toes of the three views meet at
-    /// 35-40 degrees (DESIGN §1).
+    /// 35-40 degrees (docs/design.md §1).
     #[must_use]
     pub fn nominal() -> Self {
         let height_m = 1.2;

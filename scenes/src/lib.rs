@@ -1,4 +1,4 @@
-//! Procedural asparagus beds with ground truth (DESIGN §2, thesis §3.1 and §3.3).
+//! Procedural asparagus beds with ground truth (docs/design.md §2, thesis §3.1 and §3.3).
 //!
 //! A [`Bed`] is plain data: a soil [`Heightfield`] with a millimetre-scale albedo
 //! texture, [`Spear`]s with their ground truth, [`Weed`]s, and the harvester's

@@ -1,5 +1,5 @@
 //! The tractor's motion along the row: constant speed plus optional vibration
-//! (pitch, roll, heave), the reason the cameras are calibrated online (DESIGN §4).
+//! (pitch, roll, heave), the reason the cameras are calibrated online (docs/design.md §4).
 
 use glam::{Affine3A, Quat, Vec3};
 use serde::{Deserialize, Serialize};

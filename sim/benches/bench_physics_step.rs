@@ -1,5 +1,5 @@
 //! Physics step time of the harvester world: the robot's tool, the towed enclosure with
-//! its trays, and 300 standing spears (DESIGN §8: "sim: physics step time").
+//! its trays, and 300 standing spears (docs/design.md §8: "sim: physics step time").
 //!
 //! `CARGO_TARGET_DIR=/work/target-sim cargo bench -p sim --bench bench_physics_step`
 #![allow(missing_docs, clippy::unwrap_used, clippy::expect_used)]

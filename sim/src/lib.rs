@@ -1,4 +1,4 @@
-//! The harvester in rapier3d (DESIGN §4, thesis §3.3.1–3.3.2): the tractor-towed
+//! The harvester in rapier3d (docs/design.md §4, thesis §3.3.1–3.3.2): the tractor-towed
 //! enclosure with its two water-filled trays, the delta robot with its glove-and-blade
 //! end effector, the cut-and-throw swing, and the outcome of every spear.
 //!
@@ -13,7 +13,7 @@
 //! | [`world`] | the rapier world: soil, spears (fixed until cut), enclosure, trays, tool sensors, cutting |
 //! | [`oracle`] | targets sources: the [`oracle::TargetSource`] trait and ground-truth targets |
 //! | [`runner`] | the run loop, the limits log |
-//! | [`outcome`], [`event`] | per-spear outcomes, harvest scores (DESIGN §6), events |
+//! | [`outcome`], [`event`] | per-spear outcomes, harvest scores (docs/design.md §6), events |
 //!
 //! Frames: world (x along the row, y left, z up, ground z = 0), rig (origin on the
 //! ground under the camera bar, moving with the tractor), robot base (origin in the

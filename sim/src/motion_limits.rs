@@ -5,7 +5,7 @@ use serde::{Deserialize, Serialize};
 /// Limits the planner must respect and the runner checks at every physics step.
 ///
 /// Defaults follow an ABB IRB 360-class industrial delta: up to 10 m/s and about
-/// 100 m/s² at the tool (DESIGN §4), a jerk limit that keeps 100 m/s² reachable within
+/// 100 m/s² at the tool (docs/design.md §4), a jerk limit that keeps 100 m/s² reachable within
 /// 10 ms, and motor limits of a 3 kW-class servo through a gearbox.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]

@@ -1,4 +1,4 @@
-//! Per-spear outcomes and the harvest scores of DESIGN §6.
+//! Per-spear outcomes and the harvest scores of docs/design.md §6.
 
 use serde::Serialize;
 
@@ -41,7 +41,7 @@ pub struct SpearOutcome {
     pub tool_soil_contact: bool,
 }
 
-/// Aggregate harvest scores (DESIGN §6).
+/// Aggregate harvest scores (docs/design.md §6).
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct HarvestScores {
     /// Spears on the bed.

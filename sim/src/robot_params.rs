@@ -51,7 +51,7 @@ impl Default for ToolParams {
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct SwingParams {
-    /// Blade height above the ground at the cut, m. Default 0.02 (DESIGN §5.2).
+    /// Blade height above the ground at the cut, m. Default 0.02 (docs/design.md §5.2).
     pub cut_height_m: f64,
     /// Blade speed through the spear, relative to the ground, m/s. Default 2.5.
     pub cutting_speed_m_per_s: f64,

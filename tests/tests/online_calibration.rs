@@ -1,4 +1,4 @@
-//! Online extrinsic calibration on rendered images (issue #6, DESIGN §5.1): frames of the
+//! Online extrinsic calibration on rendered images (issue #6, docs/design.md §5.1): frames of the
 //! default scenario are rendered through the library API, the true calibration is
 //! perturbed into the prior, and `pipeline::online_calib::calibrate_sequence` (six
 //! consecutive frames; `calibrate`, one frame, against looser regression guards) is scored

@@ -1,7 +1,7 @@
 //! Perception on rendered data (issue #3): the default scenario rendered with its true
 //! calibration at 1 m/s, run through `pipeline::offline::perceive_folder`, scored against
 //! `ground_truth.json`. Bars: recall >= 90 % of harvestable spears, precision >= 95 %,
-//! localisation RMSE <= 3 mm, height RMSE <= 10 mm (match radius 15 mm, DESIGN.md §6);
+//! localisation RMSE <= 3 mm, height RMSE <= 10 mm (match radius 15 mm, docs/design.md §6);
 //! spears outside the window and horizontal spears are never targeted.
 //!
 //! Needs a wgpu adapter (lavapipe); the figures are printed (`-- --nocapture`).
@@ -9,7 +9,7 @@
 
 use std::path::{Path, PathBuf};
 
-/// Match radius in the ground plane (DESIGN.md §6).
+/// Match radius in the ground plane (docs/design.md §6).
 const MATCH_RADIUS_M: f64 = 0.015;
 
 // Regression guard: set a margin below what the pipeline measured on this scenario.

@@ -1,5 +1,5 @@
 //! AKAZE features: keypoints and binary descriptors for the online extrinsic calibration
-//! (DESIGN §5.1: CLAHE → AKAZE → matching → 5-point essential matrix → bundle adjustment).
+//! (docs/design.md §5.1: CLAHE → AKAZE → matching → 5-point essential matrix → bundle adjustment).
 //!
 //! Alcantarilla, Nuevo, Bartoli, "Fast Explicit Diffusion for Accelerated Features in
 //! Nonlinear Scale Spaces", BMVC 2013, with OpenCV 4's `cv::AKAZE` defaults (descriptor

@@ -130,7 +130,7 @@ impl Calibration {
         Self { cameras, rig }
     }
 
-    /// The nominal rig of DESIGN.md §1: bar 0.8 m high at x = 0, cameras at
+    /// The nominal rig of docs/design.md §1: bar 0.8 m high at x = 0, cameras at
     /// y = -0.45, 0, +0.45 m looking at (0.55, 0, 0), fx = fy = 1014 px at 2048x1536,
     /// K scaled for other resolutions. Camera order: cam0 at y = -0.45 (right), cam1
     /// centre, cam2 at +0.45 (left). Useful for tests and benchmarks. Its [`Rig`] is

@@ -5,7 +5,7 @@
 use crate::ground::GroundGrid;
 use nalgebra::{Matrix2, Matrix3, SymmetricEigen, Vector2, Vector3};
 
-/// Height of a spear from one toe (DESIGN.md §5.2): h = l z / (d + l), with d the
+/// Height of a spear from one toe (docs/design.md §5.2): h = l z / (d + l), with d the
 /// horizontal distance of the base from the camera's foot point and z the camera height.
 /// Returns 0 for degenerate input (non-positive d + l).
 #[must_use]

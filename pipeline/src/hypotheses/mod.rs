@@ -8,12 +8,12 @@
 //! - mean mu_h = (a + b + c) / 3 (eq. 4.1);
 //! - covariance Sigma_h = S_mean * 2C, C = (1/3) sum (v - mu)(v - mu)^T: the Steiner
 //!   circumellipse {x : (x - mu)^T (2C)^-1 (x - mu) = 1} as a covariance in m^2
-//!   (DESIGN.md §5.2 resolution of eq. 4.2, plus a floor for exact intersections);
+//!   (docs/design.md §5.2 resolution of eq. 4.2, plus a floor for exact intersections);
 //! - blob score S = |1 - (e + A / mu_A) / 2|;
 //! - toe lengths l_i = 2 ||mu_h - c_i|| (eq. 4.3; by default the distance from mu_h to
 //!   the toe's far end instead, see `toe_length_from_extent`) and heights
 //!   h_i = l_i z_i / (d_i + l_i)
-//!   (the geometry eq. 4.4 garbles; DESIGN.md §5.2), height = mean h_i;
+//!   (the geometry eq. 4.4 garbles; docs/design.md §5.2), height = mean h_i;
 //! - accepted when mean S < max, t < max, mu_h on a blob pixel and ||Sigma_h||_F < max;
 //!   added here: at least `min_height_toes` untruncated toes whose heights agree within
 //!   `max_height_spread_m`.

@@ -1,5 +1,5 @@
 //! Scoring and combining calibrations: the pose errors Algorithm 1 is scored on
-//! ([`pose_errors`], DESIGN §5.1) and the mean of successive updates ([`mean_calibration`]).
+//! ([`pose_errors`], docs/design.md §5.1) and the mean of successive updates ([`mean_calibration`]).
 
 use super::OnlineCalibError;
 use super::geometry;
@@ -8,7 +8,7 @@ use nalgebra::{Matrix4, Vector3};
 use serde::{Deserialize, Serialize};
 
 /// Differences between two calibrations of the same rig, in the quantities Algorithm 1 is
-/// scored on (DESIGN §5.1): the largest over camera pairs of the relative rotation (deg)
+/// scored on (docs/design.md §5.1): the largest over camera pairs of the relative rotation (deg)
 /// and relative translation (m) errors, and the largest over cameras of the height error
 /// above the ground (m) and of the angle between the ground normals seen from the camera (deg).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]

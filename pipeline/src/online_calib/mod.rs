@@ -1,4 +1,4 @@
-//! Online extrinsic calibration (thesis §4.1.1, Algorithm 1; DESIGN §5.1): the three grey
+//! Online extrinsic calibration (thesis §4.1.1, Algorithm 1; docs/design.md §5.1): the three grey
 //! images of one timestep ([`calibrate`]) or of several consecutive ones
 //! ([`calibrate_sequence`], the default of the closed loop and of `harvest-twin calibrate`)
 //! and a prior calibration (nominal or previous poses, known K and distortion) in, refined

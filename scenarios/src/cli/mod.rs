@@ -40,7 +40,7 @@ pub enum Command {
     /// OUT/tracks.json with harvest targets, tracks and stage timings, and overlays.
     Perceive(perceive::PerceiveArgs),
     /// Calibrate the three cameras' extrinsics from the images of one frame (online
-    /// calibration, DESIGN §5.1) starting from a prior calibration: OUT/calibration.toml
+    /// calibration, docs/design.md §5.1) starting from a prior calibration: OUT/calibration.toml
     /// and OUT/report.json (views, tracks, residuals, RMSE before/after, time).
     Calibrate(calibrate::CalibrateArgs),
     /// Generate a domain-randomised synthetic dataset: COCO instance masks and

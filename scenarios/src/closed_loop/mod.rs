@@ -1,4 +1,4 @@
-//! The closed loop (DESIGN §1) shared by `run` and `sweep`: the robot's targets
+//! The closed loop (docs/design.md §1) shared by `run` and `sweep`: the robot's targets
 //! ([`perception`]) from the perception pipeline on the rendered cameras ([`targets`],
 //! with the online calibration of [`online_calibration`]) or from the ground truth (the
 //! oracle), one simulated run of a scenario ([`simulation`]) and its `report.json`

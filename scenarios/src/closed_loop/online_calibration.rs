@@ -1,6 +1,6 @@
 //! `run.calibration = "online"`: the closed loop's pipeline starts from the true camera
 //! mounts perturbed by `run.calibration_error_rad` / `run.calibration_error_m` and the
-//! online extrinsic calibration ([`pipeline::online_calib`], DESIGN §5.1) refines it at
+//! online extrinsic calibration ([`pipeline::online_calib`], docs/design.md §5.1) refines it at
 //! `run.calibration_rate_hz` beside the per-timestep pipeline. Each update starts from the
 //! current calibration; a successful one replaces the pipeline's calibration
 //! ([`pipeline::Pipeline::set_calibration`]), a failed one is logged and the previous

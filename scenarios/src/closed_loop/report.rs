@@ -1,5 +1,5 @@
 //! `report.json` of a closed-loop run: spear counts, the harvest and perception scores
-//! (DESIGN §6), timing, the calibration's history, the gates and each spear's fate.
+//! (docs/design.md §6), timing, the calibration's history, the gates and each spear's fate.
 
 use serde::Serialize;
 
@@ -17,9 +17,9 @@ pub struct Report {
     pub targets_source: String,
     /// Spear counts.
     pub spears: SpearCounts,
-    /// Harvest scores (DESIGN §6).
+    /// Harvest scores (docs/design.md §6).
     pub harvest: HarvestReport,
-    /// Perception scores against ground truth (DESIGN §6).
+    /// Perception scores against ground truth (docs/design.md §6).
     pub perception: PerceptionReport,
     /// Timing (wall-clock figures: the only part of the report that differs between
     /// two runs of the same scenario and seed, with a fixed `run.pipeline_latency_s`).

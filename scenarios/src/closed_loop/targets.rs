@@ -1,4 +1,4 @@
-//! The closed loop's targets source (DESIGN §1): at each camera period the renderer
+//! The closed loop's targets source (docs/design.md §1): at each camera period the renderer
 //! draws the three cameras at the rig's pose (vibration included) from the physics'
 //! spear states (standing spears, stumps, flying and carried pieces); the perception
 //! pipeline gets only the three RGB images and the time stamp; its harvest targets are

@@ -1,4 +1,4 @@
-//! `harvest-twin dataset`: domain-randomised synthetic training data (DESIGN §7).
+//! `harvest-twin dataset`: domain-randomised synthetic training data (docs/design.md §7).
 //!
 //! Every sample is a short bed drawn with its own seed, seen by the three cameras at a
 //! randomised rig pose, under randomised light, soil, spears and sensor. Each drawn

@@ -1,5 +1,5 @@
 //! `harvest-twin run SCENARIO [--perception pipeline|oracle] --out DIR [--seed N]`: the
-//! closed loop (DESIGN §1). With the pipeline (the default) the renderer draws the three
+//! closed loop (docs/design.md §1). With the pipeline (the default) the renderer draws the three
 //! cameras at every camera period and the perception crate finds the targets; with the
 //! oracle the robot gets the ground truth (no rendering). Writes `DIR/report.json`,
 //! `DIR/events.jsonl` (one line per cut, contact, release, landing, miss), the
