@@ -54,16 +54,31 @@ fn the_run_command_writes_the_report_the_events_and_the_plot() {
     assert_eq!(
         keys(&json["harvest"]),
         [
+            "collateral",
+            "collateral_damage_ci95",
             "collateral_damage_rate",
             "cut_height_error_mm_rmse",
+            "harvestable",
             "harvested",
+            "harvested_damage_ci95",
             "harvested_damage_rate",
+            "in_tray",
+            "in_tray_damaged",
+            "losses",
             "mean_cycle_time_s",
             "missed",
+            "success_ci95",
             "success_rate",
             "throughput_spears_per_s"
         ]
     );
+    // Every rate's interval holds the rate, and the losses add up to the missed spears.
+    for (rate, ci) in [("success_rate", "success_ci95"), ("collateral_damage_rate", "collateral_damage_ci95")] {
+        let (v, lo, hi) =
+            (json["harvest"][rate].as_f64().unwrap(), json["harvest"][ci][0].as_f64().unwrap(), json["harvest"][ci][1].as_f64().unwrap());
+        assert!(lo <= v && v <= hi, "{rate} {v} outside {ci} [{lo}, {hi}]");
+    }
+    assert_eq!(report.harvest.losses.total(), report.harvest.missed);
     for k in ["real_time_factor", "sim_s", "wall_s"] {
         assert!(json["timing"].get(k).is_some(), "timing.{k}");
     }
