@@ -27,7 +27,7 @@ fn the_ci_sweep_passes_its_gate() {
         .unwrap();
     let stdout = String::from_utf8_lossy(&o.stdout);
     assert!(o.status.success(), "{stdout}\n{}", String::from_utf8_lossy(&o.stderr));
-    assert!(stdout.contains("2 runs done") && stdout.contains("bed-metres per wall-minute") && stdout.contains("report.html"), "{stdout}");
+    assert!(stdout.contains("6 runs done") && stdout.contains("bed-metres per wall-minute") && stdout.contains("report.html"), "{stdout}");
     std::fs::remove_dir_all(&out).unwrap();
 }
 
