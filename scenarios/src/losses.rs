@@ -291,7 +291,16 @@ pub fn classify(
     target_spears: &BTreeMap<u32, u32>,
     window_m: (f64, f64),
 ) -> (Vec<Option<Loss>>, Losses) {
-    let tl = Timeline::new(events);
+    classify_on(spears, &Timeline::new(events), target_spears, window_m)
+}
+
+/// [`classify`] over a timeline already read from the events.
+fn classify_on(
+    spears: &[SpearRecord],
+    tl: &Timeline,
+    target_spears: &BTreeMap<u32, u32>,
+    window_m: (f64, f64),
+) -> (Vec<Option<Loss>>, Losses) {
     let mut targets_of: BTreeMap<u32, Vec<u32>> = BTreeMap::new();
     for (&t, &s) in target_spears {
         targets_of.entry(s).or_default().push(t);
@@ -301,7 +310,7 @@ pub fn classify(
     for s in spears {
         let loss = (s.harvestable && !(s.fate == Fate::InTray && !s.damaged)).then(|| {
             let targets = targets_of.get(&s.id).map_or(&[][..], Vec::as_slice);
-            classify_one(s, targets, &tl, window_m)
+            classify_one(s, targets, tl, window_m)
         });
         if let Some(l) = loss {
             losses.add(l);
@@ -346,7 +355,11 @@ fn classify_one(s: &SpearRecord, targets: &[u32], tl: &Timeline, window_m: (f64,
 /// touched, cut or damaged, with the swing in progress at its first hit.
 #[must_use]
 pub fn collateral(spears: &[SpearRecord], touched: &[bool], events: &[Event], target_spears: &BTreeMap<u32, u32>) -> Collateral {
-    let tl = Timeline::new(events);
+    collateral_on(spears, touched, &Timeline::new(events), target_spears)
+}
+
+/// [`collateral`] over a timeline already read from the events.
+fn collateral_on(spears: &[SpearRecord], touched: &[bool], tl: &Timeline, target_spears: &BTreeMap<u32, u32>) -> Collateral {
     let mut c = Collateral { non_target: 0, damaged: 0, severed: 0, bent: 0, touched: 0, hits: Vec::new() };
     for (s, &touch) in spears.iter().zip(touched) {
         if s.targeted {
@@ -419,9 +432,11 @@ pub fn breakdown(bed: &scenes::Bed, outcome: &RunOutcome, tracks: &[Estimate], w
             track_height_m: t.map(|j| tracks[j].height_m),
         })
         .collect();
-    let (per_spear, losses) = classify(&records, &outcome.events, &outcome.target_spears, window_m);
+    // The events are read into one timeline for both breakdowns.
+    let timeline = Timeline::new(&outcome.events);
+    let (per_spear, losses) = classify_on(&records, &timeline, &outcome.target_spears, window_m);
     let touched: Vec<bool> = outcome.spears.iter().map(|o| o.collateral_contact).collect();
-    let collateral = collateral(&records, &touched, &outcome.events, &outcome.target_spears);
+    let collateral = collateral_on(&records, &touched, &timeline, &outcome.target_spears);
     Breakdown { per_spear, losses, collateral }
 }
 
