@@ -8,7 +8,7 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, bail};
-use pipeline::calib::Calibration;
+use pipeline::calib::{Calibration, FloatStyle, Rig};
 use pipeline::online_calib::{self, CalibReport, OnlineCalibConfig};
 use serde::Serialize;
 
@@ -54,18 +54,15 @@ struct ReportJson<'a> {
     report: &'a CalibReport,
 }
 
-/// The camera-bar baseline `[rig] baseline_m` of a calibration file, if it has one.
+/// The camera-bar baseline `[rig] baseline_m` of the prior calibration file, if it has one.
 ///
 /// # Errors
-/// The key is present but not a positive number.
-pub fn rig_baseline_m(path: &Path, text: &str) -> Result<Option<f64>> {
-    let doc: toml::Table = toml::from_str(text).with_context(|| format!("{}: not valid TOML", path.display()))?;
-    let Some(rig) = doc.get("rig") else { return Ok(None) };
-    let Some(v) = rig.get("baseline_m") else { return Ok(None) };
-    let b = v.as_float().or_else(|| v.as_integer().map(|i| i as f64));
-    match b {
+/// The key is present but not a positive finite number.
+fn rig_baseline_m(path: &Path, rig: &Rig) -> Result<Option<f64>> {
+    match rig.baseline_m {
+        None => Ok(None),
         Some(b) if b.is_finite() && b > 0.0 => Ok(Some(b)),
-        _ => bail!("{}: rig.baseline_m = {v} must be a positive number (metres)", path.display()),
+        Some(b) => bail!("{}: rig.baseline_m = {b} must be a positive number (metres)", path.display()),
     }
 }
 
@@ -86,7 +83,7 @@ fn load_prior_and_config(a: &CalibrateOptions) -> Result<(Calibration, OnlineCal
         None => OnlineCalibConfig::default(),
     };
     if cfg.baseline_m.is_none() {
-        cfg.baseline_m = rig_baseline_m(&a.prior, &prior_text)?;
+        cfg.baseline_m = rig_baseline_m(&a.prior, &prior.rig)?;
     }
     Ok((prior, cfg))
 }
@@ -147,15 +144,17 @@ pub fn run(a: &CalibrateOptions) -> Result<CalibrateSummary> {
         format!("calibrating frames {:06}..={index:06} of {} (the prior stays the calibration)", used[0].0, frames_dir.display())
     })?;
     std::fs::create_dir_all(&a.out).with_context(|| format!("cannot create {}", a.out.display()))?;
-    let mut toml = format!(
-        "# Online extrinsic calibration (harvest-twin calibrate) of frame {index:06} of {} ({timesteps} timesteps), prior {}.\n# Rig frame = ground frame: z normal to the fitted ground plane, yaw and origin from the prior.\n\n",
-        frames_dir.display(),
-        a.prior.display()
-    );
-    if let Some(b) = cfg.baseline_m {
-        toml.push_str(&format!("[rig]\nbaseline_m = {b}\n\n"));
-    }
-    toml.push_str(&calib.to_toml_string());
+    let header = [
+        format!(
+            "Online extrinsic calibration (harvest-twin calibrate) of frame {index:06} of {} ({timesteps} timesteps), prior {}.",
+            frames_dir.display(),
+            a.prior.display()
+        ),
+        "Rig frame = ground frame: z normal to the fitted ground plane, yaw and origin from the prior.".to_owned(),
+    ];
+    let header: Vec<&str> = header.iter().map(String::as_str).collect();
+    let out = Calibration::new(calib.cameras, Rig { bar_height_m: None, baseline_m: cfg.baseline_m });
+    let toml = out.to_toml_with(&header, FloatStyle::Debug);
     let calib_path = a.out.join("calibration.toml");
     std::fs::write(&calib_path, toml).with_context(|| format!("cannot write {}", calib_path.display()))?;
     let doc = ReportJson {

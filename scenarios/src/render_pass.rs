@@ -52,7 +52,7 @@ pub fn run(opts: &RenderPass<'_>) -> Result<RenderSummary> {
     renderer.load_bed(&bed);
     let frames_dir = opts.out.join("frames");
     std::fs::create_dir_all(&frames_dir).with_context(|| format!("cannot create {}", frames_dir.display()))?;
-    std::fs::write(opts.out.join("calibration.toml"), calibration_toml(sc, &bed))
+    std::fs::write(opts.out.join("calibration.toml"), calibration_toml(sc, &bed)?)
         .with_context(|| format!("cannot write {}", opts.out.join("calibration.toml").display()))?;
     let bar = crate::progress::bar(opts.progress, n_frames as u64, "rendering");
     let (frames, times_csv, mut render_ms) = render_frames(sc, &bed, &mut renderer, &frames_dir, n_frames, &bar)?;

@@ -51,7 +51,9 @@ fn calibrate_writes_a_calibration_closer_to_the_truth_and_the_report() {
     let prior = online_calib::perturb(&truth, 1f64.to_radians(), 0.01, 3).unwrap();
     let prior_path = dir.join("prior.toml");
     let baseline_m = (truth.cameras[2].centre_m() - truth.cameras[0].centre_m()).norm();
-    std::fs::write(&prior_path, format!("[rig]\nbaseline_m = {baseline_m}\n\n{}", prior.to_toml_string())).unwrap();
+    let rig = pipeline::calib::Rig { bar_height_m: None, baseline_m: Some(baseline_m) };
+    let text = Calibration::new(prior.cameras.clone(), rig).to_toml_with(&[], pipeline::calib::FloatStyle::Debug);
+    std::fs::write(&prior_path, text).unwrap();
     let out = dir.join("out");
     let o = harvest_twin(&[
         os("calibrate"),

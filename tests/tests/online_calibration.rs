@@ -80,7 +80,7 @@ struct Shot {
 
 fn render(sc: &scenarios::Scenario, times_s: &[f64]) -> (Calibration, Vec<Shot>) {
     let bed = scenes::generate(&sc.bed, sc.run.seed).unwrap();
-    let nominal = Calibration::from_toml_str(&scenarios::io::calibration::calibration_toml(sc, &bed)).unwrap();
+    let nominal = scenarios::io::calibration::true_calibration(sc, &bed).unwrap();
     let mounts = &bed.enclosure.rig.cameras;
     let rig_from_cameras: Vec<Affine3A> = mounts.iter().map(scenes::CameraMount::rig_from_camera).collect();
     let names: Vec<String> = mounts.iter().map(|c| c.name.clone()).collect();
@@ -292,7 +292,7 @@ fn calibration_follows_the_vibrating_rig_within_the_issue_bounds() {
 fn blank_rendered_images_are_a_typed_error() {
     let sc = scenarios::Scenario::load(&root().join("scenarios/default.toml")).unwrap();
     let bed = scenes::generate(&sc.bed, sc.run.seed).unwrap();
-    let nominal = Calibration::from_toml_str(&scenarios::io::calibration::calibration_toml(&sc, &bed)).unwrap();
+    let nominal = scenarios::io::calibration::true_calibration(&sc, &bed).unwrap();
     let blank = GrayImage::from_pixel(sc.cameras.width, sc.cameras.height, image::Luma([60]));
     let err = online_calib::calibrate([&blank, &blank, &blank], &nominal, &OnlineCalibConfig::default()).unwrap_err();
     assert!(matches!(err, OnlineCalibError::BlankImage { camera: 0, .. }), "{err}");
@@ -309,7 +309,7 @@ fn online_calibration_in_the_closed_loop_replaces_the_pipelines_calibration() {
     sc.run.calibration = scenarios::scenario::CalibrationSource::Online;
     sc.run.calibration_rate_hz = 10.0;
     let bed = scenes::generate(&sc.bed, sc.run.seed).unwrap();
-    let truth = Calibration::from_toml_str(&scenarios::io::calibration::calibration_toml(&sc, &bed)).unwrap();
+    let truth = scenarios::io::calibration::true_calibration(&sc, &bed).unwrap();
     let mut source = scenarios::closed_loop::PipelineTargets::new(&sc, &bed, Vec::new()).unwrap();
     let start = source.online_calibration().unwrap().current().clone();
     let before = online_calib::pose_errors(&start, &truth);

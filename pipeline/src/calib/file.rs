@@ -137,9 +137,8 @@ impl Calibration {
         std::fs::write(path, self.to_toml(header)).map_err(|source| CalibError::Io { path: path.display().to_string(), source })
     }
 
-    /// The `[[camera]]` tables only, in [`FloatStyle::Debug`] (no header, no `[rig]`): what
-    /// `harvest-twin calibrate` writes after its own header and `[rig]`, and what tests
-    /// write as a file.
+    /// The `[[camera]]` tables only, in [`FloatStyle::Debug`] (no header, no `[rig]`): the
+    /// shortest file a reader accepts, as tests write it.
     #[must_use]
     pub fn to_toml_string(&self) -> String {
         let mut s = String::new();

@@ -20,7 +20,7 @@ use std::collections::BTreeMap;
 
 use glam::{Affine3A, Vec3};
 use image::RgbImage;
-use pipeline::{Calibration, HarvestTarget, Pipeline, PipelineConfig, StageTimings};
+use pipeline::{HarvestTarget, Pipeline, PipelineConfig, StageTimings};
 use render::{Outputs, Renderer, SpearInstance};
 use sim::SimError;
 use sim::oracle::TargetSource;
@@ -29,7 +29,7 @@ use sim::world::WorldView;
 
 use crate::Scenario;
 use crate::closed_loop::online_calibration::OnlineCalibrator;
-use crate::io::calibration::calibration_toml;
+use crate::io::calibration::true_calibration;
 use crate::io::mcap_out::{Cylinder, Recorder, SPEARS_TOPIC, TARGETS_TOPIC, TRACKS_TOPIC};
 
 /// JPEG quality of the camera images in a run's recording.
@@ -138,8 +138,7 @@ impl<'b> PipelineTargets<'b> {
         let mounts = &bed.enclosure.rig.cameras;
         let mut renderer = Renderer::new(&scenario.cameras, mounts.len()).context("creating the renderer")?;
         renderer.load_bed(bed);
-        let calibration = Calibration::from_toml_str(&calibration_toml(scenario, bed))
-            .context("building the true calibration of the rendered cameras")?;
+        let calibration = true_calibration(scenario, bed).context("building the true calibration of the rendered cameras")?;
         let config: PipelineConfig = scenario.pipeline.clone();
         let cut_height_m = config.decision.cut_height_m;
         let online = OnlineCalibrator::new(scenario, &calibration)?;
