@@ -13,4 +13,4 @@ pub mod targets;
 pub use perception::Perception;
 pub use report::{HarvestReport, Report, SpearCounts, SpearFate, Timing};
 pub use simulation::{RunResult, simulate, simulate_full, simulate_recorded};
-pub use targets::{IssuedTarget, OverlayFrame, PerceptionLog, PipelineTargets, TrackSeen};
+pub use targets::{IssuedTarget, OverlayFrame, PerceptionLog, PipelineTargets};

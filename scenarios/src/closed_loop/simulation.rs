@@ -133,7 +133,7 @@ fn run_pipeline(scenario: &Scenario, config: &RunConfig<'_>, on_progress: &mut d
     let calibration = source.online_calibration().map_or_else(CalibrationSummary::truth, |online| online.summary());
     let log = source.into_log();
     let targets: Vec<Estimate> = log.targets.iter().map(|t| Estimate { xy_m: t.xy_m, height_m: t.height_m }).collect();
-    let tracks: Vec<Estimate> = log.tracks.values().map(|t| Estimate { xy_m: t.xy_m, height_m: t.height_m }).collect();
+    let tracks: Vec<Estimate> = log.tracks.values().map(|t| Estimate { xy_m: [t.state[0], t.state[1]], height_m: t.state[2] }).collect();
     let latencies_ms: Vec<f64> = match scenario.run.pipeline_latency_s {
         Some(l) => vec![l * 1e3; log.step_ms.len()],
         None => log.step_ms.clone(),

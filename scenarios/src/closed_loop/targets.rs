@@ -20,6 +20,7 @@ use std::collections::BTreeMap;
 
 use glam::{Affine3A, Vec3};
 use image::RgbImage;
+use pipeline::track_report::TrackRecord;
 use pipeline::{HarvestTarget, Pipeline, PipelineConfig, StageTimings};
 use render::{Outputs, Renderer, SpearInstance};
 use sim::SimError;
@@ -57,19 +58,6 @@ pub struct IssuedTarget {
     pub height_m: f64,
 }
 
-/// A valid track at its last estimate, world frame.
-#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
-pub struct TrackSeen {
-    /// Track id.
-    pub track_id: u64,
-    /// Estimated base position, world frame, m.
-    pub xy_m: [f64; 2],
-    /// Estimated height, m.
-    pub height_m: f64,
-    /// Associated detections.
-    pub length: u32,
-}
-
 /// A frame kept for the report's overlays.
 #[derive(Debug, Clone)]
 pub struct OverlayFrame {
@@ -86,8 +74,10 @@ pub struct OverlayFrame {
 pub struct PerceptionLog {
     /// Targets, in order of decision.
     pub targets: Vec<IssuedTarget>,
-    /// Valid tracks at their last estimate, by id.
-    pub tracks: BTreeMap<u64, TrackSeen>,
+    /// Valid tracks at their last estimate, by id, in the world frame: `state` is the
+    /// base's world x, y (m, by odometry) and the height l (m); the covariance is the
+    /// rig frame's, which the odometry's translation leaves unchanged.
+    pub tracks: BTreeMap<u64, TrackRecord>,
     /// Wall time of each pipeline step, ms.
     pub step_ms: Vec<f64>,
     /// Stage timings of each step.
@@ -243,7 +233,8 @@ impl<'b> PipelineTargets<'b> {
             taper: 1.0,
             rgba,
         };
-        let tracks: Vec<Cylinder> = self.log.tracks.values().map(|t| upright(t.xy_m, t.height_m, 0.02, [1.0, 0.6, 0.1, 0.5])).collect();
+        let tracks: Vec<Cylinder> =
+            self.log.tracks.values().map(|t| upright([t.state[0], t.state[1]], t.state[2], 0.02, [1.0, 0.6, 0.1, 0.5])).collect();
         let targets: Vec<Cylinder> =
             self.log.targets.iter().map(|t| upright(t.xy_m, self.cut_height_m, 0.03, [1.0, 0.0, 1.0, 0.8])).collect();
         rec.cylinders(TRACKS_TOPIC, "tracks", "world", &tracks, t_ns).with_context(|| format!("cannot write {}", path.display()))?;
@@ -366,7 +357,7 @@ impl TargetSource for PipelineTargets<'_> {
             if !(xy[0].is_finite() && xy[1].is_finite() && h.is_finite()) {
                 continue;
             }
-            self.log.tracks.insert(tr.track_id, TrackSeen { track_id: tr.track_id, xy_m: xy, height_m: h, length: tr.length });
+            self.log.tracks.insert(tr.track_id, TrackRecord { state: [xy[0], xy[1], h], ..tr.record.clone() });
             #[allow(clippy::cast_possible_truncation)]
             let o = Obstacle {
                 id: (tr.track_id & u64::from(u32::MAX)) as u32,

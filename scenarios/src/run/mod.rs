@@ -14,6 +14,7 @@ use std::io::Write;
 use std::path::Path;
 
 use anyhow::{Context, Result};
+use pipeline::track_report::TrackRecord;
 
 use crate::Scenario;
 use crate::closed_loop::{Perception, Report, RunResult, simulate_recorded};
@@ -62,12 +63,28 @@ pub fn write_outputs(scenario: &Scenario, result: &RunResult, out: &Path) -> Res
         let doc = serde_json::json!({
             "frame": "world (base positions by odometry), metres",
             "targets": result.log.targets,
-            "tracks": result.log.tracks.values().collect::<Vec<_>>(),
+            "tracks": result.log.tracks.values().map(PerceptionTrack::of).collect::<Vec<_>>(),
             "failures": result.log.failures,
         });
         std::fs::write(&path, serde_json::to_string_pretty(&doc)? + "\n").with_context(|| format!("cannot write {}", path.display()))?;
     }
     write_report(scenario, result, out)
+}
+
+/// A track of `perception.json`: the closed loop's world-frame [`TrackRecord`] as its base
+/// `xy_m`, its `height_m` (m) and its `length` (associated detections).
+#[derive(serde::Serialize)]
+struct PerceptionTrack {
+    track_id: u64,
+    xy_m: [f64; 2],
+    height_m: f64,
+    length: u32,
+}
+
+impl PerceptionTrack {
+    fn of(t: &TrackRecord) -> Self {
+        Self { track_id: t.track_id, xy_m: [t.state[0], t.state[1]], height_m: t.state[2], length: t.length }
+    }
 }
 
 /// Writes the plots, the overlays and report.html into `out`.
