@@ -76,7 +76,6 @@ pub fn ground_motion(
     let margin = 12.0f32;
     let (cols, rows) = (cfg.grid_cols.max(1), cfg.grid_rows.max(1));
     let mut pts = Vec::with_capacity(cols * rows);
-    #[allow(clippy::cast_precision_loss)]
     for r in 0..rows {
         for c in 0..cols {
             let x = margin + (w as f32 - 2.0 * margin) * (c as f32 + 0.5) / cols as f32;
@@ -86,19 +85,16 @@ pub fn ground_motion(
     }
     // Ground displacement (dx, dy) -> pixel (dcol, drow) = (-dy, -dx) / res.
     let res = grid.m_per_px;
-    #[allow(clippy::cast_possible_truncation)]
     let guess = [(-initial_m[1] / res) as f32, (-initial_m[0] / res) as f32];
     let init: Vec<[f32; 2]> = pts.iter().map(|p| [p[0] + guess[0], p[1] + guess[1]]).collect();
     let params = PyrLKParams {
         max_level: cfg.pyramid_levels,
         use_initial_flow: true,
         border_mode: BorderMode::Reject,
-        #[allow(clippy::cast_possible_truncation)]
         min_eigen_threshold: cfg.min_eigen_threshold as f32,
         ..PyrLKParams::default()
     };
     let res_lk = calc_optical_flow_pyr_lk(&a, &b, &pts, Some(&init), &params).map_err(|e| FlowError::Solver(e.to_string()))?;
-    #[allow(clippy::cast_precision_loss)]
     let (wf, hf) = (w as f32, h as f32);
     let mut du = Vec::new();
     let mut dv = Vec::new();

@@ -96,7 +96,6 @@ impl GroundGrid {
         if !(1.0..=16384.0).contains(&w) || !(1.0..=16384.0).contains(&h) {
             return Err(GroundError::BadRegion(format!("grid of {w}x{h} px")));
         }
-        #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
         Ok(Self { x_max_m, y_max_m, m_per_px, width_px: w as u32, height_px: h as u32 })
     }
 
@@ -153,7 +152,6 @@ pub fn project_to_ground(map: &GrayImage, camera: &Camera, grid: &GroundGrid) ->
     if scale.abs() < 1e-15 {
         return Err(GroundError::SingularHomography { camera: camera.name.clone() });
     }
-    #[allow(clippy::cast_possible_truncation)]
     let m: [f32; 9] = std::array::from_fn(|i| (cell_from_image[(i / 3, i % 3)] / scale) as f32);
     let proj = Projection::from_matrix(m).ok_or_else(|| GroundError::SingularHomography { camera: camera.name.clone() })?;
     let mut out = GrayImage::new(grid.width_px, grid.height_px);
@@ -233,13 +231,11 @@ impl GroundWarpMap {
         let (wmax, hmax) = (f64::from(camera.width) - 1.0, f64::from(camera.height) - 1.0);
         for row in 0..gh {
             for col in 0..gw {
-                #[allow(clippy::cast_precision_loss)]
                 let g = grid.ground_from_pixel(col as f64 + 0.5, row as f64 + 0.5);
                 if let Some(p) = camera.project_ground(g.x, g.y) {
                     // Bilinear needs the 2x2 neighbourhood inside the image.
                     if p.x >= 0.0 && p.y >= 0.0 && p.x < wmax && p.y < hmax {
                         src[row * gw + col] = (p.x, p.y);
-                        #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
                         let (ix, iy) = (p.x.floor() as u32, p.y.floor() as u32);
                         x0 = x0.min(ix);
                         y0 = y0.min(iy);
@@ -250,7 +246,6 @@ impl GroundWarpMap {
             }
         }
         let visible = src.iter().filter(|p| p.0.is_finite()).count();
-        #[allow(clippy::cast_precision_loss)]
         let visible_fraction = visible as f64 / (gw * gh) as f64;
         if visible_fraction < MIN_VISIBLE_FRACTION {
             return Err(GroundError::RegionNotInView { camera: camera.name.clone(), fraction_pct: 100.0 * visible_fraction });
@@ -264,19 +259,16 @@ impl GroundWarpMap {
         for (i, &(px, py)) in src.iter().enumerate() {
             if px.is_finite() {
                 let (fx, fy) = (px.floor(), py.floor());
-                #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
-                {
-                    let (ix, iy) = (fx as u32 - x0, fy as u32 - y0);
-                    index[i] = iy * cw + ix;
-                    for r in [iy as usize, iy as usize + 1] {
-                        if let Some(span) = row_spans.get_mut(r) {
-                            span.0 = span.0.min(ix);
-                            span.1 = span.1.max(ix + 2);
-                        }
+                let (ix, iy) = (fx as u32 - x0, fy as u32 - y0);
+                index[i] = iy * cw + ix;
+                for r in [iy as usize, iy as usize + 1] {
+                    if let Some(span) = row_spans.get_mut(r) {
+                        span.0 = span.0.min(ix);
+                        span.1 = span.1.max(ix + 2);
                     }
-                    // Weights rounded to 1/256; 255 at most so that the 4 weights stay in u8 arithmetic.
-                    weights[i] = [((px - fx) * 256.0).round().min(255.0) as u8, ((py - fy) * 256.0).round().min(255.0) as u8];
                 }
+                // Weights rounded to 1/256; 255 at most so that the 4 weights stay in u8 arithmetic.
+                weights[i] = [((px - fx) * 256.0).round().min(255.0) as u8, ((py - fy) * 256.0).round().min(255.0) as u8];
             }
         }
         Ok(Self { grid: *grid, crop, index, weights, visible_fraction, row_spans })
@@ -322,10 +314,7 @@ impl GroundWarpMap {
                     continue;
                 };
                 let quad = [top_row[0], top_row[1], bot_row[0], bot_row[1]].map(u32::from);
-                #[allow(clippy::cast_possible_truncation)]
-                {
-                    *d = bilinear(quad, *w) as u8;
-                }
+                *d = bilinear(quad, *w) as u8;
             }
         });
         Ok(())
@@ -342,10 +331,7 @@ impl GroundWarpMap {
             }
             let i = i as usize;
             let quad = [sample(i), sample(i + 1), sample(i + cw), sample(i + cw + 1)];
-            #[allow(clippy::cast_possible_truncation)]
-            {
-                *d = bilinear(quad, *w).min(255) as u8;
-            }
+            *d = bilinear(quad, *w).min(255) as u8;
         }
     }
 
@@ -392,10 +378,7 @@ impl GroundWarpMap {
                 let mut rgb = [0u8; 3];
                 for (c, v) in rgb.iter_mut().enumerate() {
                     let quad = [p0[c], p0[3 + c], p1[c], p1[3 + c]].map(u32::from);
-                    #[allow(clippy::cast_possible_truncation)]
-                    {
-                        *v = bilinear(quad, *w).min(255) as u8;
-                    }
+                    *v = bilinear(quad, *w).min(255) as u8;
                 }
                 *d = colour(rgb);
             }

@@ -232,7 +232,6 @@ pub fn perceive_folder(opts: &PerceiveOptions) -> Result<PerceiveReport, Offline
     let mut ok = 0usize;
     for (n, (index, dir)) in frames.iter().enumerate() {
         bar.inc(1);
-        #[allow(clippy::cast_precision_loss)]
         let t_s = match &times {
             Some(t) => match t.get(index) {
                 Some(&t) => t,

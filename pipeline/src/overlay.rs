@@ -19,7 +19,6 @@ const ELLIPSE_MAGNIFY: f64 = 5.0;
 
 fn px(grid: &GroundGrid, p: &Vector2<f64>) -> (f32, f32) {
     let (c, r) = grid.pixel_from_ground(p);
-    #[allow(clippy::cast_possible_truncation)]
     (c as f32, r as f32)
 }
 
@@ -49,7 +48,6 @@ pub fn ground_overlay(step: &StepOutput, grid: &GroundGrid, targets: &[HarvestTa
     // Summed probability as grey, blobs tinted per camera.
     for (i, p) in img.pixels_mut().enumerate() {
         let sum: u32 = step.ground.iter().map(|g| u32::from(g.as_raw().get(i).copied().unwrap_or(0))).sum();
-        #[allow(clippy::cast_possible_truncation)]
         let grey = (sum / 3).min(255) as u8 / 2;
         let mut c = [grey; 3];
         for (cam, m) in step.hypotheses.masks.iter().enumerate() {
@@ -73,7 +71,6 @@ pub fn ground_overlay(step: &StepOutput, grid: &GroundGrid, targets: &[HarvestTa
         }
         if hyp.accepted() {
             let (c, r) = px(grid, &hyp.mean_m);
-            #[allow(clippy::cast_possible_truncation)]
             draw_cross_mut(&mut img, colour, c as i32, r as i32);
             ellipse(&mut img, grid, &hyp.mean_m, &hyp.covariance_m2, Rgb([200, 200, 255]));
         }
@@ -86,7 +83,6 @@ pub fn ground_overlay(step: &StepOutput, grid: &GroundGrid, targets: &[HarvestTa
     }
     for tg in targets {
         let (c, r) = px(grid, &Vector2::new(tg.x_m, tg.y_m));
-        #[allow(clippy::cast_possible_truncation)]
         draw_filled_circle_mut(&mut img, (c as i32, r as i32), 6, Rgb([255, 0, 255]));
     }
     img
@@ -99,11 +95,9 @@ pub fn draw_targets_on_camera(img: &mut RgbImage, camera: &Camera, targets: &[Ha
         let base = Vector3::new(tg.x_m, tg.y_m, 0.0);
         let cut = Vector3::from(tg.cut_point_m);
         let (Some(b), Some(t), Some(c)) = (camera.project(&base), camera.project(&top), camera.project(&cut)) else { continue };
-        #[allow(clippy::cast_possible_truncation)]
         let s = |p: nalgebra::Point2<f64>| ((p.x * scale) as f32, (p.y * scale) as f32);
         draw_line_segment_mut(img, s(b), s(t), Rgb([255, 0, 255]));
         let (cx, cy) = s(c);
-        #[allow(clippy::cast_possible_truncation)]
         draw_hollow_circle_mut(img, (cx as i32, cy as i32), 8, Rgb([255, 0, 255]));
     }
 }
@@ -123,7 +117,6 @@ pub fn compose_overlay(
     let mut thumbs = Vec::new();
     for (cam, img) in cameras.iter().zip(images) {
         let scale = f64::from(cell_w) / f64::from(img.width().max(1));
-        #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
         let cell_h = (f64::from(img.height()) * scale).round().max(1.0) as u32;
         let mut t = imageops::resize(*img, cell_w, cell_h, imageops::FilterType::Triangle);
         draw_targets_on_camera(&mut t, cam, targets, scale);

@@ -149,10 +149,7 @@ pub struct Pipeline {
 
 /// 8-bit luma (BT.601) of an sRGB pixel.
 fn luma_u8(c: [u8; 3]) -> u8 {
-    #[allow(clippy::cast_possible_truncation)]
-    {
-        ((77 * u32::from(c[0]) + 150 * u32::from(c[1]) + 29 * u32::from(c[2]) + 128) >> 8) as u8
-    }
+    ((77 * u32::from(c[0]) + 150 * u32::from(c[1]) + 29 * u32::from(c[2]) + 128) >> 8) as u8
 }
 
 fn ms(since: Instant) -> f64 {
@@ -409,7 +406,6 @@ impl Pipeline {
                 *a += u16::from(*b);
             }
         }
-        #[allow(clippy::cast_possible_truncation)]
         let flow_img: Vec<u8> = flow_img.iter().map(|v| (v / 3) as u8).collect();
         Ok(GroundImages { ground, flow_img, models })
     }

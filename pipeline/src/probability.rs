@@ -50,7 +50,6 @@ pub fn ycbcr_u8(r: u8, g: u8, b: u8) -> [u8; 3] {
     let y = (4899 * r + 9617 * g + 1868 * b + HALF) >> 14;
     let cb = ((-2765 * r - 5427 * g + 8192 * b + HALF) >> 14) + 128;
     let cr = ((8192 * r - 6860 * g - 1332 * b + HALF) >> 14) + 128;
-    #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
     [y.clamp(0, 255) as u8, cb.clamp(0, 255) as u8, cr.clamp(0, 255) as u8]
 }
 
@@ -122,7 +121,6 @@ impl ColourModel {
         if colours.len() < 3 {
             return Err(ProbabilityError::Empty { width: x1 - x0, height: y1 - y0 });
         }
-        #[allow(clippy::cast_precision_loss)]
         let n = colours.len() as f64;
         let mean = colours.iter().sum::<Vector3<f64>>() / n;
         let cov = colours.iter().fold(Matrix3::zeros(), |acc, c| {
@@ -168,10 +166,7 @@ impl ColourModel {
                 if ch == 0 {
                     val -= zero * scale;
                 }
-                #[allow(clippy::cast_possible_truncation)]
-                {
-                    *entry = val.round() as i32;
-                }
+                *entry = val.round() as i32;
             }
         }
         let mut pca = ColourPca { mean: [mean.x, mean.y, mean.z], axes, variances, samples: colours.len() };
@@ -185,10 +180,7 @@ impl ColourModel {
     pub fn probability_u8(&self, r: u8, g: u8, b: u8) -> u8 {
         let c = ycbcr_u8(r, g, b);
         let acc = self.lut[0][c[0] as usize] + self.lut[1][c[1] as usize] + self.lut[2][c[2] as usize];
-        #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
-        {
-            ((acc + (1 << (LUT_SHIFT - 1))) >> LUT_SHIFT).clamp(0, 255) as u8
-        }
+        ((acc + (1 << (LUT_SHIFT - 1))) >> LUT_SHIFT).clamp(0, 255) as u8
     }
 
     /// Maps a run of RGB8 pixels (3 bytes each) into `dst` (one byte each): the same
@@ -203,20 +195,14 @@ impl ColourModel {
         let [yp, cbp, crp] = ycc;
         for (((px, y), cb), cr) in src.chunks_exact(3).zip(yp.iter_mut()).zip(cbp.iter_mut()).zip(crp.iter_mut()) {
             let (r, g, b) = (i32::from(px[0]), i32::from(px[1]), i32::from(px[2]));
-            #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
-            {
-                *y = ((4899 * r + 9617 * g + 1868 * b + HALF) >> 14).clamp(0, 255) as u8;
-                *cb = (((-2765 * r - 5427 * g + 8192 * b + HALF) >> 14) + 128).clamp(0, 255) as u8;
-                *cr = (((8192 * r - 6860 * g - 1332 * b + HALF) >> 14) + 128).clamp(0, 255) as u8;
-            }
+            *y = ((4899 * r + 9617 * g + 1868 * b + HALF) >> 14).clamp(0, 255) as u8;
+            *cb = (((-2765 * r - 5427 * g + 8192 * b + HALF) >> 14) + 128).clamp(0, 255) as u8;
+            *cr = (((8192 * r - 6860 * g - 1332 * b + HALF) >> 14) + 128).clamp(0, 255) as u8;
         }
         let (l0, l1, l2) = (&self.lut[0], &self.lut[1], &self.lut[2]);
         for (((o, &y), &cb), &cr) in dst.iter_mut().zip(yp.iter()).zip(cbp.iter()).zip(crp.iter()) {
             let acc = l0[y as usize] + l1[cb as usize] + l2[cr as usize];
-            #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
-            {
-                *o = ((acc + (1 << (LUT_SHIFT - 1))) >> LUT_SHIFT).clamp(0, 255) as u8;
-            }
+            *o = ((acc + (1 << (LUT_SHIFT - 1))) >> LUT_SHIFT).clamp(0, 255) as u8;
         }
     }
 

@@ -84,9 +84,7 @@ fn hash(x: i64, y: i64, seed: u64) -> f64 {
     h ^= h >> 33;
     h = h.wrapping_mul(0xFF51_AFD7_ED55_8CCD);
     h ^= h >> 33;
-    #[allow(clippy::cast_precision_loss)]
-    let v = (h >> 11) as f64 / (1u64 << 53) as f64;
-    v
+    (h >> 11) as f64 / (1u64 << 53) as f64
 }
 
 /// Smooth value noise in [0, 1] at `cell_m` scale (bilinear between hashed lattice values).
@@ -96,7 +94,6 @@ pub fn value_noise(x: f64, y: f64, cell_m: f64, seed: u64) -> f64 {
     let (fx, fy) = (gx.floor(), gy.floor());
     let (tx, ty) = (gx - fx, gy - fy);
     let (sx, sy) = (tx * tx * (3.0 - 2.0 * tx), ty * ty * (3.0 - 2.0 * ty));
-    #[allow(clippy::cast_possible_truncation)]
     let (ix, iy) = (fx as i64, fy as i64);
     let a = hash(ix, iy, seed);
     let b = hash(ix + 1, iy, seed);
@@ -110,7 +107,6 @@ pub fn value_noise(x: f64, y: f64, cell_m: f64, seed: u64) -> f64 {
 pub fn soil_rgb(x: f64, y: f64) -> [u8; 3] {
     let n = 0.4 * value_noise(x, y, 0.003, 1) + 0.35 * value_noise(x, y, 0.012, 2) + 0.25 * value_noise(x, y, 0.04, 3);
     let k = 0.55 + 0.9 * n;
-    #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
     [(110.0 * k).min(255.0) as u8, (84.0 * k).min(255.0) as u8, (60.0 * k).min(255.0) as u8]
 }
 
@@ -141,10 +137,7 @@ pub fn render(camera: &Camera, rig_x_m: f64, spears: &[SyntheticSpear]) -> RgbIm
                 && t < best
             {
                 best = t;
-                #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
-                {
-                    colour = [(70.0 * shade) as u8, (145.0 * shade) as u8, (50.0 * shade) as u8];
-                }
+                colour = [(70.0 * shade) as u8, (145.0 * shade) as u8, (50.0 * shade) as u8];
             }
         }
         Rgb(colour)

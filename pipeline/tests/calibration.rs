@@ -76,7 +76,6 @@ fn rendered_like() -> Calibration {
     let mut c = Calibration::nominal(1024, 768).unwrap();
     for cam in &mut c.cameras {
         cam.distortion = pipeline::calib::Distortion { k1: -0.08, k2: 0.02, p1: 0.0005, p2: -0.0003, k3: 0.0 };
-        #[allow(clippy::cast_possible_truncation)]
         cam.rig_from_camera.iter_mut().for_each(|v| *v = f64::from(*v as f32));
     }
     let ys = [-0.45f32, 0.0, 0.45];

@@ -308,7 +308,7 @@ fn classify_on(
     let mut losses = Losses::default();
     let mut per_spear = Vec::with_capacity(spears.len());
     for s in spears {
-        let loss = (s.harvestable && !(s.fate == Fate::InTray && !s.damaged)).then(|| {
+        let loss = (s.harvestable && (s.fate != Fate::InTray || s.damaged)).then(|| {
             let targets = targets_of.get(&s.id).map_or(&[][..], Vec::as_slice);
             classify_one(s, targets, tl, window_m)
         });
@@ -321,7 +321,7 @@ fn classify_on(
 }
 
 fn classify_one(s: &SpearRecord, targets: &[u32], tl: &Timeline, window_m: (f64, f64)) -> Loss {
-    if !(s.targeted || !targets.is_empty()) {
+    if !s.targeted && targets.is_empty() {
         if !s.tracked {
             return Loss::NotDetected;
         }

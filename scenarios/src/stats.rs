@@ -75,11 +75,11 @@ impl Rate {
 pub fn pooled_rmse(groups: impl IntoIterator<Item = (Option<f64>, usize)>) -> Option<f64> {
     let (mut se, mut n) = (0.0, 0usize);
     for (rms, count) in groups {
-        if let Some(r) = rms.filter(|r| r.is_finite()) {
-            if count > 0 {
-                se += r * r * count as f64;
-                n += count;
-            }
+        if let Some(r) = rms.filter(|r| r.is_finite())
+            && count > 0
+        {
+            se += r * r * count as f64;
+            n += count;
         }
     }
     (n > 0).then(|| (se / n as f64).sqrt())

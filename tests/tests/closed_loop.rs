@@ -130,7 +130,7 @@ fn every_shipped_scenario_runs_a_short_closed_loop_pass() {
         assert_eq!(losses.total(), r.harvest.harvestable - r.harvest.harvested, "{name}: {losses:?}");
         let mut from_fates = scenarios::losses::Losses::default();
         for f in &r.fates {
-            assert_eq!(f.loss.is_some(), f.harvestable && !(f.fate == Fate::InTray && !f.damaged), "{name}: spear {} {f:?}", f.id);
+            assert_eq!(f.loss.is_some(), f.harvestable && (f.fate != Fate::InTray || f.damaged), "{name}: spear {} {f:?}", f.id);
             if let Some(l) = f.loss {
                 from_fates.add(l);
             }

@@ -25,11 +25,9 @@ pub fn line_mask(length_px: u32, angle_rad: f64) -> Mask {
         let x = (c + t * angle_rad.cos()).round();
         let y = (c + t * angle_rad.sin()).round();
         if x >= 0.0 && y >= 0.0 && x < f64::from(size) && y < f64::from(size) {
-            #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
             img.put_pixel(x as u32, y as u32, Luma([255]));
         }
     }
-    #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
     let centre = c.round() as u8;
     Mask::from_image(&img, centre, centre)
 }
@@ -37,7 +35,6 @@ pub fn line_mask(length_px: u32, angle_rad: f64) -> Mask {
 /// Threshold (p >= threshold → 255) and closing with a line element.
 #[must_use]
 pub fn threshold_and_close(ground: &GrayImage, threshold: f64, mask: &Mask) -> GrayImage {
-    #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
     let t = (threshold.clamp(0.0, 1.0) * 255.0).round().max(1.0) as u8;
     let mut bin = ground.clone();
     for p in bin.iter_mut() {
@@ -86,7 +83,6 @@ pub fn extract_blobs(
             }
             let li = usize::try_from(l).unwrap_or(0);
             if let Some(list) = pixels.get_mut(li) {
-                #[allow(clippy::cast_precision_loss)]
                 list.push((col as f64 + 0.5, row as f64 + 0.5));
                 border[li] |= at_border_row || col == 0 || col + 1 == w;
             }
@@ -126,9 +122,7 @@ fn split_by_bearing(px: &[(f64, f64)], geometry: &CameraGeometry, grid: &GroundG
     let tagged: Vec<(f64, (f64, f64))> = px.iter().map(|p| (bearing(p), *p)).collect();
     let lo = tagged.iter().map(|t| t.0).fold(f64::INFINITY, f64::min);
     let hi = tagged.iter().map(|t| t.0).fold(f64::NEG_INFINITY, f64::max);
-    #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
     let nbins = (((hi - lo) / bin_rad).floor() as usize + 1).min(100_000);
-    #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
     let bin_of = |b: f64| (((b - lo) / bin_rad).floor() as usize).min(nbins - 1);
     let mut counts = vec![0usize; nbins];
     for t in &tagged {
@@ -173,7 +167,6 @@ fn measure_blob(
     cfg: &HypothesisConfig,
     truncated: bool,
 ) -> Option<Blob> {
-    #[allow(clippy::cast_precision_loss)]
     let cnt = px.len() as f64;
     let (cx, cy) = px.iter().fold((0.0, 0.0), |a, p| (a.0 + p.0, a.1 + p.1));
     let (cx, cy) = (cx / cnt, cy / cnt);

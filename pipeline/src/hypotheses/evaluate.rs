@@ -84,7 +84,6 @@ pub(super) fn evaluate(
     let floor = Matrix2::identity() * cfg.min_position_variance_m2.max(0.0);
     let covariance_m2 = steiner_matrix(&vertices_m) * mean_score + floor;
     let Toes { toe_lengths_m, heights_m, oriented, measured } = measure_toes(&blobs, &mean_m, position_only, cameras, cfg);
-    #[allow(clippy::cast_precision_loss)]
     let nm = measured.len().max(1) as f64;
     let l_bar = measured.iter().map(|m| m.0).sum::<f64>() / nm;
     let mean_h = measured.iter().map(|m| m.1).sum::<f64>() / nm;
@@ -213,7 +212,6 @@ fn on_any_mask(masks: &[GrayImage], grid: &GroundGrid, p: &Vector2<f64>) -> bool
             if cc < 0.0 || rr < 0.0 || cc >= f64::from(grid.width_px) || rr >= f64::from(grid.height_px) {
                 continue;
             }
-            #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
             let (x, y) = (cc as u32, rr as u32);
             if masks.iter().any(|m| m.get_pixel_checked(x, y).is_some_and(|v| v.0[0] > 0)) {
                 return true;

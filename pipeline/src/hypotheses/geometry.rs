@@ -54,7 +54,6 @@ pub fn tls_line(points: &[Vector2<f64>]) -> Option<(Vector2<f64>, Vector2<f64>)>
     if points.len() < 2 {
         return None;
     }
-    #[allow(clippy::cast_precision_loss)]
     let n = points.len() as f64;
     let c = points.iter().sum::<Vector2<f64>>() / n;
     let m = points.iter().fold(Matrix2::zeros(), |acc, p| {

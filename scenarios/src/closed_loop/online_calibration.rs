@@ -93,7 +93,6 @@ impl OnlineCalibrator {
             _ => None,
         };
         let cfg = OnlineCalibConfig { baseline_m, seed: run.seed, ..OnlineCalibConfig::default() };
-        #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
         let period_frames = (f64::from(run.camera_rate_hz) / run.calibration_rate_hz).round().max(1.0) as u64;
         Ok(Some(Self {
             cfg,

@@ -221,7 +221,6 @@ impl<'b> PipelineTargets<'b> {
     }
 
     /// Records the pipeline's tracks and targets so far, at `t_s`.
-    #[allow(clippy::cast_possible_truncation)]
     fn record_perception(&mut self, t_s: f64) -> anyhow::Result<()> {
         use anyhow::Context;
         let Some((path, rec)) = self.recorder.as_mut() else { return Ok(()) };
@@ -329,7 +328,6 @@ impl TargetSource for PipelineTargets<'_> {
             }
             let issued = IssuedTarget { track_id: tg.track_id, t_s: t, available_s: t + latency, xy_m: xy, height_m: tg.height_m };
             self.log.targets.push(issued);
-            #[allow(clippy::cast_possible_truncation)]
             self.pending.push(Target {
                 id: (tg.track_id & u64::from(u32::MAX)) as u32,
                 cut_point_m: Vec3::new(xy[0] as f32, xy[1] as f32, self.cut_height_m as f32),
@@ -358,7 +356,6 @@ impl TargetSource for PipelineTargets<'_> {
                 continue;
             }
             self.log.tracks.insert(tr.track_id, TrackRecord { state: [xy[0], xy[1], h], ..tr.record.clone() });
-            #[allow(clippy::cast_possible_truncation)]
             let o = Obstacle {
                 id: (tr.track_id & u64::from(u32::MAX)) as u32,
                 base_m: Vec3::new(xy[0] as f32, xy[1] as f32, 0.0),

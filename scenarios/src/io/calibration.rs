@@ -77,6 +77,7 @@ pub fn calibration_toml(scenario: &Scenario, bed: &Bed) -> Result<String> {
 
 #[cfg(test)]
 mod tests {
+    #![allow(clippy::unwrap_used)]
     use super::*;
 
     /// The file a render pass writes reads back, through the perception crate's reader, as
