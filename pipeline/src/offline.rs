@@ -102,7 +102,8 @@ pub struct TimingJson {
 /// The `tracks.json` document.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct TracksJson {
-    /// One entry per harvest decision.
+    /// One entry per harvest decision; its `frame` is the index of the frame folder
+    /// (`NNNNNN`) whose step decided it.
     pub targets: Vec<HarvestTarget>,
     /// Every track that became valid, at its last step (sorted by id).
     pub tracks: Vec<TrackRecord>,
@@ -263,7 +264,9 @@ pub fn perceive_folder(opts: &PerceiveOptions) -> Result<PerceiveReport, Offline
         };
         ok += 1;
         timings.push(step.timings);
-        targets.extend(step.new_targets.iter().cloned());
+        // A target's frame is the frame folder's index (the pipeline counts its steps, which
+        // fall behind the folders after a skipped frame or when the folders start above 0).
+        targets.extend(step.new_targets.iter().cloned().map(|t| HarvestTarget { frame: *index, ..t }));
         for t in &step.tracks {
             if t.valid {
                 valid_tracks.insert(t.track_id, t.clone());
@@ -274,7 +277,7 @@ pub fn perceive_folder(opts: &PerceiveOptions) -> Result<PerceiveReport, Offline
                 .tracks
                 .iter()
                 .filter(|t| t.targeted)
-                .map(|t| t.as_harvest_target(step.frame, t_s, opts.config.decision.cut_height_m))
+                .map(|t| t.as_harvest_target(*index, t_s, opts.config.decision.cut_height_m))
                 .collect();
             let img = crate::overlay::compose_overlay(&step, pipeline.grid(), pipeline.cameras(), &refs, &marks);
             let path = overlay_dir.join(format!("{index:06}.png"));

@@ -65,8 +65,24 @@ fn perceive_folder_writes_tracks_and_overlays_and_survives_a_missing_image() {
     let timing = &doc["timing_ms"];
     assert!(timing["per_timestep_median"].as_f64().unwrap() > 0.0);
     assert!(timing["per_stage_median"]["hypotheses"].as_f64().is_some());
-    // At least one target from the harvestable spears despite the missing frame.
-    assert!(!doc["targets"].as_array().unwrap().is_empty());
+    // Despite the missing frame, one target per harvestable spear within 15 mm of its base
+    // (world x = the target's rig-frame x + the rig's travel at its frame), none elsewhere:
+    // not on the short or the tall spear, not on the soil.
+    let world: Vec<(f64, f64)> = doc["targets"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|t| (t["x_m"].as_f64().unwrap() + common::STEP_M * t["frame"].as_f64().unwrap(), t["y_m"].as_f64().unwrap()))
+        .collect();
+    let near = |t: &(f64, f64), s: &pipeline::synthetic::SyntheticSpear| (t.0 - s.base_m[0]).hypot(t.1 - s.base_m[1]) < 0.015;
+    let harvestable = common::harvestable();
+    assert_eq!(harvestable.len(), 2);
+    for s in &harvestable {
+        assert_eq!(world.iter().filter(|t| near(t, s)).count(), 1, "harvestable spear {s:?}: targets {world:?}");
+    }
+    for t in &world {
+        assert!(harvestable.iter().any(|s| near(t, s)), "target at {t:?} is on no harvestable spear (spears {spears:?})");
+    }
     assert!(out.join("overlays/000000.png").exists() && out.join("overlays/000008.png").exists());
     let _ = std::fs::remove_dir_all(&dir);
 }
