@@ -4,8 +4,9 @@
 
 use image::{Rgb, RgbImage};
 use kornia_image::{Image, ImageSize};
+use nalgebra::{Matrix3, SymmetricEigen, Vector3};
 use pipeline::config::ProbabilityConfig;
-use pipeline::probability::{probability_map, ycbcr_u8};
+use pipeline::probability::{ProbabilityError, gamma_ycbcr, probability_map, ycbcr_u8};
 use pipeline::synthetic::soil_rgb;
 
 fn scene() -> RgbImage {
@@ -21,19 +22,73 @@ fn scene() -> RgbImage {
     img
 }
 
+/// The raw principal axis of `img`'s colour sample as the eigen solver returns it, before
+/// any sign orientation, and whether that raw axis scores the plant reference below the
+/// median colour (so that the model must flip it). Written out here from the stage's
+/// definition (strided sample, gamma-corrected YCbCr, covariance, axes by variance).
+fn raw_axis_needs_flip(img: &RgbImage, cfg: &ProbabilityConfig) -> (Vector3<f64>, bool) {
+    let mut colours = Vec::new();
+    for y in (0..img.height()).step_by(cfg.pca_sample_stride_px) {
+        for x in (0..img.width()).step_by(cfg.pca_sample_stride_px) {
+            colours.push(gamma_ycbcr(img.get_pixel(x, y).0, cfg.gamma));
+        }
+    }
+    let n = colours.len() as f64;
+    let mean = colours.iter().sum::<Vector3<f64>>() / n;
+    let cov = colours.iter().fold(Matrix3::zeros(), |acc, c| acc + (c - mean) * (c - mean).transpose()) / n;
+    let eig = SymmetricEigen::new(cov);
+    let mut order = [0usize, 1, 2];
+    order.sort_by(|&a, &b| eig.eigenvalues[b].total_cmp(&eig.eigenvalues[a]));
+    let axis: Vector3<f64> = eig.eigenvectors.column(order[cfg.principal_axis]).into_owned();
+    let mut proj: Vec<f64> = colours.iter().map(|c| axis.dot(c)).collect();
+    proj.sort_by(f64::total_cmp);
+    let median = proj[proj.len() / 2];
+    (axis, axis.dot(&gamma_ycbcr(cfg.plant_reference_rgb, cfg.gamma)) < median)
+}
+
+/// Soil with green stripes of `green` at a soil texture offset: scenes whose colour sample
+/// differs enough for the eigen solver to return either sign of the principal axis.
+fn striped(offset_m: f64, green: [u8; 3], stripes: u32) -> RgbImage {
+    let mut img = RgbImage::from_fn(320, 240, |x, y| Rgb(soil_rgb(offset_m + f64::from(x) * 0.001, f64::from(y) * 0.001)));
+    for k in 0..stripes {
+        let (x0, y0) = (20 + 60 * k, 30 + 25 * (k % 3));
+        for y in y0..y0 + 90 {
+            for x in x0..x0 + 10 {
+                img.put_pixel(x, y, Rgb(green));
+            }
+        }
+    }
+    img
+}
+
 #[test]
 fn pca_sign_scores_green_high_and_brown_low() {
+    let cfg = ProbabilityConfig::default();
     let img = scene();
-    let m = probability_map(&img, &ProbabilityConfig::default()).unwrap();
+    let m = probability_map(&img, &cfg).unwrap();
     let green = m.map.get_pixel(45, 60).0[0];
     let soil = m.map.get_pixel(10, 200).0[0];
     assert!(green > 200, "green pixel scored {green}");
     assert!(soil < 60, "soil pixel scored {soil}");
-    // Flipping the image's content (negating the PCA's arbitrary sign) must not flip the map.
-    let mut inv = img.clone();
-    image::imageops::flip_horizontal_in_place(&mut inv);
-    let mi = probability_map(&inv, &ProbabilityConfig::default()).unwrap();
-    assert!(mi.map.get_pixel(319 - 45, 60).0[0] > 200);
+    // Scenes whose raw principal axis comes out with either sign: the map must score
+    // green high and soil low in both cases, and the model's axis is the raw one oriented.
+    let (mut flipped, mut kept) = (0, 0);
+    for (i, green) in [[70u8, 140, 50], [60, 150, 40], [85, 135, 60], [50, 120, 45]].into_iter().enumerate() {
+        for stripes in 2..=5 {
+            let offset = 0.37 * (i as f64) + 0.11 * f64::from(stripes);
+            let img = striped(offset, green, stripes);
+            let (raw, flip) = raw_axis_needs_flip(&img, &cfg);
+            let m = probability_map(&img, &cfg).unwrap();
+            let axis = Vector3::from(m.model.axis);
+            let expected = if flip { -raw } else { raw };
+            assert!((axis - expected).norm() < 1e-9, "green {green:?}, {stripes} stripes: axis {axis} vs raw {raw} (flip {flip})");
+            let g = m.map.get_pixel(25, 75).0[0];
+            let s = m.map.get_pixel(319, 239).0[0];
+            assert!(g >= s + 60 && s < 60, "green {green:?}, {stripes} stripes (raw axis flipped: {flip}): green {g}, soil {s}");
+            if flip { flipped += 1 } else { kept += 1 }
+        }
+    }
+    assert!(flipped > 0 && kept > 0, "the scenes must exercise both signs of the raw axis: {flipped} flipped, {kept} kept");
 }
 
 #[test]
@@ -71,16 +126,27 @@ fn lookup_tables_match_the_float_model() {
 #[test]
 fn bad_config_and_empty_images_are_errors() {
     let img = scene();
-    let bad = ProbabilityConfig { gamma: 0.0, ..ProbabilityConfig::default() };
-    assert!(probability_map(&img, &bad).is_err());
-    let bad = ProbabilityConfig { principal_axis: 3, ..ProbabilityConfig::default() };
-    assert!(probability_map(&img, &bad).is_err());
-    assert!(probability_map(&RgbImage::new(0, 0), &ProbabilityConfig::default()).is_err());
+    for bad in [
+        ProbabilityConfig { gamma: 0.0, ..ProbabilityConfig::default() },
+        ProbabilityConfig { gamma: f64::NAN, ..ProbabilityConfig::default() },
+        ProbabilityConfig { principal_axis: 3, ..ProbabilityConfig::default() },
+        ProbabilityConfig { pca_sample_stride_px: 0, ..ProbabilityConfig::default() },
+    ] {
+        let e = probability_map(&img, &bad).unwrap_err();
+        assert!(matches!(e, ProbabilityError::BadConfig(_)), "{bad:?}: {e}");
+    }
+    let e = probability_map(&RgbImage::new(0, 0), &ProbabilityConfig::default()).unwrap_err();
+    assert!(matches!(e, ProbabilityError::Empty { width: 0, height: 0 }), "{e}");
     // A flat image (lens cap, light failure) has no colour variance: the map is still
-    // finite and in range, whatever the arbitrary axis.
-    for c in [[70, 140, 50], [0, 0, 0], [255, 255, 255]] {
-        if let Ok(m) = probability_map(&RgbImage::from_pixel(50, 50, Rgb(c)), &ProbabilityConfig::default()) {
-            assert!(m.model.zero_level.is_finite() && m.model.one_level.is_finite());
-        }
+    // finite and in range whatever the arbitrary axis. Every pixel is the median colour,
+    // which maps to 0, except when the flat colour is the plant reference itself: then the
+    // soil reference is the zero level and every pixel scores 1.
+    let cfg = ProbabilityConfig::default();
+    for c in [[70, 140, 50], [0, 0, 0], [255, 255, 255], [110, 85, 60]] {
+        let m = probability_map(&RgbImage::from_pixel(50, 50, Rgb(c)), &cfg).unwrap_or_else(|e| panic!("flat image of {c:?}: {e}"));
+        assert!(m.model.zero_level.is_finite() && m.model.one_level.is_finite(), "{c:?}");
+        let expected = if c == cfg.plant_reference_rgb { 255 } else { 0 };
+        assert!(m.map.pixels().all(|p| p.0[0] == expected), "flat {c:?}: pixels other than {expected}");
+        assert_eq!(m.map.dimensions(), (50, 50));
     }
 }
