@@ -177,15 +177,80 @@ mod tests {
         Robot::new(RobotParams::default()).unwrap_or_else(|e| panic!("{e}"))
     }
 
+    /// Potential energy (J) of the lumped masses of the model in the module docs at joint
+    /// angles `theta`, with `payload_kg` in the glove, zero in the motor plane: per arm the
+    /// upper arm's mass at half its length and half a forearm at the elbow (an upper arm at
+    /// angle θ, positive down, puts its far end rf sin θ below the motor plane), and the
+    /// platform with the other forearm halves and the payload at the forward kinematics'
+    /// height.
+    fn potential_energy_j(r: &Robot, theta: [f64; 3], payload_kg: f64) -> f64 {
+        let (g, m) = (&r.params.geometry, &r.params.masses);
+        let rf = g.upper_arm_m;
+        let z = g.forward(theta).unwrap_or_else(|e| panic!("{theta:?}: {e}")).z;
+        let platform_kg = m.platform_kg + 1.5 * m.forearm_kg + payload_kg;
+        let arms: f64 = theta.iter().map(|t| -(m.upper_arm_kg * 0.5 * rf + 0.5 * m.forearm_kg * rf) * t.sin()).sum();
+        GRAVITY_M_PER_S2 * (platform_kg * z + arms)
+    }
+
+    /// Static torques by virtual work: holding still, the motors' work over any small
+    /// joint displacement equals the rise of the potential energy, Σ τᵢ δθᵢ = δU (for the
+    /// platform alone δU = m g δz). Checked joint by joint (δθ along each joint, the
+    /// platform's δz from the forward kinematics) and along Cartesian displacements of the
+    /// platform (δθ from the inverse kinematics), at centred and off-centre positions.
     #[test]
     fn static_torque_balances_the_platform_weight() {
         let r = robot();
-        let p = r.mount_m() + DVec3::new(0.0, 0.0, -1.0);
-        let js = r.joint_state(&MotionState::at_rest(p), 0.0).unwrap_or_else(|e| panic!("{e}"));
-        // By symmetry the three torques are equal, and small for a 1.6 kg platform.
-        assert!((js.torques_n_m[0] - js.torques_n_m[1]).abs() < 1e-3);
-        assert!(js.torques_n_m[0].abs() < 30.0, "{:?}", js.torques_n_m);
-        assert!(js.rates_rad_per_s.iter().all(|w| w.abs() < 1e-6));
+        let positions = [
+            DVec3::new(0.0, 0.0, -1.0),
+            DVec3::new(0.2, 0.1, -1.0),
+            DVec3::new(-0.3, 0.25, -0.9),
+            DVec3::new(0.1, -0.35, -1.1),
+            DVec3::new(0.05, 0.4, -0.85),
+        ];
+        let g = &r.params.geometry;
+        for offset in positions {
+            for payload_kg in [0.0, 0.3] {
+                let p = r.mount_m() + offset;
+                let js = r.joint_state(&MotionState::at_rest(p), payload_kg).unwrap_or_else(|e| panic!("{e}"));
+                let (th, tau) = (js.angles_rad, js.torques_n_m);
+                assert!(js.rates_rad_per_s.iter().all(|w| w.abs() < 1e-6));
+                let tol = 1e-6 * (1.0 + tau.iter().fold(0.0_f64, |m, t| m.max(t.abs())));
+                // One joint at a time: τᵢ = ∂U/∂θᵢ, central differences of U.
+                const H: f64 = 1e-5;
+                for i in 0..3 {
+                    let (mut plus, mut minus) = (th, th);
+                    plus[i] += H;
+                    minus[i] -= H;
+                    let du = potential_energy_j(&r, plus, payload_kg) - potential_energy_j(&r, minus, payload_kg);
+                    let work = tau[i] * 2.0 * H;
+                    assert!((work - du).abs() < 2.0 * H * tol, "{offset:?}, joint {i}: τ = {tau:?}, ∂U/∂θ = {}", du / (2.0 * H));
+                    // Gravity loads every joint: no torque is near zero (the smallest
+                    // here, near the reach's edge, is about 0.3 N·m).
+                    assert!(tau[i].abs() > 0.1, "{offset:?}: τ = {tau:?}");
+                }
+                // Cartesian displacements: δθ from the inverse kinematics.
+                const D: f64 = 1e-5;
+                for dir in [DVec3::X, DVec3::Y, DVec3::Z, DVec3::new(0.6, -0.48, 0.64)] {
+                    let (tp, tm) = (
+                        g.inverse(p - r.mount_m() + dir * D).unwrap_or_else(|e| panic!("{e}")),
+                        g.inverse(p - r.mount_m() - dir * D).unwrap_or_else(|e| panic!("{e}")),
+                    );
+                    let work: f64 = (0..3).map(|i| tau[i] * (tp[i] - tm[i])).sum();
+                    let du = potential_energy_j(&r, tp, payload_kg) - potential_energy_j(&r, tm, payload_kg);
+                    let moved: f64 = (0..3).map(|i| (tp[i] - tm[i]).abs()).sum();
+                    assert!((work - du).abs() < moved * tol, "{offset:?} along {dir:?}: work {work}, δU {du}");
+                    if dir == DVec3::Z {
+                        // Lifting the platform by δz costs at least its own weight times δz
+                        // (the upper arms rise too).
+                        let m = r.params.masses.platform_kg + 1.5 * r.params.masses.forearm_kg + payload_kg;
+                        assert!(work > m * GRAVITY_M_PER_S2 * 2.0 * D, "{offset:?}: work {work} for δz = {}", 2.0 * D);
+                    }
+                }
+            }
+        }
+        // By symmetry the three torques are equal under the base's centre.
+        let js = r.joint_state(&MotionState::at_rest(r.mount_m() - DVec3::Z), 0.0).unwrap_or_else(|e| panic!("{e}"));
+        assert!((js.torques_n_m[0] - js.torques_n_m[1]).abs() < 1e-3 && (js.torques_n_m[0] - js.torques_n_m[2]).abs() < 1e-3);
     }
 
     #[test]
