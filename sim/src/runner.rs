@@ -94,6 +94,21 @@ pub struct RunConfig<'a> {
 /// [`SimError::InvalidParameter`] for invalid robot parameters or tractor speed;
 /// [`SimError::Source`] when the source fails to observe a frame.
 pub fn run(config: &RunConfig<'_>, source: &mut dyn TargetSource, progress: &mut dyn FnMut(f64)) -> Result<RunOutcome, SimError> {
+    run_observed(config, source, progress, &mut |_| {})
+}
+
+/// [`run`], showing the world to `after_step` after every physics step. The world is
+/// lent read-only, so the outcome is the one [`run`] returns; this is how the rapier
+/// bodies (e.g. [`HarvesterWorld::platform_body_rig_m`]) can be followed over a run.
+///
+/// # Errors
+/// As [`run`].
+pub fn run_observed(
+    config: &RunConfig<'_>,
+    source: &mut dyn TargetSource,
+    progress: &mut dyn FnMut(f64),
+    after_step: &mut dyn FnMut(&HarvesterWorld),
+) -> Result<RunOutcome, SimError> {
     let robot = Robot::new(*config.robot)?;
     let speed = checked_tractor_speed(config.tractor)?;
     let rig = RigMotion { start_x_m: f64::from(config.tractor.start_x_m), speed_m_per_s: speed };
@@ -116,6 +131,7 @@ pub fn run(config: &RunConfig<'_>, source: &mut dyn TargetSource, progress: &mut
         run.decide_swing(t, source);
         run.report_misses();
         run.advance(t);
+        after_step(&run.world);
         let pct = step * 100 / steps.max(1);
         if pct != last_progress {
             last_progress = pct;

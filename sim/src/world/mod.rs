@@ -255,6 +255,16 @@ impl HarvesterWorld {
         Some(self.world_from_rig(self.time_s).inverse().transform_point3(b.translation()).as_dvec3())
     }
 
+    /// Position of the platform's rapier body after the last step, rig frame, m: the
+    /// body's world translation taken into the rig frame of the current time (in `f64`,
+    /// from the `f32` poses). `None` only if the body is missing.
+    #[must_use]
+    pub fn platform_body_rig_m(&self) -> Option<DVec3> {
+        let b = self.physics.bodies.get(self.platform)?;
+        let rig = self.world_from_rig(self.time_s).as_daffine3();
+        Some(rig.inverse().transform_point3(b.translation().as_dvec3()))
+    }
+
     /// The world as an observer sees it now; `platform_rig_m` is the platform's
     /// commanded position (rig frame, m).
     #[must_use]
