@@ -1,5 +1,6 @@
 //! The renderer's geometry against independent truth: ids where the scene's spears
-//! project, depth equal to the analytic ray/heightfield distance, and determinism.
+//! project, depth equal to the analytic ray/heightfield distance, determinism, and
+//! sensor noise that follows the frame seed with the camera's noise parameters.
 #![allow(clippy::unwrap_used, clippy::expect_used, missing_docs)]
 
 mod common;
@@ -91,17 +92,68 @@ fn ground_depth_equals_ray_heightfield_distance() {
     eprintln!("{compared} soil pixels, worst depth error {:.3} mm", worst * 1e3);
 }
 
+/// sRGB8 level to linear intensity (IEC 61966-2-1).
+fn linear_from_srgb(level: f64) -> f64 {
+    let s = level / 255.0;
+    if s <= 0.04045 { s / 12.92 } else { ((s + 0.055) / 1.055).powf(2.4) }
+}
+
+/// Slope of the sRGB encoding at linear intensity `c`, levels per unit of intensity.
+fn srgb_levels_per_linear(c: f64) -> f64 {
+    255.0 * if c <= 0.003_130_8 { 12.92 } else { 1.055 / 2.4 * c.powf(1.0 / 2.4 - 1.0) }
+}
+
 #[test]
 fn rendering_is_deterministic() {
     let p = CameraParams { width: 320, height: 240, ..CameraParams::default() };
-    let a = common::render_default(&p, 2.0, Outputs::ALL, 9);
-    let b = common::render_default(&p, 2.0, Outputs::ALL, 9);
+    let a = common::render_default_frame(&p, 2.0, Outputs::ALL, 9, 7);
+    let b = common::render_default_frame(&p, 2.0, Outputs::ALL, 9, 7);
     for (x, y) in a.images.iter().zip(&b.images) {
         assert!(x.rgb == y.rgb, "{}: colour differs", x.name);
         assert!(x.depth_m == y.depth_m && x.id == y.id, "{}: depth or ids differ", x.name);
     }
-    // With noise on, a different frame seed changes the colour (the noise is real).
-    assert!(a.images[0].rgb.iter().any(|&c| c > 0));
+    // Another frame seed draws other sensor noise: the geometry stays, the colour of
+    // nearly every pixel moves, by as much as the shot and read noise predict.
+    let c = common::render_default_frame(&p, 2.0, Outputs::ALL, 9, 8);
+    for (x, y) in a.images.iter().zip(&c.images) {
+        assert!(x.depth_m == y.depth_m && x.id == y.id, "{}: depth or ids depend on the frame seed", x.name);
+        let pixels = x.rgb.len() / 3;
+        let differing = x.rgb.chunks(3).zip(y.rgb.chunks(3)).filter(|(s, t)| s != t).count();
+        let fraction = differing as f64 / pixels as f64;
+        // Noise added in linear light with variance shot·c + read², then sRGB-encoded:
+        // the difference of two independent draws has twice that variance (in levels,
+        // through the encoding's slope) plus twice the rounding variance 1/12. Channels
+        // near 0 or 255 are left out: clamping there shrinks the noise.
+        let (mut observed, mut predicted, mut channels) = (0.0, 0.0, 0usize);
+        for (&s, &t) in x.rgb.iter().zip(&y.rgb) {
+            if !(24..=231).contains(&s) || !(24..=231).contains(&t) {
+                continue;
+            }
+            let lin = linear_from_srgb(0.5 * (f64::from(s) + f64::from(t)));
+            let sigma_lin = (lin * f64::from(p.shot_noise) + f64::from(p.read_noise).powi(2)).sqrt();
+            let sigma = sigma_lin * srgb_levels_per_linear(lin);
+            predicted += 2.0 * sigma * sigma + 2.0 / 12.0;
+            observed += (f64::from(s) - f64::from(t)).powi(2);
+            channels += 1;
+        }
+        let ratio = observed / predicted;
+        eprintln!(
+            "{}: {:.1} % of pixels differ; rms difference {:.2} levels, predicted {:.2} over {channels} channels",
+            x.name,
+            100.0 * fraction,
+            (observed / channels as f64).sqrt(),
+            (predicted / channels as f64).sqrt()
+        );
+        assert!(fraction > 0.95, "{}: only {:.1} % of pixels change with the frame seed", x.name, 100.0 * fraction);
+        assert!(channels > pixels, "{}: only {channels} channels away from 0 and 255", x.name);
+        assert!(
+            (0.8..1.25).contains(&ratio),
+            "{}: squared colour difference between frame seeds is {ratio:.2} times what shot noise {} and read noise {} predict",
+            x.name,
+            p.shot_noise,
+            p.read_noise
+        );
+    }
 }
 
 #[test]

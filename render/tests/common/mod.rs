@@ -11,7 +11,14 @@ pub struct Rendered {
     pub world_from_rig: Affine3A,
 }
 
+/// The default bed (generated from `seed`) rendered with frame seed 7.
 pub fn render_default(params: &CameraParams, rig_x_m: f32, outputs: Outputs, seed: u64) -> Rendered {
+    render_default_frame(params, rig_x_m, outputs, seed, 7)
+}
+
+/// The default bed (generated from `seed`) rendered with `frame_seed` seeding the
+/// sensor noise.
+pub fn render_default_frame(params: &CameraParams, rig_x_m: f32, outputs: Outputs, seed: u64, frame_seed: u64) -> Rendered {
     let bed = scenes::generate(&BedParams::default(), seed).unwrap();
     let mounts = &bed.enclosure.rig.cameras;
     let rig_from_cameras: Vec<Affine3A> = mounts.iter().map(scenes::CameraMount::rig_from_camera).collect();
@@ -19,6 +26,6 @@ pub fn render_default(params: &CameraParams, rig_x_m: f32, outputs: Outputs, see
     let mut r = Renderer::new(params, mounts.len()).unwrap();
     r.load_bed(&bed);
     let world_from_rig = Affine3A::from_translation(glam::Vec3::new(rig_x_m, 0.0, 0.0));
-    let images = r.render(world_from_rig, &rig_from_cameras, &names, &LightingParams::default(), outputs, 7).unwrap();
+    let images = r.render(world_from_rig, &rig_from_cameras, &names, &LightingParams::default(), outputs, frame_seed).unwrap();
     Rendered { bed, images, world_from_rig }
 }
