@@ -1,7 +1,8 @@
 //! Golden images: the default bed from the three cameras, compared with stored
-//! references under one tolerance. `HARVEST_TWIN_BLESS=1` rewrites the references;
-//! a missing reference is written, not failed. On failure `<name>.actual.png` and
-//! `<name>.difference.png` are written next to the reference.
+//! references under one tolerance. A missing reference fails the test; with
+//! `HARVEST_TWIN_BLESS=1` set the references are (re)written instead of compared. On
+//! failure `<name>.actual.png` and `<name>.difference.png` are written next to the
+//! reference.
 #![allow(clippy::unwrap_used, clippy::expect_used, missing_docs)]
 
 mod common;
@@ -24,11 +25,17 @@ fn default_bed_matches_golden_images() {
     let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/golden");
     let bless = std::env::var_os("HARVEST_TWIN_BLESS").is_some();
     let mut failures = Vec::new();
+    let mut missing = Vec::new();
     for img in &r.images {
         let path = dir.join(format!("default_{}.png", img.name));
         let actual = image::RgbImage::from_raw(img.width, img.height, img.rgb.clone()).unwrap();
-        if bless || !path.exists() {
+        if bless {
             actual.save(&path).unwrap();
+            eprintln!("HARVEST_TWIN_BLESS is set: wrote reference {}", path.display());
+            continue;
+        }
+        if !path.exists() {
+            missing.push(path.display().to_string());
             continue;
         }
         let reference = image::open(&path).unwrap().to_rgb8();
@@ -53,5 +60,10 @@ fn default_bed_matches_golden_images() {
             failures.push(format!("{}: {:.3} % pixels differ, mean |diff| {mean:.2}", path.display(), 100.0 * frac));
         }
     }
+    assert!(
+        missing.is_empty(),
+        "golden reference images missing: {}\nrender and write them with `HARVEST_TWIN_BLESS=1 cargo test -p render --test golden`, then review them",
+        missing.join(", ")
+    );
     assert!(failures.is_empty(), "golden images differ (set HARVEST_TWIN_BLESS=1 to accept):\n{}", failures.join("\n"));
 }
