@@ -266,7 +266,7 @@ pub fn perceive_folder(opts: &PerceiveOptions) -> Result<PerceiveReport, Offline
         timings.push(step.timings);
         // A target's frame is the frame folder's index (the pipeline counts its steps, which
         // fall behind the folders after a skipped frame or when the folders start above 0).
-        targets.extend(step.new_targets.iter().cloned().map(|t| HarvestTarget { frame: *index, ..t }));
+        targets.extend(step.new_targets.iter().map(|t| HarvestTarget { frame: *index, ..t.clone() }));
         for t in &step.tracks {
             if t.valid {
                 valid_tracks.insert(t.track_id, t.clone());
