@@ -47,9 +47,11 @@ fn coco_reads_back_with_pycocotools_against_ids_and_ground_truth() {
     let out = tmp("coco");
     generate(&small_config(3), &out, (0, 1), None);
     let script = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/coco_check.py");
+    // Three samples of three cameras: all nine images must be checked.
     let o = std::process::Command::new("python3")
         .arg(&script)
         .arg(&out)
+        .arg("9")
         .output()
         .expect("python3 is needed for the COCO check (scripts/setup.sh installs it)");
     let stdout = String::from_utf8_lossy(&o.stdout);
@@ -57,6 +59,7 @@ fn coco_reads_back_with_pycocotools_against_ids_and_ground_truth() {
     assert!(!stderr.contains("ModuleNotFoundError"), "pycocotools, numpy or pillow missing: run scripts/setup.sh\n{stderr}");
     assert!(o.status.success(), "COCO check failed:\n{stdout}\n{stderr}");
     assert!(stdout.contains(" passed, 0 failed"), "{stdout}");
+    assert!(stdout.contains("9 images,"), "{stdout}");
     let _ = std::fs::remove_dir_all(&out);
 }
 

@@ -14,7 +14,7 @@ use crate::dataset::blur::blur_rgb;
 use crate::dataset::coco::SampleCoco;
 use crate::dataset::config::DatasetConfig;
 use crate::dataset::sample::{SampleParams, split_of};
-use crate::io::ground_truth::{SpearTruth, spear_truth};
+use crate::io::ground_truth::{SpearTruth, WeedTruth, spear_truth, weed_truth};
 use crate::io::jsonl::JsonlLog;
 use crate::io::mcap_out::Recorder;
 use crate::io::png::{depth_mm_png, id16_png, write_png};
@@ -30,6 +30,9 @@ pub(crate) struct ManifestLine {
     params: SampleParams,
     files: Vec<String>,
     spears: Vec<SpearTruth>,
+    /// The weeds (absent in manifests written before weeds were listed).
+    #[serde(default)]
+    weeds: Vec<WeedTruth>,
 }
 
 /// A PNG to encode: path relative to the output folder, samples, colour type, width
@@ -81,7 +84,7 @@ pub(crate) fn write_sample(
         coco.write(out, index)?;
     }
     // The manifest line is the commit point of the sample: appended in one write.
-    manifest.append(&ManifestLine { id: index, seed, split, params, files, spears: spear_truth(bed) })
+    manifest.append(&ManifestLine { id: index, seed, split, params, files, spears: spear_truth(bed), weeds: weed_truth(bed) })
 }
 
 /// Renders the three cameras at the sample's rig pose, each mount turned by its drift.

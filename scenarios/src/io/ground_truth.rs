@@ -7,12 +7,12 @@ use std::path::Path;
 use anyhow::{Context, Result};
 use glam::Affine3A;
 use scenes::Bed;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use crate::scenario::Scenario;
 
 /// Ground truth of one spear as written to `ground_truth.json`.
-#[derive(Debug, Serialize, serde::Deserialize)]
+#[derive(Debug, Serialize, Deserialize)]
 pub struct SpearTruth {
     /// Instance id (as in the id images).
     pub id: u32,
@@ -61,11 +61,16 @@ pub struct FrameTruth {
     pub world_from_camera: Vec<[[f64; 4]; 4]>,
 }
 
-#[derive(Debug, Serialize)]
-struct WeedTruth {
-    id: u32,
-    centre_m: [f32; 3],
-    radius_m: f32,
+/// A weed's ground truth in file form (fern stubs, also ids >= `scenes::WEED_ID_BASE`,
+/// are clutter without an entry).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct WeedTruth {
+    /// Instance id (as in the id images).
+    pub id: u32,
+    /// Centre on the soil surface, world frame, metres.
+    pub centre_m: [f32; 3],
+    /// Rosette radius, metres.
+    pub radius_m: f32,
 }
 
 #[derive(Debug, Serialize)]
@@ -105,6 +110,12 @@ pub fn spear_truth(bed: &Bed) -> Vec<SpearTruth> {
         .collect()
 }
 
+/// The weeds' ground truth in file form.
+#[must_use]
+pub fn weed_truth(bed: &Bed) -> Vec<WeedTruth> {
+    bed.weeds.iter().map(|w| WeedTruth { id: w.id, centre_m: w.centre_m.to_array(), radius_m: w.radius_m }).collect()
+}
+
 /// Writes `ground_truth.json` of a pass of `sc` over `bed` to `path`: the spears, the
 /// weeds, the cameras (intrinsics and true mounts) and the rendered `frames`.
 ///
@@ -116,7 +127,7 @@ pub fn write_ground_truth(path: &Path, sc: &Scenario, bed: &Bed, frames: Vec<Fra
         scenario: &sc.name,
         seed: sc.run.seed,
         spears: spear_truth(bed),
-        weeds: bed.weeds.iter().map(|w| WeedTruth { id: w.id, centre_m: w.centre_m.to_array(), radius_m: w.radius_m }).collect(),
+        weeds: weed_truth(bed),
         cameras: bed
             .enclosure
             .rig
