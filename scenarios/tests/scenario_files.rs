@@ -9,10 +9,30 @@ fn parse(text: &str) -> Result<Scenario, ScenarioError> {
     Scenario::from_toml(text, Path::new("test.toml"))
 }
 
+/// The scenario names the README's "Shipped scenarios:" paragraph lists in backticks.
+fn readme_scenarios() -> std::collections::BTreeSet<String> {
+    let readme = std::fs::read_to_string(PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../README.md")).unwrap();
+    let start = readme.find("Shipped scenarios:").expect("README lists the shipped scenarios");
+    let para = &readme[start..readme[start..].find("\n\n").map_or(readme.len(), |e| start + e)];
+    // Each name is a backticked word followed by its description in parentheses.
+    let parts: Vec<&str> = para.split('`').collect();
+    parts
+        .iter()
+        .enumerate()
+        .skip(1)
+        .step_by(2)
+        .filter(|(i, _)| parts.get(i + 1).is_some_and(|next| next.starts_with(" (")))
+        .map(|(_, w)| (*w).to_owned())
+        .collect()
+}
+
+/// Every scenario file in scenarios/ loads, and they are exactly the README's shipped
+/// scenarios (plus the dataset configuration).
 #[test]
 fn every_shipped_scenario_loads() {
     let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
-    let mut n = 0;
+    let mut loaded = std::collections::BTreeSet::new();
+    let mut datasets = 0;
     for entry in std::fs::read_dir(&dir).unwrap() {
         let p = entry.unwrap().path();
         let name = p.file_name().map(|f| f.to_string_lossy().into_owned()).unwrap_or_default();
@@ -23,13 +43,18 @@ fn every_shipped_scenario_loads() {
             // Dataset configurations wrap a scenario in `[scene]`.
             let d = scenarios::dataset::DatasetConfig::load(&p).unwrap_or_else(|e| panic!("{e:#}"));
             assert!(d.samples > 0, "{}", p.display());
+            datasets += 1;
         } else {
             let s = Scenario::load(&p).unwrap_or_else(|e| panic!("{e}"));
             assert!(s.frame_count() > 1, "{}", p.display());
+            assert_eq!(s.name, name.trim_end_matches(".toml"), "{}: its name", p.display());
+            loaded.insert(s.name);
         }
-        n += 1;
     }
-    assert!(n >= 1);
+    assert_eq!(datasets, 1, "scenarios/dataset.toml");
+    let listed = readme_scenarios();
+    assert_eq!(listed.len(), 8, "README: {listed:?}");
+    assert_eq!(loaded, listed, "scenario files vs the README's shipped scenarios");
 }
 
 #[test]
