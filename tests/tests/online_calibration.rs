@@ -252,22 +252,40 @@ fn sequence_times(sc: &scenarios::Scenario, starts_s: &[f64], timesteps: usize) 
     starts_s.iter().flat_map(|t0| (0..timesteps).map(move |k| t0 + dt * k as f64)).collect()
 }
 
-/// Calibration windows of the default scenario: `TIMESTEPS` consecutive frames from each
-/// of the single-timestep shots' times.
+/// Bed seeds of the windowed tests: one window of `TIMESTEPS` frames on each bed.
+const WINDOW_SEEDS: [u64; 3] = [1, 2, 3];
+
+/// One calibration window of `TIMESTEPS` consecutive frames per bed seed of
+/// `WINDOW_SEEDS`, starting at the matching time of `starts_s` (windows on different beds,
+/// and at different times, so that no two share a frame).
+fn windows(name: &str, starts_s: [f64; 3]) -> (Calibration, Vec<Shot>) {
+    let mut nominal = None;
+    let mut shots = Vec::new();
+    for (seed, t0) in WINDOW_SEEDS.into_iter().zip(starts_s) {
+        let mut sc = flat(scenarios::Scenario::load(&root().join(format!("scenarios/{name}.toml"))).unwrap());
+        sc.run.seed = seed;
+        let (n, s) = render(&sc, &sequence_times(&sc, &[t0], TIMESTEPS));
+        // The rig, and so the nominal calibration, is the same on every bed.
+        assert!(nominal.as_ref().is_none_or(|m| *m == n), "{name}: the nominal rig differs between beds");
+        nominal = Some(n);
+        shots.extend(s);
+    }
+    (nominal.unwrap(), shots)
+}
+
+/// Calibration windows of the default scenario on three beds.
 fn default_sequences() -> (Calibration, Vec<Shot>) {
-    let sc = flat(scenarios::Scenario::load(&root().join("scenarios/default.toml")).unwrap());
-    let times = sequence_times(&sc, &[0.6, 1.4, 2.2], TIMESTEPS);
-    render(&sc, &times)
+    windows("default", [0.6, 1.4, 2.2])
 }
 
+/// Calibration windows of the vibration scenario on three beds, at three phases of the
+/// motion (each window spans 0.17 s).
 fn bumpy_sequences() -> (Calibration, Vec<Shot>) {
-    let sc = flat(scenarios::Scenario::load(&root().join("scenarios/bumpy.toml")).unwrap());
-    let times = sequence_times(&sc, &[0.55, 0.63, 0.72], TIMESTEPS);
-    render(&sc, &times)
+    windows("bumpy", [0.55, 0.8, 1.05])
 }
 
-/// Six consecutive timesteps (18 views) in one rig adjustment, default scenario, priors
-/// 1 deg / 10 mm off: the issue's bounds on the relative poses, the heights, the ground
+/// Six consecutive timesteps (18 views) in one rig adjustment, default scenario on three
+/// beds, priors 1 deg / 10 mm off: the issue's bounds on the relative poses, the heights, the ground
 /// normals and the final RMSE.
 #[test]
 fn calibration_from_rendered_soil_meets_the_issue_bounds() {
@@ -276,8 +294,8 @@ fn calibration_from_rendered_soil_meets_the_issue_bounds() {
     assert!(failed.is_empty(), "{failed:#?}");
 }
 
-/// Vibration scenario (pitch 1.2 deg, roll 0.9 deg, heave 8 mm), flat soil, six
-/// consecutive timesteps from the nominal calibration as the prior: the estimate follows
+/// Vibration scenario (pitch 1.2 deg, roll 0.9 deg, heave 8 mm), flat soil, three beds,
+/// six consecutive timesteps from the nominal calibration as the prior: the estimate follows
 /// the last timestep's true, perturbed poses within the issue's bounds.
 #[test]
 fn calibration_follows_the_vibrating_rig_within_the_issue_bounds() {

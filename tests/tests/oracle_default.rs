@@ -1,6 +1,6 @@
 //! `harvest-twin run scenarios/default.toml --perception oracle`: the robot alone, with
 //! ground-truth targets, over the default bed at 1 m/s (issue #4).
-#![allow(clippy::unwrap_used, clippy::expect_used)]
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::print_stdout)]
 
 use std::path::Path;
 
@@ -87,9 +87,6 @@ fn the_run_command_writes_the_report_the_events_and_the_plot() {
     }
     assert_eq!(json["perception"]["source"], "oracle");
     assert_eq!(json["targets_source"], "oracle");
-    // The oracle's targets are the harvestable spears' cut points: all found, none extra.
-    assert_eq!(json["perception"]["recall"], 1.0);
-    assert_eq!(json["perception"]["precision"], 1.0);
     assert_eq!(json["fates"].as_array().expect("fates").len(), report.spears.total);
     let events = std::fs::read_to_string(out.join("events.jsonl")).expect("events.jsonl");
     let cuts = events.lines().filter(|l| l.contains(r#""event":"cut""#)).count();
@@ -138,4 +135,45 @@ fn run_duration_stops_the_run_at_that_simulated_time() {
     assert!(outcome.events.iter().all(|e| sim::runner::event_time(e) <= 2.0 + 1e-9));
     // Spears the harvester has not reached yet are still standing.
     assert!(outcome.spears.iter().filter(|s| s.x_m > 2.0).all(|s| s.fate == sim::outcome::Fate::Standing));
+}
+
+/// The oracle's `[oracle] position_noise_m` is a Gaussian error of that standard deviation
+/// in x and in y: pooled over five 3 m beds, the report's localisation mean square error
+/// grows from the noiseless oracle's (the lean of the cut point off the base) by 2σ², the
+/// closed form for two independent axes; and at σ = 4 mm a target lands outside the 15 mm
+/// match radius with probability exp(-15²/(2·4²)) ≈ 0.001, so the recall stays near 1.
+#[test]
+fn oracle_position_noise_has_the_configured_standard_deviation() {
+    const SIGMA_M: f64 = 0.004;
+    let (mut mse0, mut mse, mut compared, mut matched, mut harvestable) = (0.0, 0.0, 0usize, 0usize, 0usize);
+    for seed in 51..=55 {
+        let mut sc = default_scenario();
+        sc.bed.length_m = 3.0;
+        sc.run.seed = seed;
+        let (clean, _) = simulate(&sc, Perception::Oracle, false).expect("oracle");
+        sc.oracle.position_noise_m = SIGMA_M;
+        let (noisy, _) = simulate(&sc, Perception::Oracle, false).expect("noisy oracle");
+        let p0 = &clean.perception;
+        let p = &noisy.perception;
+        assert_eq!(p0.matched, p0.harvestable, "seed {seed}: the noiseless oracle targets every harvestable spear");
+        assert_eq!(p.targets, p.harvestable, "seed {seed}: one target per harvestable spear");
+        // The same spears matched in both runs carry the lean offset; only they are compared.
+        if p.matched == p0.matched {
+            mse0 += (p0.localisation_rmse_mm.unwrap() * 1e-3).powi(2) * p0.matched as f64;
+            mse += (p.localisation_rmse_mm.unwrap() * 1e-3).powi(2) * p.matched as f64;
+            compared += p.matched;
+        }
+        matched += p.matched;
+        harvestable += p.harvestable;
+    }
+    assert!(compared >= 25, "{compared} spears compared of {harvestable} harvestable");
+    let n = compared as f64;
+    let sigma = ((mse - mse0) / (2.0 * n)).max(0.0).sqrt();
+    println!(
+        "oracle noise: σ {:.3} mm estimated for {:.1} mm over {compared} spears; {matched}/{harvestable} matched",
+        sigma * 1e3,
+        SIGMA_M * 1e3
+    );
+    assert!((sigma / SIGMA_M - 1.0).abs() < 0.2, "estimated σ {:.2} mm for {:.2} mm configured", sigma * 1e3, SIGMA_M * 1e3);
+    assert!(matched + 1 >= harvestable, "{matched} of {harvestable} matched within 15 mm at σ = 4 mm");
 }
