@@ -181,6 +181,12 @@ fn every_shipped_scenario_runs_a_short_closed_loop_pass() {
     for name in names {
         let mut sc = scenario(name, 0.8);
         sc.run.pipeline_latency_s = Some(0.02);
+        // At the pooled tests' resolution, except the online calibration, which works on
+        // the shipped 1024x768 (at 640x480 its estimate is coarser and the one harvestable
+        // spear of this pass is missed).
+        if name != "online_calibration" {
+            (sc.cameras.width, sc.cameras.height) = POOLED_RESOLUTION_PX;
+        }
         let (r, outcome) = simulate(&sc, Perception::Pipeline, false).unwrap_or_else(|e| panic!("{name}: {e:#}"));
         println!(
             "{name}: {} spears, success {:.2}, recall {:.2}, {} frames, RTF {:.2}",
