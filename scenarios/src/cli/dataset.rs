@@ -20,9 +20,10 @@ pub struct DatasetArgs {
     /// Dataset seed (overrides the config's `seed`).
     #[arg(long)]
     seed: Option<u64>,
-    /// Only this deterministic slice K/N of the samples (K in 0..N), for job arrays.
-    #[arg(long, value_parser = super::args::parse_shard, default_value = "0/1")]
-    shard: (usize, usize),
+    /// Only this deterministic slice K/N of the samples (K in 0..N), for job arrays;
+    /// `auto` or `auto/N` takes K (and N) from a Slurm array or a Kubernetes Indexed Job.
+    #[arg(long, value_parser = super::shard::parse_shard, default_value = "0/1")]
+    shard: super::shard::ShardArg,
     /// Also write one MCAP recording per sample (Foxglove schemas) under DIR/mcap/.
     #[arg(long)]
     mcap: bool,
@@ -36,6 +37,7 @@ pub struct DatasetArgs {
 /// # Errors
 /// An invalid configuration (naming the file and key), or as [`crate::dataset::run`].
 pub fn run(a: &DatasetArgs) -> Result<()> {
+    let shard = a.shard.resolve()?;
     let mut cfg = DatasetConfig::load(&a.config)?;
     if let Some(n) = a.samples {
         cfg.samples = n;
@@ -46,7 +48,7 @@ pub fn run(a: &DatasetArgs) -> Result<()> {
     cfg.formats.mcap |= a.mcap;
     cfg.validate().map_err(|m| anyhow::anyhow!("{}: {m}", a.config.display()))?;
     super::args::create_out(&a.out)?;
-    let s = crate::dataset::run(&DatasetRun { config: &cfg, out: &a.out, shard: a.shard, progress: !a.quiet, limit: None })?;
+    let s = crate::dataset::run(&DatasetRun { config: &cfg, out: &a.out, shard, progress: !a.quiet, limit: None })?;
     crate::outln!(
         "dataset: {} samples written, {} already there, {:.1} s ({:.2} samples/s) -> {}",
         s.written,

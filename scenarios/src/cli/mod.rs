@@ -12,6 +12,7 @@ pub mod dataset;
 pub mod perceive;
 pub mod render;
 pub mod run;
+pub mod shard;
 pub mod sweep;
 
 /// The command line.

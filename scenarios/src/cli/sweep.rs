@@ -17,9 +17,10 @@ pub struct SweepArgs {
     /// Runs in parallel (default: the number of cores).
     #[arg(long)]
     jobs: Option<usize>,
-    /// Only this deterministic slice K/N of the runs (run index % N == K), for job arrays.
-    #[arg(long, value_parser = super::args::parse_shard, default_value = "0/1")]
-    shard: (usize, usize),
+    /// Only this deterministic slice K/N of the runs (run index % N == K), for job arrays;
+    /// `auto` or `auto/N` takes K (and N) from a Slurm array or a Kubernetes Indexed Job.
+    #[arg(long, value_parser = super::shard::parse_shard, default_value = "0/1")]
+    shard: super::shard::ShardArg,
     /// Run at most this many of the runs still to do, then write the outputs.
     #[arg(long)]
     max_runs: Option<usize>,
@@ -47,11 +48,12 @@ pub struct SweepMergeArgs {
 /// As [`crate::sweep::run_sweep`]; a failed gate of a recorded run.
 pub fn run(a: &SweepArgs) -> Result<()> {
     let jobs = a.jobs.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, std::num::NonZero::get));
+    let shard = a.shard.resolve()?;
     let s = crate::sweep::run_sweep(&SweepOptions {
         sweep: a.sweep.clone(),
         out: a.out.clone(),
         jobs,
-        shard: a.shard,
+        shard,
         max_runs: a.max_runs,
         progress: !a.quiet,
         quick: a.quick,
@@ -63,8 +65,8 @@ pub fn run(a: &SweepArgs) -> Result<()> {
         s.skipped,
         s.failed,
         s.planned,
-        a.shard.0,
-        a.shard.1,
+        shard.0,
+        shard.1,
         s.bed_m,
         s.wall_s,
         s.bed_m_per_wall_min,
