@@ -1,13 +1,14 @@
 //! The Slurm scripts of `docs/cluster.md` (`scripts/slurm/`), run by the real scheduler on
 //! a single-node cluster of this machine (`scripts/slurm-local.sh`).
 //!
-//! A sweep of 9 oracle runs is submitted as a 3-task job array with an `afterany` merge,
-//! exactly as the docs show. While it runs, shard 1 is cancelled (`scancel`) after its
-//! first run is recorded; the merge then reports the missing runs. Shard 1 is resubmitted
-//! alone (`--array=1` with the shard count in `HARVEST_TWIN_SHARD_COUNT`, as the docs say)
-//! with a second merge. The final merge must hold every run of the plan once and equal
-//! the same sweep run unsharded: `runs.jsonl` record by record but for the wall-clock
-//! times, `points.json` byte for byte.
+//! A sweep of 9 oracle runs is run unsharded, then submitted as a 3-task job array with
+//! an `afterany` merge, exactly as the docs show: the merge must hold every run of the
+//! plan once and equal the unsharded sweep (`runs.jsonl` record by record but for the
+//! wall-clock times, `points.json` byte for byte). Then the array is submitted again into
+//! another folder and shard 1 is cancelled (`scancel`) after its first run is recorded;
+//! the merge reports the missing runs; shard 1 is resubmitted alone (`--array=1` with the
+//! shard count in `HARVEST_TWIN_SHARD_COUNT`, as the docs say) and merged again, which
+//! must again equal the unsharded sweep, with no run lost or recorded twice.
 //!
 //! Where Slurm is missing and cannot be installed (not root, or no apt-get), the cluster
 //! test prints why and returns; the docs test always runs.
@@ -153,19 +154,81 @@ fn without_wall_clock(line: &str) -> serde_json::Value {
     v
 }
 
+/// Submissions of the docs' two scripts.
+struct Jobs<'a> {
+    cluster: &'a Cluster,
+    dir: &'a Path,
+}
+
+impl Jobs<'_> {
+    /// `sbatch --array=RANGE sweep-array.sh sweep.toml OUT`, then the merge of OUT after
+    /// it (`afterany`); the two job ids. The resources are this machine's, not the
+    /// script's defaults; `export` adds a variable to the array's environment.
+    fn array_and_merge(&self, range: &str, export: Option<&str>, out: &str, merge_no: &str) -> (String, String) {
+        let array_script = repo().join("scripts/slurm/sweep-array.sh").display().to_string();
+        let merge_script = repo().join("scripts/slurm/sweep-merge.sh").display().to_string();
+        let suffix = if export.is_some() { "-again" } else { "" };
+        let mut args = vec![
+            format!("--array={range}"),
+            format!("--output=logs/{out}-shard-%a{suffix}.log"),
+            "--cpus-per-task=1".to_owned(),
+            "--mem=1G".to_owned(),
+            "--time=00:10:00".to_owned(),
+        ];
+        if let Some(e) = export {
+            args.push(format!("--export=ALL,{e}"));
+        }
+        args.extend([array_script, "sweep.toml".to_owned(), out.to_owned()]);
+        let array = self.cluster.submit(&args.iter().map(String::as_str).collect::<Vec<_>>(), self.dir);
+        let merge = self.cluster.submit(
+            &[&format!("--dependency=afterany:{array}"), &format!("--output=logs/{out}-merge-{merge_no}.log"), &merge_script, out],
+            self.dir,
+        );
+        (array, merge)
+    }
+
+    fn merge_log(&self, out: &str, merge_no: &str) -> String {
+        std::fs::read_to_string(self.dir.join(format!("logs/{out}-merge-{merge_no}.log"))).unwrap()
+    }
+}
+
+/// OUT/all (the merge) holds every run of the plan once, equal to the unsharded sweep:
+/// `runs.jsonl` record by record but for the wall-clock times (the unsharded log is in
+/// the order the runs finished, the merge's in run order), `points.json` byte for byte.
+fn assert_same_as_unsharded(dir: &Path, out: &str) {
+    let by_key = |path: &Path| -> BTreeMap<String, serde_json::Value> {
+        let records = lines(path);
+        let map: BTreeMap<String, serde_json::Value> =
+            records.iter().map(|l| without_wall_clock(l)).map(|v| (v["key"].as_str().unwrap().to_owned(), v)).collect();
+        assert_eq!((records.len(), map.len()), (RUNS, RUNS), "{}: one record per run of the plan", path.display());
+        map
+    };
+    let merged = by_key(&dir.join(out).join("all/runs.jsonl"));
+    let unsharded = by_key(&dir.join("unsharded/runs.jsonl"));
+    assert_eq!(merged.keys().collect::<Vec<_>>(), unsharded.keys().collect::<Vec<_>>());
+    for (key, m) in &merged {
+        assert!(*m == unsharded[key], "{out}: run {key}: the merged record differs from the unsharded one");
+    }
+    assert_eq!(
+        std::fs::read(dir.join(out).join("all/points.json")).unwrap(),
+        std::fs::read(dir.join("unsharded/points.json")).unwrap(),
+        "{out}: points.json of the merged shards and of the unsharded sweep"
+    );
+}
+
 #[test]
-fn a_sweep_as_a_slurm_array_equals_the_unsharded_sweep_and_a_cancelled_shard_resumes() {
+fn a_sweep_as_a_slurm_array_equals_the_unsharded_sweep_and_a_cancelled_shard_resumes_without_loss_or_duplicates() {
     let dir = std::env::temp_dir().join(format!("slurm_array_{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(dir.join("logs")).unwrap();
     let Some(cluster) = Cluster::start(&dir.join("cluster")) else { return };
 
-    // Nine oracle runs of a 4 m bed (about a second or two each), three per shard.
+    // Nine oracle runs of a 3 m bed (a second or two each), three per shard.
     let base = repo().join("scenarios/default.toml");
     std::fs::write(
         dir.join("sweep.toml"),
         format!(
-            "name = \"slurm-test\"\nbase = {:?}\nperception = \"oracle\"\nseeds = {{ count = 3, first = 2 }}\n[set]\n\"bed.length_m\" = 4.0\n[[vary]]\nkey = \"tractor.speed_m_per_s\"\nvalues = [1.0, 1.5, 2.0]\n",
+            "name = \"slurm-test\"\nbase = {:?}\nperception = \"oracle\"\nseeds = {{ count = 3, first = 2 }}\n[set]\n\"bed.length_m\" = 3.0\n[[vary]]\nkey = \"tractor.speed_m_per_s\"\nvalues = [1.0, 1.5, 2.0]\n",
             base.display().to_string()
         ),
     )
@@ -178,18 +241,18 @@ fn a_sweep_as_a_slurm_array_equals_the_unsharded_sweep_and_a_cancelled_shard_res
     assert!(o.status.success(), "{}", text(&o));
 
     // The docs' submission, with this machine's resources instead of the script's defaults.
-    let array_script = repo().join("scripts/slurm/sweep-array.sh").display().to_string();
-    let merge_script = repo().join("scripts/slurm/sweep-merge.sh").display().to_string();
-    let resources = ["--cpus-per-task=1", "--mem=1G", "--time=00:10:00"];
-    let mut args: Vec<&str> = vec!["--array=0-2", "--output=logs/shard-%a.log"];
-    args.extend_from_slice(&resources);
-    args.extend_from_slice(&[&array_script, "sweep.toml", "out"]);
-    let array = cluster.submit(&args, &dir);
-    let after = format!("--dependency=afterany:{array}");
-    let merge = cluster.submit(&[&after, "--output=logs/merge-1.log", &merge_script, "out"], &dir);
+    let job = Jobs { cluster: &cluster, dir: &dir };
+    // 1. The array and its afterany merge: every run once, equal to the unsharded sweep.
+    let (array, merge) = job.array_and_merge("0-2", None, "out", "1");
+    job.cluster.wait(&format!("{array},{merge}"), &dir);
+    let merged = job.merge_log("out", "1");
+    assert!(merged.contains(&format!("{RUNS} of {RUNS} runs recorded (0 missing, 0 duplicates dropped, 0 failed)")), "{merged}");
+    assert_same_as_unsharded(&dir, "out");
 
-    // Cancel shard 1 once its first run is recorded, while two are still to do.
-    let shard1 = dir.join("out/shard-1/runs.jsonl");
+    // 2. The same array again into another folder; shard 1 is cancelled once its first run
+    // is recorded, while two are still to do.
+    let (array, merge) = job.array_and_merge("0-2", None, "out2", "1");
+    let shard1 = dir.join("out2/shard-1/runs.jsonl");
     let start = Instant::now();
     while lines(&shard1).is_empty() {
         assert!(start.elapsed() < Duration::from_secs(JOB_TIMEOUT_S), "shard 1 recorded no run:\n{}", logs(&dir.join("logs")));
@@ -198,65 +261,30 @@ fn a_sweep_as_a_slurm_array_equals_the_unsharded_sweep_and_a_cancelled_shard_res
     cluster.slurm("scancel", &[&format!("{array}_1")], &dir);
     cluster.wait(&format!("{array}_1"), &dir);
     let recorded = lines(&shard1).len();
+    let per_shard = RUNS / SHARDS;
     assert!(
-        (1..RUNS / SHARDS).contains(&recorded),
-        "shard 1 had recorded {recorded} of its {} runs when cancelled: it must be cut mid-sweep",
-        RUNS / SHARDS
+        (1..per_shard).contains(&recorded),
+        "shard 1 had recorded {recorded} of its {per_shard} runs when cancelled: it must be cut mid-sweep"
     );
-
     // The afterany merge runs after the cancelled task too, and says what is missing.
     cluster.wait(&format!("{array},{merge}"), &dir);
-    let missing = RUNS / SHARDS - recorded;
-    let first_merge = std::fs::read_to_string(dir.join("logs/merge-1.log")).unwrap();
-    assert!(first_merge.contains(&format!("{} of {RUNS} runs recorded ({missing} missing", RUNS - missing)), "{first_merge}");
+    let missing = per_shard - recorded;
+    let merged = job.merge_log("out2", "1");
+    assert!(merged.contains(&format!("{} of {RUNS} runs recorded ({missing} missing, 0 duplicates dropped", RUNS - missing)), "{merged}");
 
-    // Resubmit shard 1 alone, then merge again.
-    let again = cluster.submit(
-        &[
-            "--array=1",
-            "--export=ALL,HARVEST_TWIN_SHARD_COUNT=3",
-            "--output=logs/resubmitted-%a.log",
-            resources[0],
-            resources[1],
-            resources[2],
-            &array_script,
-            "sweep.toml",
-            "out",
-        ],
-        &dir,
-    );
-    let after = format!("--dependency=afterany:{again}");
-    let merge = cluster.submit(&[&after, "--output=logs/merge-2.log", &merge_script, "out"], &dir);
+    // Shard 1 resubmitted alone, with the shard count (docs/cluster.md), then merged again.
+    let (again, merge) = job.array_and_merge("1", Some("HARVEST_TWIN_SHARD_COUNT=3"), "out2", "2");
     cluster.wait(&format!("{again},{merge}"), &dir);
-    let resumed = std::fs::read_to_string(dir.join("logs/resubmitted-1.log")).unwrap();
+    let resumed = std::fs::read_to_string(dir.join("logs/out2-shard-1-again.log")).unwrap();
     assert!(
-        resumed.contains(&format!("{missing} runs done, {recorded} skipped (already recorded), 0 failed, of 3 in shard 1/3")),
+        resumed
+            .contains(&format!("{missing} runs done, {recorded} skipped (already recorded), 0 failed, of {per_shard} in shard 1/{SHARDS}")),
         "{resumed}"
     );
-    assert_eq!(lines(&shard1).len(), RUNS / SHARDS, "shard 1 after the resubmission");
-    let final_merge = std::fs::read_to_string(dir.join("logs/merge-2.log")).unwrap();
-    assert!(final_merge.contains(&format!("{RUNS} of {RUNS} runs recorded (0 missing, 0 duplicates dropped, 0 failed)")), "{final_merge}");
-
-    // Every run once, equal to the unsharded sweep (whose log is in the order the runs
-    // finished; the merge's is in run order).
-    let by_key = |path: &Path| -> BTreeMap<String, serde_json::Value> {
-        let records = lines(path);
-        let map: BTreeMap<String, serde_json::Value> =
-            records.iter().map(|l| without_wall_clock(l)).map(|v| (v["key"].as_str().unwrap().to_owned(), v)).collect();
-        assert_eq!((records.len(), map.len()), (RUNS, RUNS), "{}: one record per run of the plan", path.display());
-        map
-    };
-    let merged = by_key(&dir.join("out/all/runs.jsonl"));
-    let unsharded = by_key(&dir.join("unsharded/runs.jsonl"));
-    assert_eq!(merged.keys().collect::<Vec<_>>(), unsharded.keys().collect::<Vec<_>>());
-    for (key, m) in &merged {
-        assert!(*m == unsharded[key], "run {key}: the merged record differs from the unsharded one");
-    }
-    assert_eq!(
-        std::fs::read(dir.join("out/all/points.json")).unwrap(),
-        std::fs::read(dir.join("unsharded/points.json")).unwrap(),
-        "points.json of the merged shards and of the unsharded sweep"
-    );
+    assert_eq!(lines(&shard1).len(), per_shard, "shard 1 after the resubmission: each of its runs once");
+    let merged = job.merge_log("out2", "2");
+    assert!(merged.contains(&format!("{RUNS} of {RUNS} runs recorded (0 missing, 0 duplicates dropped, 0 failed)")), "{merged}");
+    assert_same_as_unsharded(&dir, "out2");
     drop(cluster);
     std::fs::remove_dir_all(&dir).unwrap();
 }
