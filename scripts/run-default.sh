@@ -10,6 +10,7 @@ scenario="${1:-scenarios/default.toml}"
 out="${2:-out/default}"
 export XDG_RUNTIME_DIR="${XDG_RUNTIME_DIR:-/tmp}"
 scripts/ensure-vulkan.sh
+scripts/ensure-build-deps.sh
 cargo build --release -q -p scenarios
 target/release/harvest-twin run "$scenario" --out "$out"
 echo "open $out/report.html (report.json, events.jsonl, perception.json, plots and overlays/ beside it)"

@@ -1,12 +1,15 @@
 #!/usr/bin/env bash
 # Everything the commands of the README need beyond the Rust toolchain:
 # - Mesa's software Vulkan driver for the renderer (scripts/ensure-vulkan.sh);
+# - pkg-config, fontconfig's headers and a font for the build and the plots
+#   (scripts/ensure-build-deps.sh);
 # - for the tests, Python 3 with pycocotools, numpy and pillow (the COCO export is
 #   read back with the reference COCO API).
 # Installs what is missing when it can (root with apt-get / pip), otherwise says how.
 set -euo pipefail
 here="$(cd "$(dirname "$0")" && pwd)"
 "$here/ensure-vulkan.sh"
+"$here/ensure-build-deps.sh"
 [ "${1:-}" = "--run-only" ] && exit 0
 if ! command -v python3 >/dev/null 2>&1 || ! python3 -m pip --version >/dev/null 2>&1; then
   if [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null 2>&1; then
