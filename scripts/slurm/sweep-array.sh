@@ -10,4 +10,4 @@ set -euo pipefail
 sweep="${1:?usage: sbatch sweep-array.sh SWEEP.toml OUT}"
 out="${2:?usage: sbatch sweep-array.sh SWEEP.toml OUT}"
 exec harvest-twin sweep "$sweep" --out "$out/shard-$SLURM_ARRAY_TASK_ID" \
-  --shard auto --jobs "$SLURM_CPUS_PER_TASK" --quiet
+  --shard auto --jobs "${SLURM_CPUS_PER_TASK:-1}" --quiet
