@@ -64,6 +64,9 @@ pub struct Robot {
     mount: DVec3,
 }
 
+/// Time step of the central differences that give the joint rates and accelerations, s.
+const JOINT_RATE_STEP_S: f64 = 1e-4;
+
 /// Relative margin the planner keeps below every limit, so that states between the
 /// sampled ones stay inside too.
 pub const PLANNING_MARGIN: f64 = 0.97;
@@ -106,12 +109,26 @@ impl Robot {
     /// # Errors
     /// [`SimError::Unreachable`] when the IK has no solution at or near the state.
     pub fn joint_state(&self, s: &MotionState, payload_kg: f64) -> Result<JointState, SimError> {
-        const H: f64 = 1e-4;
-        let g = &self.params.geometry;
-        let m = &self.params.masses;
+        let angles = self.joint_angles(s)?;
+        self.joint_state_from(s, &angles, payload_kg)
+    }
+
+    /// The joint angles at the state and a step of [`JOINT_RATE_STEP_S`] before and
+    /// after it along its motion (for the rates), rad.
+    fn joint_angles(&self, s: &MotionState) -> Result<[[f64; 3]; 3], SimError> {
+        const H: f64 = JOINT_RATE_STEP_S;
         let (p, v, a) = (s.position_m, s.velocity_m_per_s, s.acceleration_m_per_s2);
         let at = |h: f64| self.angles(p + v * h + a * (0.5 * h * h));
-        let (th, tp, tm) = (at(0.0)?, at(H)?, at(-H)?);
+        Ok([at(0.0)?, at(H)?, at(-H)?])
+    }
+
+    /// [`joint_state`](Self::joint_state) from the angles of [`joint_angles`](Self::joint_angles).
+    fn joint_state_from(&self, s: &MotionState, angles: &[[f64; 3]; 3], payload_kg: f64) -> Result<JointState, SimError> {
+        const H: f64 = JOINT_RATE_STEP_S;
+        let g = &self.params.geometry;
+        let m = &self.params.masses;
+        let a = s.acceleration_m_per_s2;
+        let [th, tp, tm] = *angles;
         let jac = g.jacobian(th)?;
         let rf = g.upper_arm_m;
         let inertia = m.upper_arm_kg * rf * rf / 3.0 + 0.5 * m.forearm_kg * rf * rf;
@@ -135,6 +152,56 @@ impl Robot {
     /// # Errors
     /// The first [`Limit`] broken.
     pub fn check(&self, s: &MotionState, jerk_m_per_s3: f64, payload_kg: f64, margin: f64) -> Result<JointState, Limit> {
+        self.check_cartesian(s, jerk_m_per_s3, margin)?;
+        let l = &self.params.limits;
+        let edge = 0.5 * (1.0 - margin);
+        let angles = self.joint_angles(s).map_err(|_| Limit::Workspace)?;
+        // Range and rate first: they need only the inverse kinematics, the torques the
+        // Jacobian too (the same values as joint_state's, so the same verdict).
+        let [th, tp, tm] = angles;
+        for i in 0..3 {
+            if th[i] < l.joint_min_rad + edge || th[i] > l.joint_max_rad - edge {
+                return Err(Limit::JointRange);
+            }
+            if ((tp[i] - tm[i]) / (2.0 * JOINT_RATE_STEP_S)).abs() > l.max_joint_speed_rad_per_s * margin {
+                return Err(Limit::JointSpeed);
+            }
+        }
+        let js = self.joint_state_from(s, &angles, payload_kg).map_err(|_| Limit::Workspace)?;
+        if js.torques_n_m.iter().any(|t| t.abs() > l.max_joint_torque_n_m * margin) {
+            return Err(Limit::Torque);
+        }
+        Ok(js)
+    }
+
+    /// [`check`](Self::check) of a state whose joint state `js` is already known
+    /// (from [`joint_state`](Self::joint_state)): the same verdict without solving the
+    /// kinematics again.
+    ///
+    /// # Errors
+    /// The first [`Limit`] broken.
+    pub fn check_known(&self, s: &MotionState, jerk_m_per_s3: f64, js: &JointState, margin: f64) -> Result<(), Limit> {
+        self.check_cartesian(s, jerk_m_per_s3, margin)?;
+        let l = &self.params.limits;
+        let edge = 0.5 * (1.0 - margin);
+        for i in 0..3 {
+            let th = js.angles_rad[i];
+            if th < l.joint_min_rad + edge || th > l.joint_max_rad - edge {
+                return Err(Limit::JointRange);
+            }
+            if js.rates_rad_per_s[i].abs() > l.max_joint_speed_rad_per_s * margin {
+                return Err(Limit::JointSpeed);
+            }
+        }
+        if js.torques_n_m.iter().any(|t| t.abs() > l.max_joint_torque_n_m * margin) {
+            return Err(Limit::Torque);
+        }
+        Ok(())
+    }
+
+    /// The Cartesian part of [`check`](Self::check): speed, acceleration, jerk and the
+    /// workspace's radius.
+    fn check_cartesian(&self, s: &MotionState, jerk_m_per_s3: f64, margin: f64) -> Result<(), Limit> {
         let l = &self.params.limits;
         if s.velocity_m_per_s.length() > l.max_speed_m_per_s * margin {
             return Err(Limit::Speed);
@@ -152,20 +219,7 @@ impl Robot {
         if r > l.working_radius_m - edge {
             return Err(Limit::Workspace);
         }
-        let js = self.joint_state(s, payload_kg).map_err(|_| Limit::Workspace)?;
-        for i in 0..3 {
-            let th = js.angles_rad[i];
-            if th < l.joint_min_rad + edge || th > l.joint_max_rad - edge {
-                return Err(Limit::JointRange);
-            }
-            if js.rates_rad_per_s[i].abs() > l.max_joint_speed_rad_per_s * margin {
-                return Err(Limit::JointSpeed);
-            }
-            if js.torques_n_m[i].abs() > l.max_joint_torque_n_m * margin {
-                return Err(Limit::Torque);
-            }
-        }
-        Ok(js)
+        Ok(())
     }
 }
 
@@ -271,6 +325,37 @@ mod tests {
         let max = |a: [f64; 3]| a.iter().fold(0.0_f64, |m, x| m.max(x.abs()));
         assert!(max(fast.torques_n_m) > 3.0 * max(slow.torques_n_m));
         assert!(max(fast.rates_rad_per_s) > 5.0);
+    }
+
+    /// `check_known` with the joint state of `joint_state` gives `check`'s verdict, and
+    /// `check` returns that joint state, over random states that pass and break every
+    /// limit.
+    #[test]
+    fn check_known_agrees_with_check() {
+        use rand::{Rng, SeedableRng};
+        let r = robot();
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
+        let mut verdicts = std::collections::BTreeMap::new();
+        for _ in 0..4000 {
+            let mut v = |s: f64| DVec3::new(rng.random_range(-s..s), rng.random_range(-s..s), rng.random_range(-s..s));
+            let p = r.mount_m() + DVec3::new(0.0, 0.0, -0.95) + v(0.6);
+            let s = MotionState { position_m: p, velocity_m_per_s: v(9.0), acceleration_m_per_s2: v(150.0) };
+            let jerk = rng.random_range(0.0..3000.0);
+            let margin = if rng.random_bool(0.5) { 1.0 } else { PLANNING_MARGIN };
+            let full = r.check(&s, jerk, 0.0, margin);
+            match r.joint_state(&s, 0.0) {
+                Ok(js) => {
+                    assert_eq!(full.is_ok(), r.check_known(&s, jerk, &js, margin).is_ok(), "{s:?}");
+                    if let Ok(j) = full {
+                        assert_eq!(j, js);
+                    }
+                }
+                Err(_) => assert!(full.is_err()),
+            }
+            *verdicts.entry(format!("{:?}", full.map(|_| ()))).or_insert(0) += 1;
+        }
+        // Every verdict occurs.
+        assert!(verdicts.len() >= 6, "{verdicts:?}");
     }
 
     #[test]

@@ -394,7 +394,7 @@ impl LimitsLog {
                     self.min_joint_rad = self.min_joint_rad.min(js.angles_rad[i]);
                     self.max_joint_rad = self.max_joint_rad.max(js.angles_rad[i]);
                 }
-                if robot.check(next, jerk, 0.0, 1.0).is_err() {
+                if robot.check_known(next, jerk, &js, 1.0).is_err() {
                     self.violations += 1;
                 }
             }

@@ -20,7 +20,7 @@ use glam::DVec3;
 use crate::ballistics;
 use crate::robot::{PLANNING_MARGIN, Robot};
 use crate::target::{Obstacle, Target};
-use crate::trajectory::{MotionState, QuinticSegment};
+use crate::trajectory::{MotionState, Peaks, QuinticSegment};
 
 /// Density of asparagus, kg/m³ (for the carried payload).
 pub const SPEAR_DENSITY_KG_PER_M3: f64 = 1050.0;
@@ -117,11 +117,12 @@ impl<'a> SwingPlanner<'a> {
     #[must_use]
     pub fn segment_ok(&self, seg: &QuinticSegment, payload_kg: f64) -> bool {
         let l = &self.robot.params.limits;
-        let p = seg.peaks();
-        if p.speed_m_per_s > l.max_speed_m_per_s * PLANNING_MARGIN
-            || p.acceleration_m_per_s2 > l.max_acceleration_m_per_s2 * PLANNING_MARGIN
-            || p.jerk_m_per_s3 > l.max_jerk_m_per_s3 * PLANNING_MARGIN
-        {
+        let limits = Peaks {
+            speed_m_per_s: l.max_speed_m_per_s * PLANNING_MARGIN,
+            acceleration_m_per_s2: l.max_acceleration_m_per_s2 * PLANNING_MARGIN,
+            jerk_m_per_s3: l.max_jerk_m_per_s3 * PLANNING_MARGIN,
+        };
+        if !seg.within(&limits) {
             return false;
         }
         (0..=JOINT_SAMPLES).all(|i| {
@@ -262,6 +263,19 @@ impl<'a> SwingPlanner<'a> {
                 (o.id, f64::from(o.radius_m) + SWEEP_MARGIN_M, pts)
             })
             .collect();
+        // Broad phase: a neighbour's sample points lie in their bounding box, and a point
+        // within r of a tool box lies within the box grown by r on every axis; where
+        // those boxes do not overlap, no point can pass the exact test (grown by 1 µm
+        // more, so that rounding never hides a hit).
+        let bounds: Vec<(DVec3, DVec3)> = near
+            .iter()
+            .map(|(_, r, pts)| {
+                let lo = pts.iter().fold(DVec3::splat(f64::INFINITY), |m, p| m.min(*p));
+                let hi = pts.iter().fold(DVec3::splat(f64::NEG_INFINITY), |m, p| m.max(*p));
+                let grow = DVec3::splat(r + 1e-6);
+                (lo - grow, hi + grow)
+            })
+            .collect();
         let mut hit = vec![false; near.len()];
         let mut t = t0;
         let mut k = 0;
@@ -278,7 +292,11 @@ impl<'a> SwingPlanner<'a> {
                 if hit[i] || (*id == target.id && t > approach_end) {
                     continue;
                 }
+                let (lo, hi) = (bounds[i].0 - shift, bounds[i].1 - shift);
                 for (c, h) in [(blade, b), (blade + DVec3::Z * glove_dz, g)] {
+                    if (c + h).cmplt(lo).any() || (c - h).cmpgt(hi).any() {
+                        continue;
+                    }
                     // Exact sphere-box test for each sample point of the neighbour.
                     if pts.iter().any(|p| ((*p - shift - c).abs() - h).max(DVec3::ZERO).length_squared() < r * r) {
                         hit[i] = true;

@@ -104,6 +104,36 @@ impl QuinticSegment {
         6.0 * c[3] + u * (24.0 * c[4] + u * 60.0 * c[5])
     }
 
+    /// Whether [`peaks`](Self::peaks) stays within `limits` (each peak at most its
+    /// limit): the same samples, stopping at the first one that exceeds a limit (the
+    /// planner's feasibility checks reject most candidates early).
+    #[must_use]
+    pub fn within(&self, limits: &Peaks) -> bool {
+        let c = &self.coeffs;
+        for i in 0..=PEAK_SAMPLES {
+            let t = self.start_s + self.duration_s * i as f64 / PEAK_SAMPLES as f64;
+            let u = (t - self.start_s).clamp(0.0, self.duration_s);
+            let v = c[1] + u * (2.0 * c[2] + u * (3.0 * c[3] + u * (4.0 * c[4] + u * 5.0 * c[5])));
+            let a = 2.0 * c[2] + u * (6.0 * c[3] + u * (12.0 * c[4] + u * 20.0 * c[5]));
+            if v.length() > limits.speed_m_per_s
+                || a.length() > limits.acceleration_m_per_s2
+                || self.jerk_at(t).length() > limits.jerk_m_per_s3
+            {
+                return false;
+            }
+        }
+        for (c4, c5) in c[4].to_array().into_iter().zip(c[5].to_array()) {
+            let (b, a) = (24.0 * c4, 60.0 * c5);
+            if a.abs() > 1e-12 {
+                let u = -b / (2.0 * a);
+                if (0.0..=self.duration_s).contains(&u) && self.jerk_at(self.start_s + u).length() > limits.jerk_m_per_s3 {
+                    return false;
+                }
+            }
+        }
+        true
+    }
+
     /// Peak speed, acceleration and jerk: jerk is quadratic in time (its magnitude peaks
     /// at an end or at a per-axis vertex, both checked), speed and acceleration are
     /// sampled densely.
@@ -220,6 +250,40 @@ mod tests {
             velocity_m_per_s: DVec3::from_array(v),
             acceleration_m_per_s2: DVec3::from_array(a),
         }
+    }
+
+    /// `within` is `peaks` compared with the limits, on random segments and limits
+    /// around their peaks.
+    #[test]
+    fn within_agrees_with_peaks() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+        let v3 = |rng: &mut rand_chacha::ChaCha8Rng, s: f64| [rng.random_range(-s..s), rng.random_range(-s..s), rng.random_range(-s..s)];
+        let (mut inside, mut outside) = (0, 0);
+        for _ in 0..2000 {
+            let a = state(v3(&mut rng, 0.5), v3(&mut rng, 3.0), v3(&mut rng, 30.0));
+            let b = state(v3(&mut rng, 0.5), v3(&mut rng, 3.0), v3(&mut rng, 30.0));
+            let seg = QuinticSegment::hermite(rng.random_range(0.0..2.0), rng.random_range(0.02..0.6), &a, &b);
+            let p = seg.peaks();
+            let mut f = || rng.random_range(0.8..1.2);
+            let limits = Peaks {
+                speed_m_per_s: p.speed_m_per_s * f(),
+                acceleration_m_per_s2: p.acceleration_m_per_s2 * f(),
+                jerk_m_per_s3: p.jerk_m_per_s3 * f(),
+            };
+            let expected = p.speed_m_per_s <= limits.speed_m_per_s
+                && p.acceleration_m_per_s2 <= limits.acceleration_m_per_s2
+                && p.jerk_m_per_s3 <= limits.jerk_m_per_s3;
+            assert_eq!(seg.within(&limits), expected, "{seg:?} {limits:?}");
+            if expected {
+                inside += 1
+            } else {
+                outside += 1
+            }
+            // At exactly its own peaks a segment is within them.
+            assert!(seg.within(&p));
+        }
+        assert!(inside > 100 && outside > 100, "{inside} {outside}");
     }
 
     #[test]
