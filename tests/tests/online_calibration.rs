@@ -34,9 +34,12 @@ struct Bounds {
 }
 
 /// The issue's bounds, which six consecutive timesteps (18 views) with the photometric
-/// refinement reach on these renders (worst: default 0.053 deg, 0.80 mm, 0.26 mm,
-/// 0.036 deg, 0.275 px; bumpy 0.047 deg, 0.48 mm, 0.97 mm, 0.044 deg, 0.262 px); one
-/// timestep does not (see `REGRESSION`).
+/// refinement reach on these renders (worst, 19 x 19 patches, lavapipe on an AMD EPYC
+/// host: default 0.031 deg, 0.39 mm, 0.67 mm, 0.067 deg, 0.289 px; bumpy 0.036 deg,
+/// 0.42 mm, 0.44 mm, 0.042 deg, 0.273 px); one timestep does not (see `REGRESSION`).
+/// The final RMSE is the figure closest to its bound: it is the alignment's accuracy on
+/// the rendered texture, and the rasteriser's build moves it by a few hundredths of a
+/// pixel (15 x 15 patches gave 0.275 px on one host and 0.304 px on another).
 const ISSUE: Bounds = Bounds { rotation_deg: 0.1, translation_m: 0.002, height_m: 0.002, normal_deg: 0.1, rmse_final_px: 0.3 };
 
 /// Regression guard, a margin above the worst figures measured on these renders (one

@@ -69,7 +69,7 @@ pub struct OnlineCalibConfig {
     /// the rig's motion.
     pub ground_track_m: Option<f64>,
     /// Over several timesteps: after the adjustment, align each ground track's observations
-    /// photometrically to its first (a 15 x 15 patch mapped through the ground plane) and
+    /// photometrically to its first (a 19 x 19 patch mapped through the ground plane) and
     /// adjust again; AKAZE's positions are about half a pixel off on these images.
     pub photometric_refinement: bool,
 }

@@ -18,9 +18,12 @@ use super::tracks::Track;
 use super::views::normalise;
 use crate::calib::Camera;
 
-/// Half side of the aligned patch (px): 15 x 15 pixels (11 x 11 left the final RMSE at
-/// 0.26–0.31 px on rendered soil, 15 x 15 gives 0.24–0.28 px).
-const HALF_PX: i32 = 7;
+/// Half side of the aligned patch (px): 19 x 19 pixels. On the rendered soil of
+/// `tests/tests/online_calibration.rs` (six timesteps, three default windows), 11 x 11
+/// left the final RMSE at 0.26–0.31 px, 15 x 15 at 0.25–0.30 px (0.304 px on one
+/// window with lavapipe on an AMD EPYC host, 0.275 px at most on an earlier one),
+/// 19 x 19 at 0.24–0.29 px; 23 x 23 gains nothing more (0.24–0.29 px) and costs more.
+const HALF_PX: i32 = 9;
 /// Gauss–Newton iterations at most.
 const ITERATIONS: usize = 12;
 /// A refined position further than this from the detected one is not taken (px): AKAZE's
