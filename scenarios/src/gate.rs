@@ -63,6 +63,25 @@ impl Gate {
         ]
     }
 
+    /// Checks the bounds before anything runs: each finite, the rates' bounds (fractions)
+    /// in [0, 1], the others at least 0.
+    ///
+    /// # Errors
+    /// A message naming the first invalid key.
+    pub fn validate(&self) -> Result<(), String> {
+        for (key, path, bound, _) in self.bounds() {
+            let Some(b) = bound else { continue };
+            let fraction = path.contains("rate") || path.contains("recall") || path.contains("precision") || path.contains("ci95");
+            let fraction = fraction && !path.contains("throughput");
+            let ok = b.is_finite() && b >= 0.0 && (!fraction || b <= 1.0);
+            if !ok {
+                let range = if fraction { "a fraction in [0, 1]" } else { "finite and >= 0" };
+                return Err(format!("invalid value for `gate.{key}`: {b} (must be {range})"));
+            }
+        }
+        Ok(())
+    }
+
     /// The failed gates of a report (its JSON form), each as one line naming the gate,
     /// the value and the bound. A figure missing from the report fails its gate.
     #[must_use]

@@ -262,6 +262,19 @@ impl Scenario {
         {
             return Err(format!("invalid value for `run.duration_s`: {d} (must be > 0 s)"));
         }
+        // A start beyond the bed's end (or far before its start) can only be a mistake:
+        // the cameras would see no bed.
+        let start = self.tractor.start_x_m;
+        if !(-10.0..self.bed.length_m).contains(&start) {
+            return Err(format!(
+                "invalid value for `tractor.start_x_m`: {start} (must be in [-10, bed.length_m = {}) m: the rig starts on or before the bed)",
+                self.bed.length_m
+            ));
+        }
+        self.robot.validate().map_err(|e| e.to_string())?;
+        self.physics.validate().map_err(|e| e.to_string())?;
+        self.oracle.validate().map_err(|e| e.to_string())?;
+        self.gate.validate()?;
         Ok(())
     }
 

@@ -112,3 +112,42 @@ fn bad_online_calibration_settings_are_named() {
     let ok = parse("[run]\ncalibration = \"online\"\ncalibration_window = 3\n").unwrap();
     assert_eq!(ok.run.calibration_window, 3);
 }
+
+/// Values that used to be accepted silently, or to panic inside a dependency once the
+/// run had started: each is refused at load with the file, the key and its range.
+#[test]
+fn out_of_range_physics_oracle_robot_tractor_and_gate_values_are_refused_at_load() {
+    let cases = [
+        ("[physics]\nlength_unit_m = -1.0\n", "physics.length_unit_m", "[0.01, 10] m"),
+        ("[physics]\nlength_unit_m = nan\n", "physics.length_unit_m", "[0.01, 10] m"),
+        ("[physics]\nrate_hz = 0.0\n", "physics.rate_hz", "[100, 20000] Hz"),
+        ("[physics]\nrate_hz = 1e9\n", "physics.rate_hz", "[100, 20000] Hz"),
+        ("[physics]\nsolver_iterations = 0\n", "physics.solver_iterations", "1..=64"),
+        ("[oracle]\nlatency_s = -5.0\n", "oracle.latency_s", "[0, 10] s"),
+        ("[oracle]\nposition_noise_m = inf\n", "oracle.position_noise_m", "[0, 0.1] m"),
+        ("[oracle]\ncut_height_m = 0.0\n", "oracle.cut_height_m", "(0, 0.1] m"),
+        ("[tractor]\nstart_x_m = 1e6\n", "tractor.start_x_m", "bed.length_m"),
+        ("[tractor]\nstart_x_m = 5.0\n", "tractor.start_x_m", "bed.length_m"),
+        ("[robot.swing]\ncutting_speed_m_per_s = -2.5\n", "robot.swing.cutting_speed_m_per_s", "> 0"),
+        ("[robot.limits]\nmax_speed_m_per_s = nan\n", "robot.limits.max_speed_m_per_s", "> 0"),
+        ("[gate]\nsuccess_rate_min = nan\n", "gate.success_rate_min", "[0, 1]"),
+        ("[gate]\nrecall_min = 1.5\n", "gate.recall_min", "[0, 1]"),
+        ("[gate]\nlocalisation_rmse_mm_max = -1.0\n", "gate.localisation_rmse_mm_max", ">= 0"),
+    ];
+    for (text, key, range) in cases {
+        let msg = match parse(text) {
+            Err(e @ ScenarioError::Value { .. }) => e.to_string(),
+            other => panic!("{key}: expected a value error, got {other:?}"),
+        };
+        assert!(msg.contains("test.toml") && msg.contains(key) && msg.contains(range), "{key}: {msg}");
+    }
+    // The bounds themselves are accepted (a start just before the bed's end included).
+    for text in [
+        "[physics]\nlength_unit_m = 0.01\nrate_hz = 100.0\nsolver_iterations = 64\n",
+        "[oracle]\nlatency_s = 10.0\nposition_noise_m = 0.0\n",
+        "[tractor]\nstart_x_m = 4.9\n",
+        "[gate]\nsuccess_rate_min = 1.0\nthroughput_spears_per_s_min = 5.0\n",
+    ] {
+        parse(text).unwrap_or_else(|e| panic!("{text}: {e}"));
+    }
+}

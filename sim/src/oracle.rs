@@ -66,6 +66,29 @@ impl Default for OracleParams {
     }
 }
 
+impl OracleParams {
+    /// Checks the values a scenario file can get wrong: `position_noise_m` in
+    /// [0, 0.1] m, `latency_s` in [0, 10] s, `view_far_x_m` in [-2, 3] m (rig frame),
+    /// `cut_height_m` in (0, 0.1] m.
+    ///
+    /// # Errors
+    /// [`SimError::InvalidParameter`] naming the key.
+    pub fn validate(&self) -> Result<(), SimError> {
+        let checks = [
+            ("oracle.position_noise_m", self.position_noise_m, (0.0..=0.1).contains(&self.position_noise_m), "must be in [0, 0.1] m"),
+            ("oracle.latency_s", self.latency_s, (0.0..=10.0).contains(&self.latency_s), "must be in [0, 10] s"),
+            ("oracle.view_far_x_m", self.view_far_x_m, (-2.0..=3.0).contains(&self.view_far_x_m), "must be in [-2, 3] m"),
+            ("oracle.cut_height_m", self.cut_height_m, self.cut_height_m > 0.0 && self.cut_height_m <= 0.1, "must be in (0, 0.1] m"),
+        ];
+        for (name, value, ok, reason) in checks {
+            if !ok {
+                return Err(SimError::InvalidParameter { name, value, reason });
+            }
+        }
+        Ok(())
+    }
+}
+
 /// Ground-truth targets: every harvestable spear, cut point at the requested height on
 /// its centreline.
 #[derive(Debug, Clone)]

@@ -75,3 +75,26 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Bench(c) => bench::run(c),
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use clap::Parser as _;
+
+    use super::Cli;
+
+    /// `sweep --jobs` outside 1..=256 is refused by the parser, naming the flag and the
+    /// range (0 used to run with "(0 jobs)", 100000 to hang).
+    #[test]
+    fn sweep_jobs_out_of_range_are_refused() {
+        for jobs in ["0", "257", "100000"] {
+            let Err(e) = Cli::try_parse_from(["harvest-twin", "sweep", "s.toml", "--out", "o", "--jobs", jobs]) else {
+                panic!("--jobs {jobs} was accepted");
+            };
+            let msg = e.to_string();
+            assert!(msg.contains("--jobs"), "{jobs}: {msg}");
+        }
+        for jobs in ["1", "256"] {
+            assert!(Cli::try_parse_from(["harvest-twin", "sweep", "s.toml", "--out", "o", "--jobs", jobs]).is_ok(), "{jobs}");
+        }
+    }
+}

@@ -14,9 +14,9 @@ pub struct SweepArgs {
     /// Output folder (created if missing; a re-run resumes, skipping finished runs).
     #[arg(long)]
     out: PathBuf,
-    /// Runs in parallel (default: the number of cores).
-    #[arg(long)]
-    jobs: Option<usize>,
+    /// Runs in parallel, 1 to 256 (default: the number of cores).
+    #[arg(long, value_parser = clap::value_parser!(u16).range(1..=256))]
+    jobs: Option<u16>,
     /// Only this deterministic slice K/N of the runs (run index % N == K), for job arrays;
     /// `auto` or `auto/N` takes K (and N) from a Slurm array or a Kubernetes Indexed Job.
     #[arg(long, value_parser = super::shard::parse_shard, default_value = "0/1")]
@@ -47,7 +47,7 @@ pub struct SweepMergeArgs {
 /// # Errors
 /// As [`crate::sweep::run_sweep`]; a failed gate of a recorded run.
 pub fn run(a: &SweepArgs) -> Result<()> {
-    let jobs = a.jobs.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, std::num::NonZero::get));
+    let jobs = a.jobs.map_or_else(|| std::thread::available_parallelism().map_or(1, std::num::NonZero::get), usize::from);
     let shard = a.shard.resolve()?;
     let s = crate::sweep::run_sweep(&SweepOptions {
         sweep: a.sweep.clone(),

@@ -73,6 +73,7 @@ impl Sweep {
             anyhow!("{}: key `{key}`: {}", path.display(), e.into_inner().message())
         })?;
         let p = path.display();
+        file.gate.validate().map_err(|m| anyhow!("{p}: {m}"))?;
         let mut file = file;
         if quick {
             let q = file.quick.clone().ok_or_else(|| anyhow!("{p}: --quick needs a [quick] table in the sweep file"))?;

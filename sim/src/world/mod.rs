@@ -63,16 +63,42 @@ fn groups(member: Group, filter: Group) -> InteractionGroups {
 pub struct PhysicsParams {
     /// Physics rate, Hz. Default 1000: the blade moves 2.5 mm a step at cutting speed,
     /// well inside its 6 cm depth, and the ballistic error is below a millimetre.
+    /// Range [100, 20000].
     pub rate_hz: f64,
     /// Solver iterations. Default 4 (rapier's default; only falling spears need it).
+    /// Range 1..=64.
     pub solver_iterations: usize,
-    /// Length unit of the scene, m (contact margins scale with it). Default 0.1.
+    /// Length unit of the scene, m (contact margins scale with it). Default 0.1. Range
+    /// [0.01, 10].
     pub length_unit_m: f64,
 }
 
 impl Default for PhysicsParams {
     fn default() -> Self {
         Self { rate_hz: 1000.0, solver_iterations: 4, length_unit_m: 0.1 }
+    }
+}
+
+impl PhysicsParams {
+    /// Checks the values a scenario file can get wrong: `rate_hz` in [100, 20000] Hz
+    /// (below, the blade steps past a spear; above, a 5 m bed takes hours),
+    /// `solver_iterations` in 1..=64, `length_unit_m` in [0.01, 10] m (rapier's contact
+    /// margins scale with it; parry3d panics on a non-positive one).
+    ///
+    /// # Errors
+    /// [`SimError::InvalidParameter`] naming the key.
+    pub fn validate(&self) -> Result<(), crate::SimError> {
+        let bad = |name, value, reason| Err(crate::SimError::InvalidParameter { name, value, reason });
+        if !(100.0..=20_000.0).contains(&self.rate_hz) {
+            return bad("physics.rate_hz", self.rate_hz, "must be in [100, 20000] Hz");
+        }
+        if !(1..=64).contains(&self.solver_iterations) {
+            return bad("physics.solver_iterations", self.solver_iterations as f64, "must be in 1..=64");
+        }
+        if !(0.01..=10.0).contains(&self.length_unit_m) {
+            return bad("physics.length_unit_m", self.length_unit_m, "must be in [0.01, 10] m");
+        }
+        Ok(())
     }
 }
 
