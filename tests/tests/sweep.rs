@@ -159,17 +159,23 @@ fn an_unknown_or_invalid_key_is_named_before_anything_runs() {
 #[test]
 fn a_gate_that_cannot_be_met_fails_every_run() {
     let dir = scratch("gate");
-    let body = format!("gate_on = \"run\"\n{SMALL}[gate]\nsuccess_rate_min = 1.01\ncollateral_damage_rate_max = 1.0\n");
+    // A bound no rate can reach is a mistake, refused before anything runs.
+    let body = format!("gate_on = \"run\"\n{SMALL}[gate]\nsuccess_rate_min = 1.01\n");
+    let e = run_sweep(&opts(&sweep_file(&dir, "impossible", &body), &dir.join("impossible"))).unwrap_err().to_string();
+    assert!(e.contains("impossible.toml") && e.contains("gate.success_rate_min") && e.contains("[0, 1]"), "{e}");
+    assert!(!dir.join("impossible").join("runs.jsonl").exists());
+    // A valid bound that no run meets: a thousand spears a second.
+    let body = format!("gate_on = \"run\"\n{SMALL}[gate]\nthroughput_spears_per_s_min = 1000.0\ncollateral_damage_rate_max = 1.0\n");
     let sweep = sweep_file(&dir, "gated", &body);
     let out = dir.join("out");
     let s = run_sweep(&opts(&sweep, &out)).unwrap();
     assert_eq!(s.done, 6);
     assert_eq!(s.gate_failures.len(), 6, "{:?}", s.gate_failures);
-    assert!(s.gate_failures.iter().all(|f| f.message.contains("success_rate_min") && !f.pooled), "{:?}", s.gate_failures);
+    assert!(s.gate_failures.iter().all(|f| f.message.contains("throughput_spears_per_s_min") && !f.pooled), "{:?}", s.gate_failures);
     let runs: BTreeSet<usize> = s.gate_failures.iter().map(|f| f.run).collect();
     assert_eq!(runs, (0..6).collect());
     let html = std::fs::read_to_string(out.join("report.html")).unwrap();
-    assert!(html.contains("success_rate_min") && html.contains("6 failed a gate"), "report names the failures");
+    assert!(html.contains("throughput_spears_per_s_min") && html.contains("6 failed a gate"), "report names the failures");
     // A gate every oracle run clears.
     let sweep = sweep_file(&dir, "easy", &format!("{SMALL}[gate]\ncollateral_damage_rate_max = 1.0\n"));
     assert!(run_sweep(&opts(&sweep, &dir.join("easy"))).unwrap().gate_failures.is_empty());
