@@ -47,34 +47,32 @@ impl Gate {
         *self == Self::default()
     }
 
-    /// The bounds as (gate key, report path, bound, is_min).
-    fn bounds(&self) -> [(&'static str, &'static str, Option<f64>, bool); 10] {
+    /// The bounds as (gate key, report path, bound, is_min, whether the figure is a
+    /// fraction).
+    fn bounds(&self) -> [(&'static str, &'static str, Option<f64>, bool, bool); 10] {
         [
-            ("success_rate_min", "harvest.success_rate", self.success_rate_min, true),
-            ("success_rate_ci_lo_min", "harvest.success_ci95.0", self.success_rate_ci_lo_min, true),
-            ("collateral_damage_rate_max", "harvest.collateral_damage_rate", self.collateral_damage_rate_max, false),
-            ("harvested_damage_rate_max", "harvest.harvested_damage_rate", self.harvested_damage_rate_max, false),
-            ("throughput_spears_per_s_min", "harvest.throughput_spears_per_s", self.throughput_spears_per_s_min, true),
-            ("recall_min", "perception.recall", self.recall_min, true),
-            ("precision_min", "perception.precision", self.precision_min, true),
-            ("localisation_rmse_mm_max", "perception.localisation_rmse_mm", self.localisation_rmse_mm_max, false),
-            ("height_rmse_mm_max", "perception.height_rmse_mm", self.height_rmse_mm_max, false),
-            ("latency_ms_p99_max", "perception.latency_ms_p99", self.latency_ms_p99_max, false),
+            ("success_rate_min", "harvest.success_rate", self.success_rate_min, true, true),
+            ("success_rate_ci_lo_min", "harvest.success_ci95.0", self.success_rate_ci_lo_min, true, true),
+            ("collateral_damage_rate_max", "harvest.collateral_damage_rate", self.collateral_damage_rate_max, false, true),
+            ("harvested_damage_rate_max", "harvest.harvested_damage_rate", self.harvested_damage_rate_max, false, true),
+            ("throughput_spears_per_s_min", "harvest.throughput_spears_per_s", self.throughput_spears_per_s_min, true, false),
+            ("recall_min", "perception.recall", self.recall_min, true, true),
+            ("precision_min", "perception.precision", self.precision_min, true, true),
+            ("localisation_rmse_mm_max", "perception.localisation_rmse_mm", self.localisation_rmse_mm_max, false, false),
+            ("height_rmse_mm_max", "perception.height_rmse_mm", self.height_rmse_mm_max, false, false),
+            ("latency_ms_p99_max", "perception.latency_ms_p99", self.latency_ms_p99_max, false, false),
         ]
     }
 
-    /// Checks the bounds before anything runs: each finite, the rates' bounds (fractions)
-    /// in [0, 1], the others at least 0.
+    /// Checks the bounds before anything runs: each finite, the fractions' bounds in
+    /// [0, 1], the others at least 0.
     ///
     /// # Errors
     /// A message naming the first invalid key.
     pub fn validate(&self) -> Result<(), String> {
-        for (key, path, bound, _) in self.bounds() {
+        for (key, _, bound, _, fraction) in self.bounds() {
             let Some(b) = bound else { continue };
-            let fraction = path.contains("rate") || path.contains("recall") || path.contains("precision") || path.contains("ci95");
-            let fraction = fraction && !path.contains("throughput");
-            let ok = b.is_finite() && b >= 0.0 && (!fraction || b <= 1.0);
-            if !ok {
+            if !(b.is_finite() && b >= 0.0 && (!fraction || b <= 1.0)) {
                 let range = if fraction { "a fraction in [0, 1]" } else { "finite and >= 0" };
                 return Err(format!("invalid value for `gate.{key}`: {b} (must be {range})"));
             }
@@ -87,7 +85,7 @@ impl Gate {
     #[must_use]
     pub fn failures(&self, report: &serde_json::Value) -> Vec<String> {
         let mut out = Vec::new();
-        for (key, path, bound, is_min) in self.bounds() {
+        for (key, path, bound, is_min, _) in self.bounds() {
             let Some(bound) = bound else { continue };
             match lookup(report, path).and_then(serde_json::Value::as_f64) {
                 Some(v) if (is_min && v >= bound) || (!is_min && v <= bound) => {}

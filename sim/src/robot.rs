@@ -67,6 +67,12 @@ pub struct Robot {
 /// Time step of the central differences that give the joint rates and accelerations, s.
 const JOINT_RATE_STEP_S: f64 = 1e-4;
 
+/// Joint rates, rad/s, by central differences of [`Robot::joint_angles`]' angles.
+fn joint_rates(angles: &[[f64; 3]; 3]) -> [f64; 3] {
+    let [_, tp, tm] = angles;
+    std::array::from_fn(|i| (tp[i] - tm[i]) / (2.0 * JOINT_RATE_STEP_S))
+}
+
 /// Relative margin the planner keeps below every limit, so that states between the
 /// sampled ones stay inside too.
 pub const PLANNING_MARGIN: f64 = 0.97;
@@ -129,6 +135,7 @@ impl Robot {
         let m = &self.params.masses;
         let a = s.acceleration_m_per_s2;
         let [th, tp, tm] = *angles;
+        let rates = joint_rates(angles);
         let jac = g.jacobian(th)?;
         let rf = g.upper_arm_m;
         let inertia = m.upper_arm_kg * rf * rf / 3.0 + 0.5 * m.forearm_kg * rf * rf;
@@ -137,9 +144,8 @@ impl Robot {
         let force = platform_kg * (a + DVec3::Z * GRAVITY_M_PER_S2);
         let mut out = JointState { angles_rad: th, ..JointState::default() };
         for i in 0..3 {
-            let rate = (tp[i] - tm[i]) / (2.0 * H);
             let accel = (tp[i] - 2.0 * th[i] + tm[i]) / (H * H);
-            out.rates_rad_per_s[i] = rate;
+            out.rates_rad_per_s[i] = rates[i];
             out.torques_n_m[i] = inertia * accel - arm_weight_moment * th[i].cos() + jac[i].dot(force);
         }
         Ok(out)
@@ -153,24 +159,12 @@ impl Robot {
     /// The first [`Limit`] broken.
     pub fn check(&self, s: &MotionState, jerk_m_per_s3: f64, payload_kg: f64, margin: f64) -> Result<JointState, Limit> {
         self.check_cartesian(s, jerk_m_per_s3, margin)?;
-        let l = &self.params.limits;
-        let edge = 0.5 * (1.0 - margin);
         let angles = self.joint_angles(s).map_err(|_| Limit::Workspace)?;
         // Range and rate first: they need only the inverse kinematics, the torques the
         // Jacobian too (the same values as joint_state's, so the same verdict).
-        let [th, tp, tm] = angles;
-        for i in 0..3 {
-            if th[i] < l.joint_min_rad + edge || th[i] > l.joint_max_rad - edge {
-                return Err(Limit::JointRange);
-            }
-            if ((tp[i] - tm[i]) / (2.0 * JOINT_RATE_STEP_S)).abs() > l.max_joint_speed_rad_per_s * margin {
-                return Err(Limit::JointSpeed);
-            }
-        }
+        self.check_range_and_rate(&angles[0], &joint_rates(&angles), margin)?;
         let js = self.joint_state_from(s, &angles, payload_kg).map_err(|_| Limit::Workspace)?;
-        if js.torques_n_m.iter().any(|t| t.abs() > l.max_joint_torque_n_m * margin) {
-            return Err(Limit::Torque);
-        }
+        self.check_torque(&js.torques_n_m, margin)?;
         Ok(js)
     }
 
@@ -182,21 +176,30 @@ impl Robot {
     /// The first [`Limit`] broken.
     pub fn check_known(&self, s: &MotionState, jerk_m_per_s3: f64, js: &JointState, margin: f64) -> Result<(), Limit> {
         self.check_cartesian(s, jerk_m_per_s3, margin)?;
+        self.check_range_and_rate(&js.angles_rad, &js.rates_rad_per_s, margin)?;
+        self.check_torque(&js.torques_n_m, margin)
+    }
+
+    /// Joint range (kept `(1 - margin) / 2` rad inside the stops) and motor rate.
+    fn check_range_and_rate(&self, angles_rad: &[f64; 3], rates_rad_per_s: &[f64; 3], margin: f64) -> Result<(), Limit> {
         let l = &self.params.limits;
         let edge = 0.5 * (1.0 - margin);
         for i in 0..3 {
-            let th = js.angles_rad[i];
+            let th = angles_rad[i];
             if th < l.joint_min_rad + edge || th > l.joint_max_rad - edge {
                 return Err(Limit::JointRange);
             }
-            if js.rates_rad_per_s[i].abs() > l.max_joint_speed_rad_per_s * margin {
+            if rates_rad_per_s[i].abs() > l.max_joint_speed_rad_per_s * margin {
                 return Err(Limit::JointSpeed);
             }
         }
-        if js.torques_n_m.iter().any(|t| t.abs() > l.max_joint_torque_n_m * margin) {
-            return Err(Limit::Torque);
-        }
         Ok(())
+    }
+
+    /// Motor torque.
+    fn check_torque(&self, torques_n_m: &[f64; 3], margin: f64) -> Result<(), Limit> {
+        let max = self.params.limits.max_joint_torque_n_m * margin;
+        if torques_n_m.iter().any(|t| t.abs() > max) { Err(Limit::Torque) } else { Ok(()) }
     }
 
     /// The Cartesian part of [`check`](Self::check): speed, acceleration, jerk and the

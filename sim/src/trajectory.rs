@@ -104,62 +104,47 @@ impl QuinticSegment {
         6.0 * c[3] + u * (24.0 * c[4] + u * 60.0 * c[5])
     }
 
-    /// Whether [`peaks`](Self::peaks) stays within `limits` (each peak at most its
-    /// limit): the same samples, stopping at the first one that exceeds a limit (the
-    /// planner's feasibility checks reject most candidates early).
-    #[must_use]
-    pub fn within(&self, limits: &Peaks) -> bool {
-        let c = &self.coeffs;
-        for i in 0..=PEAK_SAMPLES {
-            let t = self.start_s + self.duration_s * i as f64 / PEAK_SAMPLES as f64;
-            let u = (t - self.start_s).clamp(0.0, self.duration_s);
-            let v = c[1] + u * (2.0 * c[2] + u * (3.0 * c[3] + u * (4.0 * c[4] + u * 5.0 * c[5])));
-            let a = 2.0 * c[2] + u * (6.0 * c[3] + u * (12.0 * c[4] + u * 20.0 * c[5]));
-            if v.length() > limits.speed_m_per_s
-                || a.length() > limits.acceleration_m_per_s2
-                || self.jerk_at(t).length() > limits.jerk_m_per_s3
-            {
-                return false;
-            }
-        }
-        for (c4, c5) in c[4].to_array().into_iter().zip(c[5].to_array()) {
-            let (b, a) = (24.0 * c4, 60.0 * c5);
-            if a.abs() > 1e-12 {
-                let u = -b / (2.0 * a);
-                if (0.0..=self.duration_s).contains(&u) && self.jerk_at(self.start_s + u).length() > limits.jerk_m_per_s3 {
-                    return false;
-                }
-            }
-        }
-        true
-    }
-
-    /// Peak speed, acceleration and jerk: jerk is quadratic in time (its magnitude peaks
-    /// at an end or at a per-axis vertex, both checked), speed and acceleration are
-    /// sampled densely.
-    #[must_use]
-    pub fn peaks(&self) -> Peaks {
-        let mut peaks = Peaks::default();
-        for i in 0..=PEAK_SAMPLES {
+    /// Speed, acceleration and jerk magnitudes at the samples of the peak check, then
+    /// the jerk at each per-axis vertex of its parabola inside the segment (with zero
+    /// speed and acceleration): jerk is quadratic in time, so its magnitude peaks at an
+    /// end or at a vertex; speed and acceleration are sampled densely.
+    fn peak_samples(&self) -> impl Iterator<Item = Peaks> + '_ {
+        let samples = (0..=PEAK_SAMPLES).map(move |i| {
             let t = self.start_s + self.duration_s * i as f64 / PEAK_SAMPLES as f64;
             let s = self.state_at(t);
-            peaks.speed_m_per_s = peaks.speed_m_per_s.max(s.velocity_m_per_s.length());
-            peaks.acceleration_m_per_s2 = peaks.acceleration_m_per_s2.max(s.acceleration_m_per_s2.length());
-            peaks.jerk_m_per_s3 = peaks.jerk_m_per_s3.max(self.jerk_at(t).length());
-        }
-        // Per-axis vertices of the jerk parabola.
-        let c = &self.coeffs;
-        for (c4, c5) in c[4].to_array().into_iter().zip(c[5].to_array()) {
-            let (b, a) = (24.0 * c4, 60.0 * c5);
-            if a.abs() > 1e-12 {
-                let u = -b / (2.0 * a);
-                if (0.0..=self.duration_s).contains(&u) {
-                    let j = self.jerk_at(self.start_s + u).length();
-                    peaks.jerk_m_per_s3 = peaks.jerk_m_per_s3.max(j);
-                }
+            Peaks {
+                speed_m_per_s: s.velocity_m_per_s.length(),
+                acceleration_m_per_s2: s.acceleration_m_per_s2.length(),
+                jerk_m_per_s3: self.jerk_at(t).length(),
             }
-        }
-        peaks
+        });
+        let c = &self.coeffs;
+        let vertices = c[4].to_array().into_iter().zip(c[5].to_array()).filter_map(move |(c4, c5)| {
+            let (b, a) = (24.0 * c4, 60.0 * c5);
+            let u = -b / (2.0 * a);
+            (a.abs() > 1e-12 && (0.0..=self.duration_s).contains(&u))
+                .then(|| Peaks { jerk_m_per_s3: self.jerk_at(self.start_s + u).length(), ..Peaks::default() })
+        });
+        samples.chain(vertices)
+    }
+
+    /// Whether [`peaks`](Self::peaks) stays within `limits` (each peak at most its
+    /// limit), stopping at the first sample that exceeds one (the planner's
+    /// feasibility checks reject most candidates early).
+    #[must_use]
+    pub fn within(&self, limits: &Peaks) -> bool {
+        self.peak_samples().all(|p| {
+            !(p.speed_m_per_s > limits.speed_m_per_s
+                || p.acceleration_m_per_s2 > limits.acceleration_m_per_s2
+                || p.jerk_m_per_s3 > limits.jerk_m_per_s3)
+        })
+    }
+
+    /// Peak speed, acceleration and jerk over the segment (see
+    /// [`peak_samples`](Self::peak_samples)).
+    #[must_use]
+    pub fn peaks(&self) -> Peaks {
+        self.peak_samples().fold(Peaks::default(), Peaks::max)
     }
 }
 
