@@ -14,6 +14,14 @@ pub enum SceneError {
         /// What the valid range is.
         reason: String,
     },
+    /// The bed would not fit in memory: the message gives the estimate and the limit.
+    #[error("`{key}`: {message}")]
+    TooLarge {
+        /// The key that drives the largest part of the estimate.
+        key: String,
+        /// The estimate, the limit and what to change.
+        message: String,
+    },
 }
 
 pub(crate) fn check(ok: bool, key: &str, value: f64, reason: &str) -> Result<(), SceneError> {

@@ -11,6 +11,7 @@
 mod bed;
 mod enclosure;
 mod error;
+mod footprint;
 mod motion;
 mod noise;
 mod params;
@@ -21,6 +22,7 @@ mod weed;
 pub use bed::{Bed, BedStats, END_APRON_M, generate};
 pub use enclosure::{CameraMount, Enclosure, Light, Rig};
 pub use error::SceneError;
+pub use footprint::{Footprint, MAX_BED_BYTES, human_bytes};
 pub use motion::{TractorParams, VibrationParams};
 pub use params::{BedParams, SoilParams, SpearParams, WeedParams};
 pub use soil::{AlbedoTexture, Heightfield};

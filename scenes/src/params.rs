@@ -189,8 +189,6 @@ impl Default for WeedParams {
 
 /// Reason for a value that must be positive.
 const POSITIVE: &str = "must be > 0";
-/// Reason for a value that must not be negative.
-const NON_NEGATIVE: &str = "must be >= 0";
 /// Reason for a fraction or a colour channel.
 const FRACTION: &str = "must be in [0, 1]";
 
@@ -203,12 +201,35 @@ impl BedParams {
         self.validate_extent()?;
         self.soil.validate()?;
         self.spears.validate()?;
-        self.weeds.validate()
+        self.weeds.validate()?;
+        self.validate_footprint()
+    }
+
+    /// The whole bed's memory estimate ([`crate::Footprint`]) against [`crate::MAX_BED_BYTES`]:
+    /// the message names the part that takes the most and the key that drives it.
+    fn validate_footprint(&self) -> Result<(), SceneError> {
+        let f = crate::Footprint::of(self);
+        let bytes = f.bytes();
+        if bytes <= crate::MAX_BED_BYTES {
+            return Ok(());
+        }
+        let (what, key, count) = f.largest();
+        Err(SceneError::TooLarge {
+            key: key.to_owned(),
+            message: format!(
+                "this bed ({} m x {} m) would hold {count:.2e} {what} and need about {} of memory; the limit is {} (shorten bed.length_m or coarsen {key})",
+                self.length_m,
+                self.width_m,
+                crate::human_bytes(bytes),
+                crate::human_bytes(crate::MAX_BED_BYTES)
+            ),
+        })
     }
 
     /// The bed's length, width and crown-free margin.
     fn validate_extent(&self) -> Result<(), SceneError> {
         check(self.length_m > 0.0 && self.length_m <= 1000.0, "bed.length_m", self.length_m.into(), "must be in (0, 1000] m")?;
+        check(self.apron_m >= 0.0 && self.apron_m <= 10.0, "bed.apron_m", self.apron_m.into(), "must be in [0, 10] m")?;
         check(
             self.width_m > 0.0 && self.width_m <= 1.4,
             "bed.width_m",
@@ -235,22 +256,42 @@ impl SoilParams {
             self.relief_amplitude_m.into(),
             "must be in [0, 0.05) m",
         )?;
-        check(self.relief_scale_m > 0.0, "bed.soil.relief_scale_m", self.relief_scale_m.into(), POSITIVE)?;
+        check(
+            self.relief_scale_m > 0.0 && self.relief_scale_m <= 100.0,
+            "bed.soil.relief_scale_m",
+            self.relief_scale_m.into(),
+            "must be in (0, 100] m",
+        )?;
         check(
             self.ridge_drop_m >= 0.0 && self.ridge_drop_m < 0.1,
             "bed.soil.ridge_drop_m",
             self.ridge_drop_m.into(),
             "must be in [0, 0.1) m",
         )?;
-        check(self.clods_per_m2 >= 0.0, "bed.soil.clods_per_m2", self.clods_per_m2.into(), NON_NEGATIVE)?;
+        check(
+            (0.0..=2000.0).contains(&self.clods_per_m2),
+            "bed.soil.clods_per_m2",
+            self.clods_per_m2.into(),
+            "must be in [0, 2000] per m^2",
+        )?;
         check(
             self.clod_radius_m > 0.0 && self.clod_radius_m < 0.1,
             "bed.soil.clod_radius_m",
             self.clod_radius_m.into(),
             "must be in (0, 0.1) m",
         )?;
-        check(self.stones_per_m2 >= 0.0, "bed.soil.stones_per_m2", self.stones_per_m2.into(), NON_NEGATIVE)?;
-        check(self.straw_per_m2 >= 0.0, "bed.soil.straw_per_m2", self.straw_per_m2.into(), NON_NEGATIVE)?;
+        check(
+            (0.0..=10000.0).contains(&self.stones_per_m2),
+            "bed.soil.stones_per_m2",
+            self.stones_per_m2.into(),
+            "must be in [0, 10000] per m^2",
+        )?;
+        check(
+            (0.0..=5000.0).contains(&self.straw_per_m2),
+            "bed.soil.straw_per_m2",
+            self.straw_per_m2.into(),
+            "must be in [0, 5000] per m^2",
+        )?;
         for (i, c) in self.albedo_rgb.iter().enumerate() {
             check((0.0..=1.0).contains(c), &format!("bed.soil.albedo_rgb[{i}]"), (*c).into(), FRACTION)?;
         }
@@ -263,21 +304,36 @@ impl SoilParams {
 impl SpearParams {
     /// Crowns, heights, diameters, poses and colours of the spears (`bed.spears.…`).
     fn validate(&self) -> Result<(), SceneError> {
-        check(self.crown_spacing_min_m > 0.0, "bed.spears.crown_spacing_min_m", self.crown_spacing_min_m.into(), POSITIVE)?;
         check(
-            self.crown_spacing_max_m >= self.crown_spacing_min_m,
+            self.crown_spacing_min_m >= 0.01,
+            "bed.spears.crown_spacing_min_m",
+            self.crown_spacing_min_m.into(),
+            "must be >= 0.01 m (crowns stand at least a centimetre apart)",
+        )?;
+        check(
+            self.crown_spacing_max_m >= self.crown_spacing_min_m && self.crown_spacing_max_m <= 10.0,
             "bed.spears.crown_spacing_max_m",
             self.crown_spacing_max_m.into(),
-            "must be >= crown_spacing_min_m",
+            "must be in [crown_spacing_min_m, 10] m",
         )?;
-        check(self.crown_offset_sd_m >= 0.0, "bed.spears.crown_offset_sd_m", self.crown_offset_sd_m.into(), NON_NEGATIVE)?;
+        check(
+            (0.0..=1.0).contains(&self.crown_offset_sd_m),
+            "bed.spears.crown_offset_sd_m",
+            self.crown_offset_sd_m.into(),
+            "must be in [0, 1] m",
+        )?;
         check(
             self.spears_per_crown >= 0.0 && self.spears_per_crown <= 20.0,
             "bed.spears.spears_per_crown",
             self.spears_per_crown.into(),
             "must be in [0, 20]",
         )?;
-        check(self.cluster_radius_m >= 0.0, "bed.spears.cluster_radius_m", self.cluster_radius_m.into(), NON_NEGATIVE)?;
+        check(
+            (0.0..=0.5).contains(&self.cluster_radius_m),
+            "bed.spears.cluster_radius_m",
+            self.cluster_radius_m.into(),
+            "must be in [0, 0.5] m",
+        )?;
         check((0.0..=1.0).contains(&self.ready_fraction), "bed.spears.ready_fraction", self.ready_fraction.into(), FRACTION)?;
         check(self.height_min_m > 0.0, "bed.spears.height_min_m", self.height_min_m.into(), POSITIVE)?;
         check(
@@ -287,7 +343,12 @@ impl SpearParams {
             "must be >= height_min_m and < 1 m",
         )?;
         check(self.harvest_min_m > 0.0, "bed.spears.harvest_min_m", self.harvest_min_m.into(), POSITIVE)?;
-        check(self.harvest_max_m > self.harvest_min_m, "bed.spears.harvest_max_m", self.harvest_max_m.into(), "must be > harvest_min_m")?;
+        check(
+            self.harvest_max_m > self.harvest_min_m && self.harvest_max_m <= 1.0,
+            "bed.spears.harvest_max_m",
+            self.harvest_max_m.into(),
+            "must be in (harvest_min_m, 1] m",
+        )?;
         check(
             self.upright_tolerance_rad >= 0.0 && self.upright_tolerance_rad < 1.6,
             "bed.spears.upright_tolerance_rad",
@@ -301,10 +362,15 @@ impl SpearParams {
             self.diameter_max_m.into(),
             "must be >= diameter_min_m and < 0.1 m",
         )?;
-        check(self.diameter_mean_m > 0.0, "bed.spears.diameter_mean_m", self.diameter_mean_m.into(), POSITIVE)?;
-        check(self.diameter_sd_m >= 0.0, "bed.spears.diameter_sd_m", self.diameter_sd_m.into(), NON_NEGATIVE)?;
+        check(
+            self.diameter_mean_m > 0.0 && self.diameter_mean_m < 0.1,
+            "bed.spears.diameter_mean_m",
+            self.diameter_mean_m.into(),
+            "must be in (0, 0.1) m",
+        )?;
+        check((0.0..=0.05).contains(&self.diameter_sd_m), "bed.spears.diameter_sd_m", self.diameter_sd_m.into(), "must be in [0, 0.05] m")?;
         check(self.taper > 0.0 && self.taper <= 1.0, "bed.spears.taper", self.taper.into(), "must be in (0, 1]")?;
-        check(self.tilt_sd_rad >= 0.0, "bed.spears.tilt_sd_rad", self.tilt_sd_rad.into(), NON_NEGATIVE)?;
+        check((0.0..=1.6).contains(&self.tilt_sd_rad), "bed.spears.tilt_sd_rad", self.tilt_sd_rad.into(), "must be in [0, 1.6] rad")?;
         check((0.0..=1.0).contains(&self.leaning_fraction), "bed.spears.leaning_fraction", self.leaning_fraction.into(), FRACTION)?;
         check(
             (0.0..=1.0).contains(&self.fallen_fraction) && self.fallen_fraction + self.leaning_fraction <= 1.0,
@@ -329,14 +395,19 @@ impl SpearParams {
 impl WeedParams {
     /// Weeds and fern stubs (`bed.weeds.…`).
     fn validate(&self) -> Result<(), SceneError> {
-        check(self.per_m2 >= 0.0, "bed.weeds.per_m2", self.per_m2.into(), NON_NEGATIVE)?;
+        check((0.0..=200.0).contains(&self.per_m2), "bed.weeds.per_m2", self.per_m2.into(), "must be in [0, 200] per m^2")?;
         check(
             self.radius_max_m > 0.0 && self.radius_max_m < 0.3,
             "bed.weeds.radius_max_m",
             self.radius_max_m.into(),
             "must be in (0, 0.3) m",
         )?;
-        check(self.stubs_per_m2 >= 0.0, "bed.weeds.stubs_per_m2", self.stubs_per_m2.into(), NON_NEGATIVE)?;
+        check(
+            (0.0..=500.0).contains(&self.stubs_per_m2),
+            "bed.weeds.stubs_per_m2",
+            self.stubs_per_m2.into(),
+            "must be in [0, 500] per m^2",
+        )?;
         Ok(())
     }
 }
