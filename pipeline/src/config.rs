@@ -307,3 +307,175 @@ impl Default for DecisionConfig {
         Self { min_height_m: 0.20, max_height_m: 0.25, cut_height_m: 0.02, decide_on_exit: false }
     }
 }
+
+/// A configuration value out of its range; `key` is the dotted path within the
+/// configuration (`hypotheses.probability_threshold`), which a scenario file nests
+/// under `pipeline.`.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("invalid value for `{key}`: {value} ({reason})")]
+pub struct ConfigError {
+    /// Dotted key of the value.
+    pub key: String,
+    /// The value as given.
+    pub value: String,
+    /// The valid range.
+    pub reason: String,
+}
+
+/// The most ground-grid pixels a configuration may ask for (the probability maps of the
+/// three cameras are warped onto it every step): 25 million, e.g. 5 m x 5 m at 1 mm.
+pub const MAX_GROUND_PIXELS: f64 = 2.5e7;
+
+/// A closed or half-open interval for [`PipelineConfig::validate`].
+#[derive(Clone, Copy)]
+enum Bound {
+    /// `[lo, hi]`.
+    Closed(f64, f64),
+    /// `(lo, hi]`.
+    AboveTo(f64, f64),
+}
+
+impl Bound {
+    fn holds(self, v: f64) -> bool {
+        v.is_finite()
+            && match self {
+                Bound::Closed(lo, hi) => (lo..=hi).contains(&v),
+                Bound::AboveTo(lo, hi) => v > lo && v <= hi,
+            }
+    }
+
+    fn describe(self) -> String {
+        match self {
+            Bound::Closed(lo, hi) => format!("must be in [{lo}, {hi}]"),
+            Bound::AboveTo(lo, hi) => format!("must be in ({lo}, {hi}]"),
+        }
+    }
+}
+
+impl PipelineConfig {
+    /// Checks every value against its documented range (units as in the field names).
+    /// The ranges are wide, so that every sensible setting passes; their point is that a
+    /// mistake (a threshold of 7, a NaN, a 1 µm grid) is refused before anything runs.
+    ///
+    /// # Errors
+    /// [`ConfigError`] for the first value out of its range.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        use Bound::{AboveTo, Closed};
+        let (p, g, h, f, t, d) = (&self.probability, &self.ground, &self.hypotheses, &self.flow, &self.tracking, &self.decision);
+        let n = |v: usize| v as f64;
+        let checks: [(&str, f64, Bound); 46] = [
+            ("probability.gamma", p.gamma, AboveTo(0.0, 10.0)),
+            ("probability.principal_axis", n(p.principal_axis), Closed(0.0, 2.0)),
+            ("probability.pca_sample_stride_px", n(p.pca_sample_stride_px), Closed(1.0, 256.0)),
+            ("ground.x_min_m", g.x_min_m, Closed(-3.0, 3.0)),
+            ("ground.x_max_m", g.x_max_m, AboveTo(g.x_min_m, 3.0)),
+            ("ground.y_min_m", g.y_min_m, Closed(-3.0, 3.0)),
+            ("ground.y_max_m", g.y_max_m, AboveTo(g.y_min_m, 3.0)),
+            ("ground.m_per_px", g.m_per_px, Closed(1e-4, 0.02)),
+            ("hypotheses.probability_threshold", h.probability_threshold, Closed(0.0, 1.0)),
+            ("hypotheses.closing_length_px", f64::from(h.closing_length_px), Closed(1.0, 201.0)),
+            ("hypotheses.min_blob_area_px", f64::from(h.min_blob_area_px), Closed(0.0, 1e7)),
+            ("hypotheses.min_eccentricity", h.min_eccentricity, Closed(0.0, 1.0)),
+            ("hypotheses.split_gap_rad", h.split_gap_rad, Closed(0.0, 0.5)),
+            ("hypotheses.typical_blob_area_px", h.typical_blob_area_px, AboveTo(0.0, 1e7)),
+            ("hypotheses.max_mean_score", h.max_mean_score, AboveTo(0.0, 100.0)),
+            ("hypotheses.typical_toe_length_m", h.typical_toe_length_m, AboveTo(0.0, 2.0)),
+            ("hypotheses.toe_length_sigma_m", h.toe_length_sigma_m, AboveTo(0.0, 10.0)),
+            ("hypotheses.max_t", h.max_t, AboveTo(0.0, 1e3)),
+            ("hypotheses.max_covariance_norm_m2", h.max_covariance_norm_m2, AboveTo(0.0, 1.0)),
+            ("hypotheses.min_position_variance_m2", h.min_position_variance_m2, Closed(0.0, 1e-2)),
+            ("hypotheses.min_height_toes", n(h.min_height_toes), Closed(1.0, 3.0)),
+            ("hypotheses.max_height_spread_m", h.max_height_spread_m, AboveTo(0.0, 1.0)),
+            ("hypotheses.min_height_variance_m2", h.min_height_variance_m2, Closed(0.0, 1e-2)),
+            ("hypotheses.max_triangle_side_m", h.max_triangle_side_m, AboveTo(0.0, 1.0)),
+            ("hypotheses.min_separation_m", h.min_separation_m, Closed(0.0, 1.0)),
+            ("hypotheses.max_shared_blobs", n(h.max_shared_blobs), Closed(0.0, 3.0)),
+            ("hypotheses.max_blobs_per_camera", n(h.max_blobs_per_camera), Closed(1.0, 10_000.0)),
+            ("hypotheses.base_refine_length_m", h.base_refine_length_m, Closed(0.0, 0.5)),
+            ("hypotheses.base_refine_halfwidth_m", h.base_refine_halfwidth_m, Closed(0.0, 0.1)),
+            ("hypotheses.base_refine_back_m", h.base_refine_back_m, Closed(0.0, 0.1)),
+            ("hypotheses.max_unrefined_triangle_side_m", h.max_unrefined_triangle_side_m, AboveTo(0.0, 1.0)),
+            ("hypotheses.base_refine_iterations", n(h.base_refine_iterations), Closed(0.0, 100.0)),
+            ("hypotheses.base_refine_min_px", n(h.base_refine_min_px), Closed(0.0, 1e6)),
+            ("flow.m_per_px", f.m_per_px, Closed(5e-4, 0.02)),
+            ("flow.grid_cols", n(f.grid_cols), Closed(1.0, 100.0)),
+            ("flow.grid_rows", n(f.grid_rows), Closed(1.0, 100.0)),
+            ("flow.pyramid_levels", n(f.pyramid_levels), Closed(0.0, 8.0)),
+            ("flow.min_eigen_threshold", f.min_eigen_threshold, Closed(0.0, 1.0)),
+            ("flow.min_tracked_points", n(f.min_tracked_points), Closed(1.0, n(f.grid_cols.saturating_mul(f.grid_rows)).max(1.0))),
+            ("flow.min_motion_variance_m2", f.min_motion_variance_m2, Closed(0.0, 1e-2)),
+            ("tracking.height_process_variance_m2", t.height_process_variance_m2, Closed(0.0, 1e-2)),
+            ("tracking.gate_mahalanobis_sq", t.gate_mahalanobis_sq, AboveTo(0.0, 1e4)),
+            ("tracking.max_position_sigma_m", t.max_position_sigma_m, AboveTo(0.0, 1.0)),
+            ("tracking.min_track_length", f64::from(t.min_track_length), Closed(1.0, 1000.0)),
+            ("tracking.forget_x_m", t.forget_x_m, Closed(-10.0, 3.0)),
+            ("decision.min_height_m", d.min_height_m, Closed(0.0, 1.0)),
+        ];
+        for (key, value, bound) in checks {
+            if !bound.holds(value) {
+                return Err(ConfigError { key: key.into(), value: value.to_string(), reason: bound.describe() });
+            }
+        }
+        for (key, value, bound) in [
+            ("decision.max_height_m", d.max_height_m, AboveTo(d.min_height_m, 1.0)),
+            ("decision.cut_height_m", d.cut_height_m, AboveTo(0.0, 0.2)),
+        ] {
+            if !bound.holds(value) {
+                return Err(ConfigError { key: key.into(), value: value.to_string(), reason: bound.describe() });
+            }
+        }
+        let pixels = |m_per_px: f64| ((g.x_max_m - g.x_min_m) / m_per_px).ceil() * ((g.y_max_m - g.y_min_m) / m_per_px).ceil();
+        for (key, m_per_px) in [("ground.m_per_px", g.m_per_px), ("flow.m_per_px", f.m_per_px)] {
+            let px = pixels(m_per_px);
+            if px > MAX_GROUND_PIXELS {
+                return Err(ConfigError {
+                    key: key.into(),
+                    value: m_per_px.to_string(),
+                    reason: format!(
+                        "the region {:.2} m x {:.2} m would be a grid of {px:.3e} pixels, about {:.1} GB per map; the limit is {MAX_GROUND_PIXELS:.1e} pixels: coarsen {key} or shrink the region",
+                        g.x_max_m - g.x_min_m,
+                        g.y_max_m - g.y_min_m,
+                        px * 4.0 / 1e9
+                    ),
+                });
+            }
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::expect_used)]
+    use super::*;
+
+    /// The defaults pass; each key set just outside its range (or to NaN) is refused,
+    /// naming that key; a region at 0.1 mm over 3 m x 6 m is refused by its pixel count.
+    #[test]
+    fn every_range_is_checked_and_named() {
+        assert_eq!(PipelineConfig::default().validate(), Ok(()));
+        type Edit = fn(&mut PipelineConfig);
+        let cases: [(&str, Edit); 13] = [
+            ("probability.gamma", |c| c.probability.gamma = f64::NAN),
+            ("probability.principal_axis", |c| c.probability.principal_axis = 3),
+            ("ground.x_max_m", |c| c.ground.x_max_m = c.ground.x_min_m),
+            ("hypotheses.probability_threshold", |c| c.hypotheses.probability_threshold = 7.0),
+            ("hypotheses.probability_threshold", |c| c.hypotheses.probability_threshold = f64::NAN),
+            ("hypotheses.min_height_toes", |c| c.hypotheses.min_height_toes = 0),
+            ("flow.grid_cols", |c| c.flow.grid_cols = 0),
+            ("flow.min_tracked_points", |c| c.flow.min_tracked_points = 41),
+            // Found by the fuzzer: the product of the grid's sides overflowed.
+            ("flow.grid_cols", |c| (c.flow.grid_cols, c.flow.grid_rows) = (usize::MAX, usize::MAX)),
+            ("tracking.min_track_length", |c| c.tracking.min_track_length = 0),
+            ("decision.max_height_m", |c| c.decision.max_height_m = 0.1),
+            ("decision.cut_height_m", |c| c.decision.cut_height_m = f64::INFINITY),
+            ("ground.m_per_px", |c| c.ground = GroundConfig { x_min_m: -3.0, x_max_m: 3.0, y_min_m: -3.0, y_max_m: 3.0, m_per_px: 1e-4 }),
+        ];
+        for (key, edit) in cases {
+            let mut c = PipelineConfig::default();
+            edit(&mut c);
+            let e = c.validate().expect_err(key);
+            assert_eq!(e.key, key, "{e}");
+        }
+    }
+}

@@ -84,7 +84,10 @@ impl PerceiveOptions {
 /// [`OfflineError::Io`], [`OfflineError::Config`].
 pub fn load_config(path: &Path) -> Result<PipelineConfig, OfflineError> {
     let text = std::fs::read_to_string(path).map_err(|e| io_err(path, e))?;
-    toml::from_str(&text).map_err(|e| OfflineError::Config { path: path.display().to_string(), message: e.to_string() })
+    let config: PipelineConfig =
+        toml::from_str(&text).map_err(|e| OfflineError::Config { path: path.display().to_string(), message: e.to_string() })?;
+    config.validate().map_err(|e| OfflineError::Config { path: path.display().to_string(), message: e.to_string() })?;
+    Ok(config)
 }
 
 /// A track in `tracks.json` (the shared [`TrackRecord`]; the name is kept for callers).
@@ -201,7 +204,7 @@ pub fn timing_summary(all: &[StageTimings]) -> TimingJson {
 /// Fatal problems only ([`OfflineError`]); unreadable frames are reported in
 /// [`PerceiveReport::failures`] and skipped.
 pub fn perceive_folder(opts: &PerceiveOptions) -> Result<PerceiveReport, OfflineError> {
-    let calib = Calibration::from_file(&opts.calib_path)?;
+    let calib = Calibration::load(&opts.calib_path)?;
     let mut pipeline = Pipeline::new(&calib, opts.config.clone())?;
     let frames = list_frames(&opts.images_dir)?;
     if frames.is_empty() {

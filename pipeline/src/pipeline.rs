@@ -35,13 +35,19 @@ pub enum PipelineError {
         /// Cameras.
         want: usize,
     },
+    /// Two cameras of the calibration share a name (their images could not be told apart).
+    #[error("the calibration has two cameras named `{0}`")]
+    DuplicateCamera(String),
+    /// A configuration value out of its range.
+    #[error(transparent)]
+    Config(#[from] crate::config::ConfigError),
     /// Stage 1.
-    #[error("camera {camera}: probability map: {source}")]
+    #[error("camera {camera}: probability map: {cause}")]
     Probability {
         /// Camera name.
         camera: String,
-        /// Cause.
-        source: ProbabilityError,
+        /// Cause (in the message, not a `source()`, so that a printed chain says it once).
+        cause: ProbabilityError,
     },
     /// Stage 2.
     #[error(transparent)]
@@ -195,8 +201,15 @@ impl Pipeline {
     /// Builds the pipeline: validates the camera count, builds the grids and the warp maps.
     ///
     /// # Errors
-    /// [`PipelineError::CameraCount`], [`PipelineError::Ground`] (bad region, region not in view).
+    /// [`PipelineError::Config`] (a value out of range), [`PipelineError::CameraCount`],
+    /// [`PipelineError::Ground`] (region not in view).
     pub fn new(calibration: &Calibration, config: PipelineConfig) -> Result<Self, PipelineError> {
+        config.validate()?;
+        for (i, c) in calibration.cameras.iter().enumerate() {
+            if calibration.cameras[..i].iter().any(|o| o.name == c.name) {
+                return Err(PipelineError::DuplicateCamera(c.name.clone()));
+            }
+        }
         let grid = GroundGrid::new(&config.ground)?;
         let g = &config.ground;
         let flow_grid = GroundGrid::from_bounds(g.x_min_m, g.x_max_m, g.y_min_m, g.y_max_m, config.flow.m_per_px)?;
@@ -365,7 +378,7 @@ impl Pipeline {
             .into_par_iter()
             .map(|i| {
                 let wm = &self.warp[i];
-                let err = |source| PipelineError::Probability { camera: self.cameras[i].name.clone(), source };
+                let err = |cause| PipelineError::Probability { camera: self.cameras[i].name.clone(), cause };
                 let model = ColourModel::fit(images[i], wm.crop, pcfg).map_err(err)?;
                 let mut buf = std::mem::take(&mut *self.buffers[i].lock().map_err(|_| PipelineError::Poisoned)?);
                 buf.resize(wm.crop.2 as usize * wm.crop.3 as usize, 0);

@@ -84,12 +84,27 @@ impl Camera {
         if self.width == 0 || self.height == 0 {
             return Err(CalibError::BadValue { camera, message: "width and height must be > 0".into() });
         }
-        let all_finite = self.k.iter().chain(self.rig_from_camera.iter()).all(|v| v.is_finite())
-            && [self.distortion.k1, self.distortion.k2, self.distortion.p1, self.distortion.p2, self.distortion.k3]
-                .iter()
-                .all(|v| v.is_finite());
-        if !all_finite {
-            return Err(CalibError::BadValue { camera, message: "non-finite value".into() });
+        if self.width > 16384 || self.height > 16384 {
+            return Err(CalibError::BadValue {
+                camera,
+                message: format!("width {} x height {} px: each must be in [1, 16384] px", self.width, self.height),
+            });
+        }
+        // Name the first non-finite entry by its key in the file.
+        let d = &self.distortion;
+        let entries = (0..3)
+            .flat_map(|r| (0..3).map(move |c| (format!("k[{r}][{c}]"), (r, c))))
+            .map(|(key, (r, c))| (key, self.k[(r, c)]))
+            .chain(
+                (0..4)
+                    .flat_map(|r| (0..4).map(move |c| (r, c)))
+                    .map(|(r, c)| (format!("rig_from_camera[{r}][{c}]"), self.rig_from_camera[(r, c)])),
+            )
+            .chain([d.k1, d.k2, d.p1, d.p2, d.k3].into_iter().enumerate().map(|(i, v)| (format!("distortion[{i}]"), v)));
+        for (key, v) in entries {
+            if !v.is_finite() {
+                return Err(CalibError::BadValue { camera, message: format!("`{key}` = {v} is not a finite number") });
+            }
         }
         let k = &self.k;
         let is_intrinsic = k[(1, 0)] == 0.0 && k[(2, 0)] == 0.0 && k[(2, 1)] == 0.0 && (k[(2, 2)] - 1.0).abs() < 1e-12;

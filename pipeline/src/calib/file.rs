@@ -39,16 +39,24 @@ struct CalibToml {
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum FloatStyle {
     /// Rust's `Display`: the shortest decimal that reads back as the value, integers
-    /// without a fraction (`1014`, `0`, `-0.45`), as `harvest-twin render` writes.
+    /// without a fraction (`1014`, `0`, `-0.45`), as `harvest-twin render` writes;
+    /// integral values of 2^63 and more in `Debug` spelling (`1e300`), which TOML reads
+    /// as a float.
     Plain,
     /// Rust's `Debug`: the same digits, integers with `.0` and very small or large
     /// values in exponent form (`1014.0`, `1e-7`), as `harvest-twin calibrate` writes.
     Debug,
 }
 
+/// Integral values from here on are written in exponent form by [`FloatStyle::Plain`]:
+/// 2^63, past which TOML's 64-bit integers cannot hold them.
+const PLAIN_INTEGER_LIMIT: f64 = 9_223_372_036_854_775_808.0;
+
 impl FloatStyle {
     fn fmt(self, v: f64) -> String {
         match self {
+            // An integral value past i64 would be spelt as a TOML integer that overflows.
+            Self::Plain if v.fract() == 0.0 && v.abs() >= PLAIN_INTEGER_LIMIT => format!("{v:?}"),
             Self::Plain => format!("{v}"),
             Self::Debug => format!("{v:?}"),
         }
@@ -70,8 +78,8 @@ impl Calibration {
     /// [`CalibError::Io`] when the file cannot be read, otherwise [`CalibError::File`]
     /// holding the error of [`Calibration::from_toml_str`] (which names the camera or key).
     pub fn load(path: &Path) -> Result<Self, CalibError> {
-        let text = std::fs::read_to_string(path).map_err(|source| CalibError::Io { path: path.display().to_string(), source })?;
-        Self::from_toml_str(&text).map_err(|e| CalibError::File { path: path.display().to_string(), source: Box::new(e) })
+        let text = std::fs::read_to_string(path).map_err(|cause| CalibError::Io { path: path.display().to_string(), cause })?;
+        Self::from_toml_str(&text).map_err(|e| CalibError::File { path: path.display().to_string(), cause: Box::new(e) })
     }
 
     /// Reads and validates a calibration file, with the errors of [`Calibration::from_toml_str`]
@@ -81,7 +89,7 @@ impl Calibration {
     /// # Errors
     /// [`CalibError::Io`] when the file cannot be read, otherwise as [`Calibration::from_toml_str`].
     pub fn from_file(path: &Path) -> Result<Self, CalibError> {
-        let text = std::fs::read_to_string(path).map_err(|source| CalibError::Io { path: path.display().to_string(), source })?;
+        let text = std::fs::read_to_string(path).map_err(|cause| CalibError::Io { path: path.display().to_string(), cause })?;
         Self::from_toml_str(&text)
     }
 
@@ -101,6 +109,13 @@ impl Calibration {
             }
             None => Rig::default(),
         };
+        for (key, value) in [("bar_height_m", rig.bar_height_m), ("baseline_m", rig.baseline_m)] {
+            if let Some(v) = value
+                && !(v.is_finite() && v > 0.0)
+            {
+                return Err(CalibError::Parse { what: "rig".into(), message: format!("`rig.{key}` = {v} must be a finite length > 0 m") });
+            }
+        }
         let cameras = file.camera.into_iter().enumerate().map(|(i, value)| camera_from_toml(i, value)).collect::<Result<_, _>>()?;
         Ok(Self { cameras, rig })
     }
@@ -134,7 +149,7 @@ impl Calibration {
     /// # Errors
     /// [`CalibError::Io`] naming the file.
     pub fn write(&self, path: &Path, header: &[&str]) -> Result<(), CalibError> {
-        std::fs::write(path, self.to_toml(header)).map_err(|source| CalibError::Io { path: path.display().to_string(), source })
+        std::fs::write(path, self.to_toml(header)).map_err(|cause| CalibError::Io { path: path.display().to_string(), cause })
     }
 
     /// The `[[camera]]` tables only, in [`FloatStyle::Debug`] (no header, no `[rig]`): the

@@ -20,20 +20,22 @@ use serde::{Deserialize, Serialize};
 #[derive(Debug, thiserror::Error)]
 pub enum CalibError {
     /// An error in a calibration file ([`Calibration::load`]): the file and the error.
-    #[error("calibration file {path}: {source}")]
+    // The cause is part of the message, not a `source()`: an error chain printed whole
+    // (anyhow's `{:#}`) would say it twice.
+    #[error("calibration file {path}: {cause}")]
     File {
         /// The file.
         path: String,
         /// What is wrong in it (names the camera or key).
-        source: Box<CalibError>,
+        cause: Box<CalibError>,
     },
     /// The file could not be read.
-    #[error("cannot read calibration file {path}: {source}")]
+    #[error("cannot read calibration file {path}: {cause}")]
     Io {
         /// The file.
         path: String,
         /// The cause.
-        source: std::io::Error,
+        cause: std::io::Error,
     },
     /// The file is not valid TOML, or a camera table or the `[rig]` table is malformed.
     #[error("calibration {what}: {message}")]

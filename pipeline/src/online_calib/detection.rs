@@ -86,7 +86,7 @@ fn detect_one(i: usize, img: &GrayImage, cam: &Camera, cfg: &OnlineCalibConfig) 
         return Err(OnlineCalibError::BlankImage { camera: i, std });
     }
     let eq = clahe(img, cfg.clahe_clip_limit, cfg.clahe_tiles)?;
-    let (kps, desc) = akaze::detect_and_describe(&eq, &cfg.akaze).map_err(|source| OnlineCalibError::Features { camera: i, source })?;
+    let (kps, desc) = akaze::detect_and_describe(&eq, &cfg.akaze).map_err(|cause| OnlineCalibError::Features { camera: i, cause })?;
     if kps.len() < cfg.min_features {
         return Err(OnlineCalibError::TooFewFeatures { camera: i, found: kps.len(), required: cfg.min_features });
     }

@@ -21,12 +21,12 @@ pub enum OnlineCalibError {
         std: f64,
     },
     /// AKAZE failed.
-    #[error("camera {camera}: {source}")]
+    #[error("camera {camera}: {cause}")]
     Features {
         /// Camera index.
         camera: usize,
-        /// The detector's error.
-        source: akaze::AkazeError,
+        /// The detector's error (in the message, not a `source()`).
+        cause: akaze::AkazeError,
     },
     /// Too few features in an image.
     #[error("camera {camera}: {found} features, need {required}")]
