@@ -217,11 +217,12 @@ impl BedParams {
         Err(SceneError::TooLarge {
             key: key.to_owned(),
             message: format!(
-                "this bed ({} m x {} m) would hold {count:.2e} {what} and need about {} of memory; the limit is {} (shorten bed.length_m or coarsen {key})",
+                "this bed ({} m x {} m) would hold {count:.2e} {what} and need about {} of memory; the limit is {} ({})",
                 self.length_m,
                 self.width_m,
                 crate::human_bytes(bytes),
-                crate::human_bytes(crate::MAX_BED_BYTES)
+                crate::human_bytes(crate::MAX_BED_BYTES),
+                if key == "bed.length_m" { "shorten bed.length_m".to_owned() } else { format!("shorten bed.length_m or change {key}") }
             ),
         })
     }
