@@ -75,6 +75,11 @@ fn load_grey(path: &Path) -> Result<image::GrayImage> {
 fn load_prior_and_config(a: &CalibrateOptions) -> Result<(Calibration, OnlineCalibConfig)> {
     let prior_text = std::fs::read_to_string(&a.prior).with_context(|| format!("cannot read prior {}", a.prior.display()))?;
     let prior = Calibration::from_toml_str(&prior_text).with_context(|| format!("prior {}", a.prior.display()))?;
+    for (i, c) in prior.cameras.iter().enumerate() {
+        if prior.cameras[..i].iter().any(|o| o.name == c.name) {
+            bail!("prior {}: two cameras are named `{}` (their images could not be told apart)", a.prior.display(), c.name);
+        }
+    }
     let mut cfg = match &a.config {
         Some(p) => {
             let text = std::fs::read_to_string(p).with_context(|| format!("cannot read config {}", p.display()))?;
@@ -120,6 +125,20 @@ fn load_images(a: &CalibrateOptions, prior: &Calibration, used: &[(u64, PathBuf)
     for (_, dir) in used {
         let p: Vec<PathBuf> = prior.cameras.iter().map(|c| dir.join(format!("{}.png", c.name))).collect();
         let grey = p.iter().map(|p| load_grey(p)).collect::<Result<Vec<_>>>()?;
+        for ((img, path), cam) in grey.iter().zip(&p).zip(&prior.cameras) {
+            if (img.width(), img.height()) != (cam.width, cam.height) {
+                bail!(
+                    "image {} is {} x {} px, but camera {} of the prior {} is {} x {} px: use a prior of the images' resolution",
+                    path.display(),
+                    img.width(),
+                    img.height(),
+                    cam.name,
+                    a.prior.display(),
+                    cam.width,
+                    cam.height
+                );
+            }
+        }
         let n = grey.len();
         images.push(grey.try_into().map_err(|_| anyhow::anyhow!("prior {}: {n} cameras, the calibration needs 3", a.prior.display()))?);
         paths.extend(p);

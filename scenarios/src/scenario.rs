@@ -8,6 +8,10 @@ use render::{CameraParams, LightingParams};
 use scenes::{BedParams, TractorParams};
 use serde::{Deserialize, Serialize};
 
+/// The longest run a scenario may ask for (`run.duration_s`), seconds: an hour of
+/// simulated time is 108 000 frames at 30 Hz.
+pub const MAX_DURATION_S: f32 = 3600.0;
+
 /// Run settings (`[run]`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -258,9 +262,9 @@ impl Scenario {
             return Err(format!("invalid value for `run.calibration_window`: {} (must be in 1..=1000 updates)", r.calibration_window));
         }
         if let Some(d) = self.run.duration_s
-            && !(d > 0.0 && d.is_finite())
+            && !(d > 0.0 && d <= MAX_DURATION_S)
         {
-            return Err(format!("invalid value for `run.duration_s`: {d} (must be > 0 s)"));
+            return Err(format!("invalid value for `run.duration_s`: {d} (must be in (0, {MAX_DURATION_S}] s)"));
         }
         // A start beyond the bed's end (or far before its start) can only be a mistake:
         // the cameras would see no bed.
@@ -274,6 +278,7 @@ impl Scenario {
         self.robot.validate().map_err(|e| e.to_string())?;
         self.physics.validate().map_err(|e| e.to_string())?;
         self.oracle.validate().map_err(|e| e.to_string())?;
+        self.pipeline.validate().map_err(|e| format!("invalid value for `pipeline.{}`: {} ({})", e.key, e.value, e.reason))?;
         self.gate.validate()?;
         Ok(())
     }
@@ -282,12 +287,26 @@ impl Scenario {
     /// viewed region (up to 0.85 m ahead of the bar) has passed the end of the bed.
     #[must_use]
     pub fn duration_s(&self) -> f32 {
-        self.run.duration_s.unwrap_or_else(|| (self.bed.length_m + 0.25 - self.tractor.start_x_m) / self.tractor.speed_m_per_s)
+        self.run.duration_s.unwrap_or_else(|| self.pass_duration_s())
+    }
+
+    /// Time until the cameras' viewed region has passed the end of the bed, seconds
+    /// (the pass without `run.duration_s`).
+    #[must_use]
+    pub fn pass_duration_s(&self) -> f32 {
+        (self.bed.length_m + 0.25 - self.tractor.start_x_m) / self.tractor.speed_m_per_s
     }
 
     /// Number of camera frames in a pass.
     #[must_use]
     pub fn frame_count(&self) -> usize {
         (self.duration_s() * self.run.camera_rate_hz).floor() as usize + 1
+    }
+
+    /// Number of camera frames until the cameras have passed the bed (the most a render
+    /// can show of it).
+    #[must_use]
+    pub fn pass_frame_count(&self) -> usize {
+        (self.pass_duration_s() * self.run.camera_rate_hz).floor() as usize + 1
     }
 }

@@ -16,7 +16,7 @@ fn small_config(samples: usize) -> DatasetConfig {
 }
 
 fn generate(cfg: &DatasetConfig, out: &Path, shard: (usize, usize), limit: Option<usize>) {
-    run(&DatasetRun { config: cfg, out, shard, progress: false, limit }).unwrap();
+    run(&DatasetRun { config: cfg, out, shard, progress: false, limit, force: false }).unwrap();
 }
 
 fn tmp(name: &str) -> PathBuf {
@@ -81,7 +81,7 @@ fn same_config_and_seed_give_the_same_bytes_and_resume_loses_nothing() {
         assert!(da == db, "{na} differs between an uninterrupted and a resumed run");
     }
     // A third run finds everything finished and writes nothing new.
-    let s = run(&DatasetRun { config: &cfg, out: &b, shard: (0, 1), progress: false, limit: None }).unwrap();
+    let s = run(&DatasetRun { config: &cfg, out: &b, shard: (0, 1), progress: false, limit: None, force: false }).unwrap();
     assert_eq!((s.written, s.skipped), (0, 4));
     let _ = (std::fs::remove_dir_all(&a), std::fs::remove_dir_all(&b));
 }
@@ -97,7 +97,7 @@ fn a_manifest_line_torn_by_a_crash_is_cut_and_the_sample_redone_once() {
     assert_eq!(lines.len(), 2);
     // Killed while appending sample 1's line: half of it on disk, no newline.
     std::fs::write(&manifest, format!("{}\n{}", lines[0], &lines[1][..lines[1].len() / 2])).unwrap();
-    let resume = || run(&DatasetRun { config: &cfg, out: &out, shard: (0, 1), progress: false, limit: None }).unwrap();
+    let resume = || run(&DatasetRun { config: &cfg, out: &out, shard: (0, 1), progress: false, limit: None, force: false }).unwrap();
     let s = resume();
     assert_eq!((s.written, s.skipped), (2, 1), "sample 1 is redone");
     // The next resume reads every line: a record appended onto the torn one would stop it.

@@ -32,7 +32,16 @@ fn sweep_file(dir: &Path, name: &str, body: &str) -> PathBuf {
 const SMALL: &str = "seeds = [1, 2]\n[set]\n\"bed.length_m\" = 1.5\n[[vary]]\nkey = \"tractor.speed_m_per_s\"\nvalues = [0.5, 1.0, 1.5]\n";
 
 fn opts(sweep: &Path, out: &Path) -> SweepOptions {
-    SweepOptions { sweep: sweep.to_owned(), out: out.to_owned(), jobs: 2, shard: (0, 1), max_runs: None, progress: false, quick: false }
+    SweepOptions {
+        sweep: sweep.to_owned(),
+        out: out.to_owned(),
+        jobs: 2,
+        shard: (0, 1),
+        max_runs: None,
+        progress: false,
+        quick: false,
+        force: false,
+    }
 }
 
 /// The records of a folder as JSON, sorted by run, without wall-clock figures.

@@ -5,6 +5,7 @@ use std::path::PathBuf;
 use anyhow::Result;
 
 use crate::calibrate::CalibrateOptions;
+use crate::io::out_dir::{Kind, Staged};
 
 /// Arguments of `harvest-twin calibrate`.
 #[derive(clap::Args)]
@@ -31,6 +32,10 @@ pub struct CalibrateArgs {
     /// unknown keys are errors).
     #[arg(long)]
     pub config: Option<PathBuf>,
+    /// Replace an output folder that holds another command's output, other files, or
+    /// this command's own input (refused otherwise).
+    #[arg(long)]
+    pub force: bool,
 }
 
 /// Runs the calibration and prints a summary.
@@ -38,17 +43,21 @@ pub struct CalibrateArgs {
 /// # Errors
 /// As [`crate::calibrate::run`].
 pub fn run(a: &CalibrateArgs) -> Result<()> {
+    let mut inputs: Vec<&std::path::Path> = vec![&a.images, &a.prior];
+    inputs.extend(a.config.as_deref());
+    let staged = Staged::begin(&a.out, Kind::Calibrate, &inputs, a.force)?;
     let opts = CalibrateOptions {
         images: a.images.clone(),
         prior: a.prior.clone(),
-        out: a.out.clone(),
+        out: staged.dir().to_owned(),
         frame: a.frame,
         timesteps: a.timesteps,
         config: a.config.clone(),
     };
     let s = crate::calibrate::run(&opts)?;
+    staged.commit()?;
     let report = &s.report;
-    println!(
+    crate::outln!(
         "calibrated frame {:06} ({} timesteps): {} views, {} tracks, {} residuals, RMSE {:.3} -> {:.3} px, {:.1} ms; features {:?}, matches {:?} -> {}",
         s.frame,
         s.timesteps,

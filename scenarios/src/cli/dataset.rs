@@ -11,14 +11,15 @@ use crate::dataset::{DatasetConfig, DatasetRun};
 pub struct DatasetArgs {
     /// Dataset configuration (TOML), e.g. scenarios/dataset.toml.
     config: PathBuf,
-    /// Output folder (created if missing; a re-run resumes, skipping finished samples).
+    /// Output folder (created if missing; a re-run with the same configuration resumes,
+    /// skipping finished samples; one of another configuration is refused).
     #[arg(long)]
     out: PathBuf,
     /// Number of samples (overrides the config's `samples`).
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     samples: Option<usize>,
     /// Dataset seed (overrides the config's `seed`).
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     seed: Option<u64>,
     /// Only this deterministic slice K/N of the samples (K in 0..N), for job arrays;
     /// `auto` or `auto/N` takes K (and N) from a Slurm array or a Kubernetes Indexed Job.
@@ -30,6 +31,10 @@ pub struct DatasetArgs {
     /// No progress bar.
     #[arg(long)]
     quiet: bool,
+    /// Start over in a folder that holds a dataset of another configuration, another
+    /// command's output or other files (refused otherwise).
+    #[arg(long)]
+    force: bool,
 }
 
 /// Generates (or resumes) the dataset and prints a summary.
@@ -47,8 +52,7 @@ pub fn run(a: &DatasetArgs) -> Result<()> {
     }
     cfg.formats.mcap |= a.mcap;
     cfg.validate().map_err(|m| anyhow::anyhow!("{}: {m}", a.config.display()))?;
-    super::args::create_out(&a.out)?;
-    let s = crate::dataset::run(&DatasetRun { config: &cfg, out: &a.out, shard, progress: !a.quiet, limit: None })?;
+    let s = crate::dataset::run(&DatasetRun { config: &cfg, out: &a.out, shard, progress: !a.quiet, limit: None, force: a.force })?;
     crate::outln!(
         "dataset: {} samples written, {} already there, {:.1} s ({:.2} samples/s) -> {}",
         s.written,

@@ -5,7 +5,6 @@
 use anyhow::Result;
 use clap::{Parser, Subcommand};
 
-mod args;
 pub mod bench;
 pub mod calibrate;
 pub mod dataset;

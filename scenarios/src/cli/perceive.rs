@@ -5,6 +5,8 @@ use std::path::PathBuf;
 
 use anyhow::{Context, Result, bail};
 
+use crate::io::out_dir::{Kind, Staged};
+
 /// Arguments of `harvest-twin perceive`.
 #[derive(clap::Args)]
 pub struct PerceiveArgs {
@@ -15,7 +17,8 @@ pub struct PerceiveArgs {
     /// Calibration TOML (e.g. OUT/calibration.toml of `harvest-twin render`).
     #[arg(long)]
     pub calib: PathBuf,
-    /// Output folder: tracks.json and overlays/.
+    /// Output folder: tracks.json and overlays/ (replaced whole when at least one frame
+    /// was processed, left as it was otherwise).
     #[arg(long)]
     pub out: PathBuf,
     /// Frame rate (Hz) when DIR has no times.csv.
@@ -30,6 +33,10 @@ pub struct PerceiveArgs {
     /// No progress bar.
     #[arg(long)]
     pub quiet: bool,
+    /// Replace an output folder that holds another command's output, other files, or
+    /// this command's own input (refused otherwise).
+    #[arg(long)]
+    pub force: bool,
 }
 
 /// Runs the command; prints a summary. Unreadable frames are reported by name and make
@@ -38,16 +45,35 @@ pub struct PerceiveArgs {
 /// # Errors
 /// Bad calibration, config or folders, and any skipped frame.
 pub fn run(a: &PerceiveArgs) -> Result<()> {
+    if !(a.fps.is_finite() && a.fps > 0.0 && a.fps <= 1000.0) {
+        bail!("--fps {}: must be in (0, 1000] Hz", a.fps);
+    }
     let config = match &a.config {
         Some(p) => pipeline::offline::load_config(p)?,
         None => pipeline::PipelineConfig::default(),
     };
-    let mut opts = pipeline::offline::PerceiveOptions::new(a.images.clone(), a.calib.clone(), a.out.clone());
+    let mut inputs: Vec<&std::path::Path> = vec![&a.images, &a.calib];
+    inputs.extend(a.config.as_deref());
+    let staged = Staged::begin(&a.out, Kind::Perceive, &inputs, a.force)?;
+    let mut opts = pipeline::offline::PerceiveOptions::new(a.images.clone(), a.calib.clone(), staged.dir().to_owned());
     opts.fps = a.fps;
     opts.config = config;
     opts.overlay_every = a.overlay_every;
     opts.progress = !a.quiet;
     let report = pipeline::offline::perceive_folder(&opts).with_context(|| format!("perceive {}", a.images.display()))?;
+    if report.frames_ok == 0 {
+        for (i, e) in &report.failures {
+            eprintln!("frame {i}: {e}");
+        }
+        bail!(
+            "none of the {} frames of {} could be processed; {} is left as it was",
+            report.frames_total,
+            a.images.display(),
+            a.out.display()
+        );
+    }
+    staged.commit()?;
+    let tracks_path = a.out.join("tracks.json");
     let t = &report.tracks.timing_ms;
     crate::outln!(
         "perceived {}/{} frames: {} targets, {} valid tracks, median {:.1} ms per timestep -> {}",
@@ -56,7 +82,7 @@ pub fn run(a: &PerceiveArgs) -> Result<()> {
         report.tracks.targets.len(),
         report.tracks.tracks.len(),
         t.per_timestep_median,
-        report.tracks_path.display()
+        tracks_path.display()
     );
     for (name, ms) in &t.per_stage_median {
         crate::outln!("  {name:18} {ms:8.2} ms");
@@ -69,7 +95,7 @@ pub fn run(a: &PerceiveArgs) -> Result<()> {
             "{} of {} frames could not be processed (results of the others are in {})",
             report.failures.len(),
             report.frames_total,
-            report.tracks_path.display()
+            tracks_path.display()
         );
     }
     Ok(())

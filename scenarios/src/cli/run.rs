@@ -6,6 +6,7 @@ use anyhow::Result;
 
 use crate::Scenario;
 use crate::closed_loop::Perception;
+use crate::io::out_dir::{Kind, Staged};
 
 /// Arguments of `harvest-twin run`.
 #[derive(clap::Args)]
@@ -16,11 +17,12 @@ pub struct RunArgs {
     /// cameras (closed loop), or the ground truth (no rendering).
     #[arg(long, value_enum, default_value = "pipeline")]
     perception: Perception,
-    /// Output folder (created if missing).
+    /// Output folder (created if missing; replaced whole when the run completes, left as
+    /// it was when it fails).
     #[arg(long)]
     out: PathBuf,
     /// Seed (overrides the scenario's run.seed).
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     seed: Option<u64>,
     /// Record the closed loop into this MCAP file (Foxglove schemas): camera images,
     /// calibration, transforms with the robot, ground truth, tracks and targets.
@@ -29,6 +31,10 @@ pub struct RunArgs {
     /// No progress bar.
     #[arg(long)]
     quiet: bool,
+    /// Replace an output folder that holds another command's output, other files, or
+    /// this command's own input (refused otherwise).
+    #[arg(long)]
+    force: bool,
 }
 
 /// Runs the scenario, prints a summary and the failed gates.
@@ -40,7 +46,11 @@ pub fn run(a: &RunArgs) -> Result<()> {
     if let Some(seed) = a.seed {
         sc.run.seed = seed;
     }
-    let r = crate::run::run_recorded(&sc, a.perception, &a.out, !a.quiet, a.record.as_deref())?;
+    let staged = Staged::begin(&a.out, Kind::Run, &[&a.scenario], a.force)?;
+    // A recording inside the output folder is written into the staged folder too.
+    let record = a.record.as_deref().map(|p| staged.map(p));
+    let r = crate::run::run_recorded(&sc, a.perception, staged.dir(), !a.quiet, record.as_deref())?;
+    staged.commit()?;
     crate::outln!(
         "`{}` seed {} ({}): success {:.1} % ({} of {}), collateral {:.1} %, harvested damage {:.1} %, {:.2} spears/s; recall {:.1} %, precision {:.1} %; real-time factor {:.2}; economic bar {}",
         r.scenario,

@@ -4,6 +4,7 @@ use std::path::PathBuf;
 
 use anyhow::Result;
 
+use crate::io::out_dir::{Kind, Staged};
 use crate::sweep::{GateFailure, SweepOptions};
 
 /// Arguments of `harvest-twin sweep`.
@@ -30,6 +31,10 @@ pub struct SweepArgs {
     /// No progress bar.
     #[arg(long)]
     quiet: bool,
+    /// Start over in a folder that holds another sweep, another command's output or
+    /// other files (refused otherwise).
+    #[arg(long)]
+    force: bool,
 }
 
 /// Arguments of `harvest-twin sweep-merge`.
@@ -40,6 +45,10 @@ pub struct SweepMergeArgs {
     /// Output folders of the shards.
     #[arg(required = true)]
     dirs: Vec<PathBuf>,
+    /// Replace an output folder that holds another command's output, other files, or
+    /// one of the shards (refused otherwise).
+    #[arg(long)]
+    force: bool,
 }
 
 /// Runs (or resumes) the sweep, prints a summary and the failed gates.
@@ -57,6 +66,7 @@ pub fn run(a: &SweepArgs) -> Result<()> {
         max_runs: a.max_runs,
         progress: !a.quiet,
         quick: a.quick,
+        force: a.force,
     })?;
     crate::outln!(
         "sweep {}: {} runs done, {} skipped (already recorded), {} failed, of {} in shard {}/{}; {:.1} bed-metres in {:.1} s = {:.1} simulated bed-metres per wall-minute ({jobs} jobs) -> {}",
@@ -72,7 +82,7 @@ pub fn run(a: &SweepArgs) -> Result<()> {
         s.bed_m_per_wall_min,
         s.report.display()
     );
-    print_gate_failures(&s.gate_failures)
+    print_failures(&s.gate_failures, &s.run_errors)
 }
 
 /// Merges the shards, prints a summary and the failed gates.
@@ -80,7 +90,11 @@ pub fn run(a: &SweepArgs) -> Result<()> {
 /// # Errors
 /// As [`crate::sweep::merge`]; a failed gate of a recorded run.
 pub fn merge(a: &SweepMergeArgs) -> Result<()> {
-    let s = crate::sweep::merge(&a.out, &a.dirs)?;
+    let inputs: Vec<&std::path::Path> = a.dirs.iter().map(PathBuf::as_path).collect();
+    let staged = Staged::begin(&a.out, Kind::SweepMerge, &inputs, a.force)?;
+    let mut s = crate::sweep::merge(staged.dir(), &a.dirs)?;
+    staged.commit()?;
+    s.report = a.out.join("report.html");
     crate::outln!(
         "sweep-merge: {} of {} runs recorded ({} missing, {} duplicates dropped, {} failed) -> {}",
         s.recorded,
@@ -90,12 +104,19 @@ pub fn merge(a: &SweepMergeArgs) -> Result<()> {
         s.failed,
         s.report.display()
     );
-    print_gate_failures(&s.gate_failures)
+    print_failures(&s.gate_failures, &s.run_errors)
 }
 
-/// Prints each failed gate; an error when there is one.
-fn print_gate_failures(failures: &[GateFailure]) -> Result<()> {
+/// Prints each run that failed with an error and each failed gate; an error when there
+/// is one.
+fn print_failures(failures: &[GateFailure], errors: &[(usize, String, String)]) -> Result<()> {
+    for (run, key, e) in errors {
+        eprintln!("ERROR run {run} ({key}): {e}");
+    }
     if failures.is_empty() {
+        if !errors.is_empty() {
+            anyhow::bail!("{} run(s) failed with an error (recorded in runs.jsonl; a re-run does not repeat them)", errors.len());
+        }
         return Ok(());
     }
     for f in failures {
@@ -107,5 +128,11 @@ fn print_gate_failures(failures: &[GateFailure]) -> Result<()> {
     }
     let runs: std::collections::BTreeSet<usize> = failures.iter().filter(|f| !f.pooled).map(|f| f.run).collect();
     let points: std::collections::BTreeSet<&str> = failures.iter().filter(|f| f.pooled).map(|f| f.key.as_str()).collect();
-    anyhow::bail!("{} gate failure(s): {} run(s), {} pooled point(s)", failures.len(), runs.len(), points.len())
+    anyhow::bail!(
+        "{} gate failure(s): {} run(s), {} pooled point(s); {} run(s) failed with an error",
+        failures.len(),
+        runs.len(),
+        points.len(),
+        errors.len()
+    )
 }

@@ -105,7 +105,7 @@ impl SampleCoco {
     /// The file cannot be written; the error names it.
     pub(crate) fn write(&self, out: &Path, index: usize) -> Result<()> {
         let p = out.join(format!("coco/samples/{index:06}.json"));
-        std::fs::write(&p, serde_json::to_vec(self)?).with_context(|| format!("cannot write {}", p.display()))
+        crate::io::write_atomic(&p, &serde_json::to_vec(self)?)
     }
 }
 
@@ -242,7 +242,7 @@ pub fn finalise(cfg: &DatasetConfig, out: &Path) -> Result<()> {
             "annotations": annotations,
         });
         let p = out.join("coco/annotations.json");
-        std::fs::write(&p, serde_json::to_vec(&coco)?).with_context(|| format!("cannot write {}", p.display()))?;
+        crate::io::write_atomic(&p, &serde_json::to_vec(&coco)?)?;
     }
     if cfg.formats.depth {
         let k = cfg.scene.cameras.intrinsics();
@@ -256,7 +256,7 @@ pub fn finalise(cfg: &DatasetConfig, out: &Path) -> Result<()> {
             "depth_along": "optical axis (camera z); 0 = no surface",
         });
         let p = out.join("depth/intrinsics.json");
-        std::fs::write(&p, serde_json::to_vec_pretty(&intr)?).with_context(|| format!("cannot write {}", p.display()))?;
+        crate::io::write_atomic(&p, &serde_json::to_vec_pretty(&intr)?)?;
     }
     Ok(())
 }

@@ -8,6 +8,10 @@ use serde::{Deserialize, Serialize};
 
 use crate::scenario::Scenario;
 
+/// The most samples one dataset may hold (`samples`, `--samples`): about 6 TB of images
+/// at 1024 x 768.
+pub const MAX_SAMPLES: usize = 1_000_000;
+
 /// A closed range `[min, max]` to draw uniformly from.
 pub type Range = [f32; 2];
 
@@ -207,9 +211,9 @@ impl DatasetConfig {
             ("soil_albedo_scale", r.soil_albedo_scale, 0.0, 5.0),
             ("soil_texture_variation", r.soil_texture_variation, 0.0, 1.0),
             ("soil_moisture", r.soil_moisture, 0.0, 1.0),
-            ("clods_per_m2", r.clods_per_m2, 0.0, 1e4),
-            ("straw_per_m2", r.straw_per_m2, 0.0, 1e4),
-            ("weeds_per_m2", r.weeds_per_m2, 0.0, 1e3),
+            ("clods_per_m2", r.clods_per_m2, 0.0, 2000.0),
+            ("straw_per_m2", r.straw_per_m2, 0.0, 5000.0),
+            ("weeds_per_m2", r.weeds_per_m2, 0.0, 200.0),
             ("spear_colour_scale", r.spear_colour_scale, 0.0, 3.0),
             ("diameter_mean_m", r.diameter_mean_m, 0.002, 0.05),
             ("height_min_m", r.height_min_m, 0.005, 1.0),
@@ -254,8 +258,17 @@ impl DatasetConfig {
         if !(self.bed_length_m >= 1.5 && self.bed_length_m <= 100.0) {
             return Err(format!("invalid value for `bed_length_m`: {} (must be in [1.5, 100] m)", self.bed_length_m));
         }
-        if self.samples == 0 {
-            return Err("invalid value for `samples`: 0 (must be >= 1)".into());
+        if !(1..=MAX_SAMPLES).contains(&self.samples) {
+            let c = &self.scene.cameras;
+            // Three cameras, RGB and depth PNGs (about 3 and 1.5 bytes a pixel) and the id images.
+            let bytes = self.samples as f64 * 3.0 * f64::from(c.width) * f64::from(c.height) * 6.0;
+            return Err(format!(
+                "invalid value for `samples`: {} (must be in 1..={MAX_SAMPLES}; at {}x{} px that many samples would take about {} on disk)",
+                self.samples,
+                c.width,
+                c.height,
+                scenes::human_bytes(bytes)
+            ));
         }
         self.scene.validate()
     }

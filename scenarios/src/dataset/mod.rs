@@ -53,6 +53,9 @@ pub struct DatasetRun<'a> {
     pub progress: bool,
     /// Stop after this many newly written samples (for tests of resumption).
     pub limit: Option<usize>,
+    /// Start over in a folder that holds another configuration's dataset, another
+    /// command's output or other files (refused otherwise).
+    pub force: bool,
 }
 
 /// What a dataset run did.
@@ -68,6 +71,53 @@ pub struct DatasetSummary {
     pub samples_per_s: f64,
 }
 
+/// `DIR/dataset.json`: the configuration a dataset folder was started with, `samples`
+/// aside (a re-run with more samples extends the dataset: sample i depends only on the
+/// seed and i). A folder started with another configuration is refused, or emptied with
+/// `force`.
+fn check_or_write_config(out: &Path, cfg: &DatasetConfig, force: bool, lock: &str) -> Result<()> {
+    let path = out.join("dataset.json");
+    let mut mine = serde_json::to_value(cfg)?;
+    if let Some(m) = mine.as_object_mut() {
+        m.remove("samples");
+    }
+    // Compared as parsed from text on both sides, so that f32 values compare equal.
+    let text = serde_json::to_string_pretty(&mine)? + "\n";
+    let mine: serde_json::Value = serde_json::from_str(&text)?;
+    if path.exists() {
+        let old: serde_json::Value =
+            serde_json::from_slice(&std::fs::read(&path).with_context(|| format!("cannot read {}", path.display()))?)
+                .with_context(|| format!("cannot parse {}", path.display()))?;
+        if old == mine {
+            return Ok(());
+        }
+        if !force {
+            let differs: Vec<String> = match (old.as_object(), mine.as_object()) {
+                (Some(a), Some(b)) => b.keys().filter(|k| a.get(*k) != b.get(*k)).cloned().collect(),
+                _ => vec![],
+            };
+            bail!(
+                "{} holds a dataset of another configuration (differs in: {}); use another --out, or pass --force to start it over",
+                out.display(),
+                if differs.is_empty() { "the file's layout".to_owned() } else { differs.join(", ") }
+            );
+        }
+        crate::io::out_dir::clear(out, lock)?;
+        crate::io::out_dir::InPlace::mark(out, crate::io::out_dir::Kind::Dataset)?;
+    } else if out.join("manifest.jsonl").exists() || out.join("coco").exists() {
+        // A folder from before dataset.json existed: its configuration is unknown.
+        if !force {
+            bail!(
+                "{} holds a dataset whose configuration was not recorded; use another --out, or pass --force to start it over",
+                out.display()
+            );
+        }
+        crate::io::out_dir::clear(out, lock)?;
+        crate::io::out_dir::InPlace::mark(out, crate::io::out_dir::Kind::Dataset)?;
+    }
+    crate::io::write_atomic(&path, text.as_bytes())
+}
+
 /// Generates (or resumes) a dataset.
 ///
 /// # Errors
@@ -80,6 +130,9 @@ pub fn run(opts: &DatasetRun<'_>) -> Result<DatasetSummary> {
         bail!("invalid shard {k}/{n}: K must be in 0..N");
     }
     let out = opts.out;
+    let lock = if n == 1 { ".lock".to_owned() } else { format!(".lock.shard{k}of{n}") };
+    let _claim = crate::io::out_dir::InPlace::open(out, crate::io::out_dir::Kind::Dataset, &lock, &[], opts.force)?;
+    check_or_write_config(out, cfg, opts.force, &lock)?;
     let dirs = [
         out.join("coco/images"),
         out.join("coco/ids"),

@@ -172,10 +172,12 @@ impl Vary {
                 if !(step > 0.0 && step.is_finite()) {
                     return Err(format!("`step` = {step} must be > 0"));
                 }
-                let n = ((b - a) / step + RANGE_END_TOLERANCE).floor() as usize + 1;
-                if n > MAX_RUNS {
-                    return Err(format!("`range` with `step` = {step} gives {n} values (at most {MAX_RUNS})"));
+                // Counted in f64: a huge range would overflow the count in integers.
+                let n = ((b - a) / step + RANGE_END_TOLERANCE).floor() + 1.0;
+                if n > MAX_RUNS as f64 {
+                    return Err(format!("`range` with `step` = {step} gives {n:.3e} values (at most {MAX_RUNS})"));
                 }
+                let n = n as usize;
                 Ok((0..n).map(|i| toml::Value::Float(a + i as f64 * step)).collect())
             }
             (None, Some([a, b]), None, Some(n)) => {

@@ -76,6 +76,9 @@ pub struct SweepOptions {
     pub progress: bool,
     /// Run the sweep file's `[quick]` subset.
     pub quick: bool,
+    /// Start over in a folder that holds another sweep, another command's output or
+    /// other files (refused otherwise).
+    pub force: bool,
 }
 
 /// A failed gate of one run, or of the pooled figures of one parameter point.
@@ -110,18 +113,24 @@ pub struct SweepSummary {
     pub bed_m_per_wall_min: f64,
     /// Failed gates of every recorded run, in run order.
     pub gate_failures: Vec<GateFailure>,
+    /// Recorded runs that failed with an error or a panic: (run index, key, error).
+    pub run_errors: Vec<(usize, String, String)>,
     /// `DIR/report.html`.
     pub report: PathBuf,
 }
 
-/// Writes `DIR/sweep.json`, or checks that the one there is the same sweep.
-fn check_or_write_plan(out: &Path, plan: &Plan) -> Result<()> {
+/// Writes `DIR/sweep.json`, or checks that the one there is the same sweep (with
+/// `force`, a folder of another sweep is emptied and started over).
+fn check_or_write_plan(out: &Path, plan: &Plan, force: bool) -> Result<()> {
     let path = out.join("sweep.json");
     if path.exists() {
         let old = Plan::load(&path)?;
-        if !old.same_sweep(plan) {
+        if !old.same_sweep(plan) && force {
+            crate::io::out_dir::clear(out, ".lock")?;
+            crate::io::out_dir::InPlace::mark(out, crate::io::out_dir::Kind::Sweep)?;
+        } else if !old.same_sweep(plan) {
             bail!(
-                "{} holds another sweep (`{}` from {}, {} runs) than `{}` from {} ({} runs); use another --out",
+                "{} holds another sweep (`{}` from {}, {} runs) than `{}` from {} ({} runs); use another --out, or pass --force to start it over",
                 path.display(),
                 old.name,
                 old.sweep,
@@ -133,6 +142,11 @@ fn check_or_write_plan(out: &Path, plan: &Plan) -> Result<()> {
         }
     }
     write_atomic(&path, (serde_json::to_string_pretty(plan)? + "\n").as_bytes())
+}
+
+/// The recorded runs that failed with an error or a panic, in run order.
+fn run_errors(records: &[RunRecord]) -> Vec<(usize, String, String)> {
+    records.iter().filter_map(|r| r.error.as_ref().map(|e| (r.run, r.key.clone(), e.clone()))).collect()
 }
 
 /// Failed gates of the records, in run order, then those of the pooled points (with
@@ -185,9 +199,9 @@ pub fn run_sweep(opts: &SweepOptions) -> Result<SweepSummary> {
         bail!("invalid shard {k}/{n}: K must be in 0..N");
     }
     let out = &opts.out;
-    std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
+    let _claim = crate::io::out_dir::InPlace::open(out, crate::io::out_dir::Kind::Sweep, ".lock", &[&opts.sweep], opts.force)?;
     let plan = sweep.plan();
-    check_or_write_plan(out, &plan)?;
+    check_or_write_plan(out, &plan, opts.force)?;
     let runs_path = out.join("runs.jsonl");
     let (log, existing) = JsonlLog::<RunRecord>::open(&runs_path)?;
     // A pooled gate is checked once every run of a point is in; a run's record carries
@@ -229,6 +243,7 @@ pub fn run_sweep(opts: &SweepOptions) -> Result<SweepSummary> {
         wall_s,
         bed_m_per_wall_min: if wall_s > 0.0 { bed_m / (wall_s / 60.0) } else { 0.0 },
         gate_failures: gate_failures(&plan, &records),
+        run_errors: run_errors(&records),
         report,
     })
 }
@@ -246,6 +261,8 @@ pub struct MergeSummary {
     pub failed: usize,
     /// Failed gates, in run order.
     pub gate_failures: Vec<GateFailure>,
+    /// Recorded runs that failed with an error or a panic: (run index, key, error).
+    pub run_errors: Vec<(usize, String, String)>,
     /// `OUT/report.html`.
     pub report: PathBuf,
 }
@@ -277,8 +294,7 @@ pub fn merge(out: &Path, dirs: &[PathBuf]) -> Result<MergeSummary> {
     }
     let total = all.len();
     let records = ordered(&plan, all, out)?;
-    std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
-    check_or_write_plan(out, &plan)?;
+    check_or_write_plan(out, &plan, false)?;
     let mut text = String::new();
     for r in &records {
         text.push_str(&serde_json::to_string(r)?);
@@ -292,6 +308,7 @@ pub fn merge(out: &Path, dirs: &[PathBuf]) -> Result<MergeSummary> {
         duplicates: total - records.len(),
         failed: records.iter().filter(|r| r.error.is_some()).count(),
         gate_failures: gate_failures(&plan, &records),
+        run_errors: run_errors(&records),
         report,
     })
 }

@@ -70,7 +70,8 @@ fn record_run(run: &Run, sweep_gate: &Gate, simulate: impl FnOnce() -> Result<se
         Err(p) => (None, Some(format!("panicked: {}", panic_message(p.as_ref())))),
     };
     let gates_failed = match (&report, &error) {
-        (_, Some(e)) => vec![format!("the run failed: {e}")],
+        // A run that failed has no figures to gate: its error is reported as such.
+        (_, Some(_)) => vec![],
         (Some(v), None) => {
             let mut f: Vec<String> = sweep_gate.failures(v).into_iter().map(|m| format!("sweep {m}")).collect();
             f.extend(run.scenario.gate.failures(v).into_iter().map(|m| format!("scenario {m}")));
@@ -107,9 +108,10 @@ mod tests {
         let r = record_run(&run, &gate, || Err(anyhow!("bed generation failed")));
         assert_eq!((r.run, r.report.is_none()), (3, true));
         assert_eq!(r.error.as_deref(), Some("bed generation failed"));
-        assert_eq!(r.gates_failed, ["the run failed: bed generation failed"]);
+        assert!(r.gates_failed.is_empty(), "an error is not a gate failure: {:?}", r.gates_failed);
         let r = record_run(&run, &gate, || panic!("boom"));
         assert_eq!(r.error.as_deref(), Some("panicked: boom"));
+        assert!(r.gates_failed.is_empty(), "{:?}", r.gates_failed);
         assert_eq!(r.params["k"], 1);
         let report = serde_json::json!({"harvest": {"success_rate": 0.5, "collateral_damage_rate": 0.1}});
         let r = record_run(&run, &gate, || Ok(report.clone()));
