@@ -1,0 +1,394 @@
+//! Property tests of the scenario crate's file readers: scenario files
+//! (`Scenario::from_toml`, `Scenario::load`), sweep files (`Sweep::load`,
+//! `Sweep::load_subset`) and dataset configurations (`DatasetConfig::load`), on arbitrary
+//! text and on mutations of the shipped files (a number replaced by NaN, an infinity, a
+//! huge or a negative value; a line deleted; the file truncated; a table duplicated; a
+//! byte flipped). Each call must return; an error must name the file; an accepted file
+//! must validate again and hold only finite numbers. Seeds are fixed, so a failure
+//! repeats run to run. The mutations are those of `pipeline/tests/fuzz_parsers.rs`.
+#![allow(clippy::unwrap_used, clippy::expect_used, missing_docs)]
+
+use proptest::prelude::*;
+use proptest::sample::Index;
+use proptest::test_runner::{Config as ProptestConfig, RngSeed};
+use scenarios::Scenario;
+use scenarios::dataset::DatasetConfig;
+use scenarios::sweep::Sweep;
+use std::path::{Path, PathBuf};
+
+fn config(cases: u32, seed: u64) -> ProptestConfig {
+    ProptestConfig { cases, failure_persistence: None, rng_seed: RngSeed::Fixed(seed), ..ProptestConfig::default() }
+}
+
+/// Values a number of a valid file is replaced with: the non-finite ones, the extremes of
+/// f64 and of the integer types, zero, negative and tiny values.
+const REPLACEMENTS: [&str; 14] = [
+    "nan",
+    "inf",
+    "-inf",
+    "+inf",
+    "1e300",
+    "-1e300",
+    "1e-300",
+    "0",
+    "-0.0",
+    "-1",
+    "9223372036854775807",
+    "-9223372036854775808",
+    "18446744073709551616",
+    "99999999999999999999999999",
+];
+
+/// One edit of a file.
+#[derive(Debug, Clone)]
+enum Mutation {
+    /// Replace the n-th number with one of [`REPLACEMENTS`].
+    Number(Index, usize),
+    /// Delete the n-th line.
+    DeleteLine(Index),
+    /// Cut the file at a byte.
+    Truncate(Index),
+    /// Append a copy of the n-th `[table]` (header to the next header).
+    DuplicateTable(Index),
+    /// XOR a byte with a mask.
+    FlipByte(Index, u8),
+}
+
+fn mutation() -> impl Strategy<Value = Mutation> {
+    prop_oneof![
+        4 => (any::<Index>(), 0..REPLACEMENTS.len()).prop_map(|(i, r)| Mutation::Number(i, r)),
+        1 => any::<Index>().prop_map(Mutation::DeleteLine),
+        1 => any::<Index>().prop_map(Mutation::Truncate),
+        1 => any::<Index>().prop_map(Mutation::DuplicateTable),
+        1 => (any::<Index>(), 1..=255u8).prop_map(|(i, m)| Mutation::FlipByte(i, m)),
+    ]
+}
+
+/// Byte ranges of the numbers of a TOML or CSV text: runs of `[0-9+-.eE_]` that start
+/// with a digit or a sign followed by a digit, outside quoted strings and comments, not
+/// part of a bare key.
+fn number_spans(text: &[u8]) -> Vec<(usize, usize)> {
+    let mut out = Vec::new();
+    let mut i = 0;
+    let mut in_string = false;
+    let mut in_comment = false;
+    while i < text.len() {
+        let c = text[i];
+        match c {
+            b'\n' => {
+                in_comment = false;
+                in_string = false;
+            }
+            b'"' if !in_comment => in_string = !in_string,
+            b'#' if !in_string => in_comment = true,
+            _ => {}
+        }
+        let prev_word = i > 0 && (text[i - 1].is_ascii_alphanumeric() || text[i - 1] == b'_');
+        let starts = c.is_ascii_digit() || ((c == b'-' || c == b'+') && text.get(i + 1).is_some_and(u8::is_ascii_digit));
+        if !in_string && !in_comment && starts && !prev_word {
+            let mut j = i + 1;
+            while j < text.len() && (text[j].is_ascii_digit() || b"+-.eE_".contains(&text[j])) {
+                j += 1;
+            }
+            // A bare key such as `1st = ...` is followed by `=` on its line: not a value.
+            let rest = &text[j..];
+            let line_end = rest.iter().position(|&b| b == b'\n').unwrap_or(rest.len());
+            let is_key = rest[..line_end].iter().find(|b| !b.is_ascii_whitespace()) == Some(&b'=');
+            if !is_key {
+                out.push((i, j));
+            }
+            i = j;
+            continue;
+        }
+        i += 1;
+    }
+    out
+}
+
+/// Applies `m` to `text`.
+fn apply(text: &[u8], m: &Mutation) -> Vec<u8> {
+    match m {
+        Mutation::Number(i, r) => {
+            let spans = number_spans(text);
+            if spans.is_empty() {
+                return text.to_vec();
+            }
+            let (a, b) = spans[i.index(spans.len())];
+            [&text[..a], REPLACEMENTS[*r].as_bytes(), &text[b..]].concat()
+        }
+        Mutation::DeleteLine(i) => {
+            let lines: Vec<&[u8]> = text.split(|&b| b == b'\n').collect();
+            let k = i.index(lines.len());
+            lines.iter().enumerate().filter(|(n, _)| *n != k).map(|(_, l)| *l).collect::<Vec<_>>().join(&b'\n')
+        }
+        Mutation::Truncate(i) => text[..i.index(text.len() + 1)].to_vec(),
+        Mutation::DuplicateTable(i) => {
+            let lines: Vec<&[u8]> = text.split(|&b| b == b'\n').collect();
+            let headers: Vec<usize> = (0..lines.len()).filter(|&n| lines[n].starts_with(b"[")).collect();
+            if headers.is_empty() {
+                return text.to_vec();
+            }
+            let start = headers[i.index(headers.len())];
+            let end = (start + 1..lines.len()).find(|&n| lines[n].starts_with(b"[")).unwrap_or(lines.len());
+            let mut out = text.to_vec();
+            out.push(b'\n');
+            out.extend(lines[start..end].join(&b'\n'));
+            out.push(b'\n');
+            out
+        }
+        Mutation::FlipByte(i, mask) => {
+            let mut out = text.to_vec();
+            if !out.is_empty() {
+                let k = i.index(out.len());
+                out[k] ^= mask;
+            }
+            out
+        }
+    }
+}
+
+fn mutated(text: &[u8], ms: &[Mutation]) -> Vec<u8> {
+    ms.iter().fold(text.to_vec(), |t, m| apply(&t, m))
+}
+
+/// Floats of a TOML value that are not finite, by dotted path.
+fn non_finite(v: &toml::Value, path: &str, out: &mut Vec<String>) {
+    match v {
+        toml::Value::Float(f) if !f.is_finite() => out.push(format!("{path} = {f}")),
+        toml::Value::Array(a) => a.iter().enumerate().for_each(|(i, x)| non_finite(x, &format!("{path}[{i}]"), out)),
+        toml::Value::Table(t) => t.iter().for_each(|(k, x)| non_finite(x, &format!("{path}.{k}"), out)),
+        _ => {}
+    }
+}
+
+fn repo() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..")
+}
+
+/// The `.toml` files of a folder of the repository, sorted, as (file name, text).
+fn shipped(folder: &str) -> Vec<(String, String)> {
+    let mut out: Vec<(String, String)> = std::fs::read_dir(repo().join(folder))
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|e| e == "toml"))
+        .map(|p| (p.file_name().unwrap().to_string_lossy().into_owned(), std::fs::read_to_string(&p).unwrap()))
+        .collect();
+    out.sort();
+    out.retain(|(n, _)| n != "Cargo.toml");
+    out
+}
+
+/// The shipped scenario files other than the dataset configuration.
+fn scenario_seeds() -> Vec<(String, String)> {
+    shipped("scenarios").into_iter().filter(|(n, _)| n != "dataset.toml").collect()
+}
+
+/// A fresh folder with the layout the shipped sweeps expect: `sweeps/` beside a copy of
+/// `scenarios/`.
+fn sweep_dir(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("scenarios-fuzz-{name}-{}", std::process::id()));
+    std::fs::create_dir_all(d.join("sweeps")).unwrap();
+    std::fs::create_dir_all(d.join("scenarios")).unwrap();
+    for (n, text) in shipped("scenarios") {
+        std::fs::write(d.join("scenarios").join(n), text).unwrap();
+    }
+    d
+}
+
+fn tmp_file(name: &str, file: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("scenarios-fuzz-{name}-{}", std::process::id()));
+    std::fs::create_dir_all(&d).unwrap();
+    d.join(file)
+}
+
+fn assert_finite<T: serde::Serialize>(value: &T, input: &[u8]) {
+    let v = toml::Value::try_from(value).unwrap();
+    let mut bad = Vec::new();
+    non_finite(&v, "", &mut bad);
+    assert!(bad.is_empty(), "accepted non-finite values {bad:?} from:\n{}", String::from_utf8_lossy(input));
+}
+
+// ---------------------------------------------------------------- scenario
+
+fn check_scenario_text(text: &str) {
+    let path = Path::new("fuzz/scenario.toml");
+    match Scenario::from_toml(text, path) {
+        Ok(s) => {
+            assert_eq!(s.validate(), Ok(()), "accepted scenario fails validation:\n{text}");
+            assert_finite(&s, text.as_bytes());
+        }
+        Err(e) => assert!(e.to_string().contains("fuzz/scenario.toml"), "error without the file name: {e}"),
+    }
+}
+
+#[test]
+fn the_shipped_scenarios_are_accepted() {
+    let seeds = scenario_seeds();
+    assert!(seeds.len() >= 5, "{seeds:?}");
+    for (name, text) in seeds {
+        let s = Scenario::from_toml(&text, Path::new(&name)).unwrap_or_else(|e| panic!("{name}: {e}"));
+        assert_finite(&s, text.as_bytes());
+    }
+}
+
+proptest! {
+    #![proptest_config(config(2000, 21))]
+
+    #[test]
+    fn scenario_on_arbitrary_text_returns(text in "\\PC{0,400}") {
+        check_scenario_text(&text);
+    }
+
+    #[test]
+    fn scenario_on_mutated_files_returns_a_named_error_or_a_valid_scenario(
+        seed in any::<Index>(),
+        ms in prop::collection::vec(mutation(), 1..4),
+    ) {
+        let seeds = scenario_seeds();
+        let (_, text) = &seeds[seed.index(seeds.len())];
+        check_scenario_text(&String::from_utf8_lossy(&mutated(text.as_bytes(), &ms)));
+    }
+
+    #[test]
+    fn scenario_load_on_mutated_bytes_names_the_file(
+        seed in any::<Index>(),
+        ms in prop::collection::vec(mutation(), 1..3),
+    ) {
+        let seeds = scenario_seeds();
+        let (name, text) = &seeds[seed.index(seeds.len())];
+        let path = tmp_file("scenario-load", name);
+        let bytes = mutated(text.as_bytes(), &ms);
+        std::fs::write(&path, &bytes).unwrap();
+        match Scenario::load(&path) {
+            Ok(s) => {
+                prop_assert_eq!(s.validate(), Ok(()));
+                assert_finite(&s, &bytes);
+            }
+            Err(e) => prop_assert!(e.to_string().contains(&path.display().to_string()), "{}", e),
+        }
+    }
+}
+
+// ---------------------------------------------------------------- sweep
+
+/// Whether a `[[vary]]` axis of the sweep text has a `range` and `step` whose count of
+/// values does not fit in a `usize`: `Vary::values` then overflows (a panic with overflow
+/// checks, an axis of no value without), a known bug kept out of the properties below
+/// and pinned by `regression_a_range_with_too_many_steps_is_refused`.
+fn has_range_step_overflow(bytes: &[u8]) -> bool {
+    let Ok(t) = toml::from_str::<toml::Table>(&String::from_utf8_lossy(bytes)) else { return false };
+    let Some(axes) = t.get("vary").and_then(toml::Value::as_array) else { return false };
+    axes.iter().any(|v| {
+        let num = |x: &toml::Value| x.as_float().or_else(|| x.as_integer().map(|i| i as f64));
+        let range: Option<Vec<f64>> = v.get("range").and_then(toml::Value::as_array).and_then(|r| r.iter().map(num).collect());
+        match (range.as_deref(), v.get("step").and_then(num)) {
+            (Some([a, b]), Some(step)) => a <= b && step > 0.0 && (b - a) / step >= usize::MAX as f64,
+            _ => false,
+        }
+    })
+}
+
+fn check_sweep(path: &Path, bytes: &[u8]) {
+    if has_range_step_overflow(bytes) {
+        return;
+    }
+    std::fs::write(path, bytes).unwrap();
+    for quick in [false, true] {
+        match Sweep::load_subset(path, quick) {
+            Ok(sweep) => {
+                assert!(!sweep.runs.is_empty(), "a loaded sweep has no run:\n{}", String::from_utf8_lossy(bytes));
+                for run in &sweep.runs {
+                    assert_eq!(run.scenario.validate(), Ok(()), "run {}", run.key);
+                }
+                assert_finite(&sweep.runs[0].scenario, bytes);
+            }
+            Err(e) => {
+                let msg = format!("{e:#}");
+                assert!(msg.contains(&path.display().to_string()), "error without the file name: {msg}");
+            }
+        }
+    }
+}
+
+#[test]
+fn the_shipped_sweeps_load() {
+    let dir = sweep_dir("sweep-seeds");
+    let seeds = shipped("sweeps");
+    assert!(seeds.len() >= 3, "{seeds:?}");
+    for (name, text) in seeds {
+        let path = dir.join("sweeps").join(&name);
+        std::fs::write(&path, &text).unwrap();
+        let sweep = Sweep::load(&path).unwrap_or_else(|e| panic!("{name}: {e:#}"));
+        assert!(!sweep.runs.is_empty());
+    }
+}
+
+#[test]
+fn regression_a_range_with_too_many_steps_is_refused() {
+    let dir = sweep_dir("sweep-overflow");
+    let path = dir.join("sweeps").join("overflow.toml");
+    let text = "base = \"../scenarios/default.toml\"\n\n[[vary]]\nkey = \"tractor.speed_m_per_s\"\nrange = [0.5, 1e300]\nstep = 0.5\n";
+    assert!(has_range_step_overflow(text.as_bytes()));
+    std::fs::write(&path, text).unwrap();
+    let err = Sweep::load(&path).expect_err("a range of 2e300 steps is refused");
+    assert!(format!("{err:#}").contains("step"), "{err:#}");
+}
+
+proptest! {
+    #![proptest_config(config(600, 22))]
+
+    #[test]
+    fn sweep_on_arbitrary_text_returns(text in "\\PC{0,300}") {
+        let dir = sweep_dir("sweep-text");
+        check_sweep(&dir.join("sweeps").join("fuzz.toml"), text.as_bytes());
+    }
+
+    #[test]
+    fn sweep_on_mutated_files_returns_a_named_error_or_valid_runs(
+        seed in any::<Index>(),
+        ms in prop::collection::vec(mutation(), 1..4),
+    ) {
+        let seeds = shipped("sweeps");
+        let (name, text) = &seeds[seed.index(seeds.len())];
+        let dir = sweep_dir("sweep-mutated");
+        check_sweep(&dir.join("sweeps").join(name), &mutated(text.as_bytes(), &ms));
+    }
+}
+
+// ---------------------------------------------------------------- dataset
+
+fn check_dataset(path: &Path, bytes: &[u8]) {
+    std::fs::write(path, bytes).unwrap();
+    match DatasetConfig::load(path) {
+        Ok(cfg) => {
+            assert_eq!(cfg.validate(), Ok(()), "accepted config fails validation");
+            assert_finite(&cfg, bytes);
+        }
+        Err(e) => {
+            let msg = format!("{e:#}");
+            assert!(msg.contains(&path.display().to_string()), "error without the file name: {msg}");
+        }
+    }
+}
+
+#[test]
+fn the_shipped_dataset_config_is_accepted() {
+    let path = repo().join("scenarios/dataset.toml");
+    let cfg = DatasetConfig::load(&path).unwrap();
+    assert_finite(&cfg, b"scenarios/dataset.toml");
+}
+
+proptest! {
+    #![proptest_config(config(2000, 23))]
+
+    #[test]
+    fn dataset_on_arbitrary_bytes_returns(bytes in prop::collection::vec(any::<u8>(), 0..400)) {
+        check_dataset(&tmp_file("dataset-bytes", "dataset.toml"), &bytes);
+    }
+
+    #[test]
+    fn dataset_on_mutated_files_returns_a_named_error_or_a_valid_config(ms in prop::collection::vec(mutation(), 1..4)) {
+        let text = std::fs::read_to_string(repo().join("scenarios/dataset.toml")).unwrap();
+        check_dataset(&tmp_file("dataset-mutated", "dataset.toml"), &mutated(text.as_bytes(), &ms));
+    }
+}
