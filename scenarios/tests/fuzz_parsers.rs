@@ -271,27 +271,7 @@ proptest! {
 
 // ---------------------------------------------------------------- sweep
 
-/// Whether a `[[vary]]` axis of the sweep text has a `range` and `step` whose count of
-/// values does not fit in a `usize`: `Vary::values` then overflows (a panic with overflow
-/// checks, an axis of no value without), a known bug kept out of the properties below
-/// and pinned by `regression_a_range_with_too_many_steps_is_refused`.
-fn has_range_step_overflow(bytes: &[u8]) -> bool {
-    let Ok(t) = toml::from_str::<toml::Table>(&String::from_utf8_lossy(bytes)) else { return false };
-    let Some(axes) = t.get("vary").and_then(toml::Value::as_array) else { return false };
-    axes.iter().any(|v| {
-        let num = |x: &toml::Value| x.as_float().or_else(|| x.as_integer().map(|i| i as f64));
-        let range: Option<Vec<f64>> = v.get("range").and_then(toml::Value::as_array).and_then(|r| r.iter().map(num).collect());
-        match (range.as_deref(), v.get("step").and_then(num)) {
-            (Some([a, b]), Some(step)) => a <= b && step > 0.0 && (b - a) / step >= usize::MAX as f64,
-            _ => false,
-        }
-    })
-}
-
 fn check_sweep(path: &Path, bytes: &[u8]) {
-    if has_range_step_overflow(bytes) {
-        return;
-    }
     std::fs::write(path, bytes).unwrap();
     for quick in [false, true] {
         match Sweep::load_subset(path, quick) {
@@ -325,10 +305,12 @@ fn the_shipped_sweeps_load() {
 
 #[test]
 fn regression_a_range_with_too_many_steps_is_refused() {
+    // Found by `sweep_on_mutated_files_returns_a_named_error_or_valid_runs`: the count of
+    // 2e300 steps overflowed `usize` (a panic with overflow checks; without them, an axis
+    // of no value and a sweep of no run).
     let dir = sweep_dir("sweep-overflow");
     let path = dir.join("sweeps").join("overflow.toml");
     let text = "base = \"../scenarios/default.toml\"\n\n[[vary]]\nkey = \"tractor.speed_m_per_s\"\nrange = [0.5, 1e300]\nstep = 0.5\n";
-    assert!(has_range_step_overflow(text.as_bytes()));
     std::fs::write(&path, text).unwrap();
     let err = Sweep::load(&path).expect_err("a range of 2e300 steps is refused");
     assert!(format!("{err:#}").contains("step"), "{err:#}");
