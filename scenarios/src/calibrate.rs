@@ -83,7 +83,9 @@ fn load_prior_and_config(a: &CalibrateOptions) -> Result<(Calibration, OnlineCal
     let mut cfg = match &a.config {
         Some(p) => {
             let text = std::fs::read_to_string(p).with_context(|| format!("cannot read config {}", p.display()))?;
-            toml::from_str::<OnlineCalibConfig>(&text).with_context(|| format!("config {}", p.display()))?
+            let cfg = toml::from_str::<OnlineCalibConfig>(&text).with_context(|| format!("config {}", p.display()))?;
+            cfg.validate().with_context(|| format!("config {}", p.display()))?;
+            cfg
         }
         None => OnlineCalibConfig::default(),
     };

@@ -106,6 +106,16 @@ impl Default for OnlineCalibConfig {
     }
 }
 
+impl OnlineCalibConfig {
+    /// Checks every value's range (each entry point of the calibration does too).
+    ///
+    /// # Errors
+    /// [`OnlineCalibError::Config`] naming the first value out of its range.
+    pub fn validate(&self) -> Result<(), OnlineCalibError> {
+        check_config(self)
+    }
+}
+
 pub(super) fn check_config(cfg: &OnlineCalibConfig) -> Result<(), OnlineCalibError> {
     cfg.akaze.validate().map_err(|e| OnlineCalibError::Config(e.to_string()))?;
     let positive = [
@@ -124,6 +134,30 @@ pub(super) fn check_config(cfg: &OnlineCalibConfig) -> Result<(), OnlineCalibErr
     }
     if !(cfg.ratio > 0.0 && cfg.ratio <= 1.0) {
         return Err(OnlineCalibError::Config(format!("ratio = {} must be in (0, 1]", cfg.ratio)));
+    }
+    // Upper bounds keep a mistyped value from running for hours or exhausting memory.
+    let capped: [(&str, f64, f64); 16] = [
+        ("clahe_clip_limit", cfg.clahe_clip_limit, 100.0),
+        ("clahe_tiles", cfg.clahe_tiles as f64, 64.0),
+        ("min_image_std", cfg.min_image_std, 255.0),
+        ("min_features", cfg.min_features as f64, 1e6),
+        ("min_matches", cfg.min_matches as f64, 1e6),
+        ("ransac_threshold_px", cfg.ransac_threshold_px, 1000.0),
+        ("ransac_iterations", cfg.ransac_iterations as f64, 1e6),
+        ("max_prior_rotation_deg", cfg.max_prior_rotation_deg, 180.0),
+        ("initial_gate_px", cfg.initial_gate_px, 1000.0),
+        ("outlier_px", cfg.outlier_px, 1000.0),
+        ("huber_px", cfg.huber_px, 1000.0),
+        ("ba_iterations", cfg.ba_iterations as f64, 1000.0),
+        ("plane_inlier_m", cfg.plane_inlier_m, 1.0),
+        ("plane_iterations", cfg.plane_iterations as f64, 1e6),
+        ("akaze.max_keypoints", cfg.akaze.max_keypoints as f64, 1e6),
+        ("guide_radius_px", cfg.guide_radius_px.unwrap_or(0.0), 1e4),
+    ];
+    for (name, v, hi) in capped {
+        if !(v.is_finite() && v <= hi) {
+            return Err(OnlineCalibError::Config(format!("{name} = {v} must be at most {hi}")));
+        }
     }
     if cfg.clahe_tiles == 0 || cfg.ransac_iterations == 0 || cfg.plane_iterations == 0 {
         return Err(OnlineCalibError::Config("clahe_tiles, ransac_iterations and plane_iterations must be > 0".into()));
