@@ -372,6 +372,22 @@ fn cases() -> Vec<Case> {
         "calibrate --images {d}/images --prior {d}/prior.toml --out {d}/out",
         &["prior.toml", "baseline_m"],
     ));
+    for (name, body, key) in [
+        ("calibrate config ransac 1e12", "ransac_iterations = 1000000000000\n", "ransac_iterations"),
+        ("calibrate config clahe tiles 0", "clahe_tiles = 0\n", "clahe_tiles"),
+        ("calibrate config ratio 2", "ratio = 2.0\n", "ratio"),
+        ("calibrate config unknown key", "ransac_iters = 10\n", "ransac_iters"),
+    ] {
+        let mut cal = frames();
+        cal.push(("prior.toml", calibration(|t| t)));
+        cal.push(("oc.toml", body.to_owned()));
+        v.push(Case {
+            name,
+            files: cal,
+            args: "calibrate --images {d}/images --prior {d}/prior.toml --config {d}/oc.toml --out {d}/out",
+            expect: Box::leak(Box::new([key, "oc.toml"])),
+        });
+    }
     // Output folders.
     v.push(case(
         "out is a file",
@@ -449,7 +465,7 @@ fn every_bad_input_is_refused_clearly() {
         if !matches!(code, Some(1 | 2)) {
             why.push(format!("exit status {code:?}"));
         }
-        if stderr.contains("panicked") || stderr.contains("RUST_BACKTRACE") {
+        if stderr.contains("panicked") || stderr.contains("RUST_BACKTRACE") || stderr.contains("internal error") {
             why.push("a panic".into());
         }
         for e in c.expect {

@@ -39,7 +39,12 @@ pub fn run(scenario: &Scenario, perception: Perception, out: &Path, progress: bo
 /// As [`run`] and [`simulate_recorded`].
 pub fn run_recorded(scenario: &Scenario, perception: Perception, out: &Path, progress: bool, record: Option<&Path>) -> Result<Report> {
     std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
-    let result = simulate_recorded(scenario, perception, progress, record)?;
+    // A panic inside a dependency is this run's error, not a crash of the command.
+    let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| simulate_recorded(scenario, perception, progress, record)))
+        .map_err(|p| {
+            let msg = p.downcast_ref::<&str>().map(|s| (*s).to_owned()).or_else(|| p.downcast_ref::<String>().cloned()).unwrap_or_default();
+            anyhow::anyhow!("the run failed: panicked: {msg}")
+        })??;
     write_outputs(scenario, &result, out)?;
     Ok(result.report)
 }
