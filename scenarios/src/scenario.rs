@@ -107,6 +107,9 @@ pub struct Scenario {
     pub pipeline: pipeline::PipelineConfig,
     /// Pass criteria checked after a run (`[gate]`).
     pub gate: crate::gate::Gate,
+    /// Faults injected between the cameras and the pipeline (`[faults]`; all off by
+    /// default).
+    pub faults: crate::closed_loop::faults::Faults,
 }
 
 impl Default for Scenario {
@@ -124,6 +127,7 @@ impl Default for Scenario {
             physics: sim::world::PhysicsParams::default(),
             pipeline: pipeline::PipelineConfig::default(),
             gate: crate::gate::Gate::default(),
+            faults: crate::closed_loop::faults::Faults::default(),
         }
     }
 }
@@ -280,6 +284,7 @@ impl Scenario {
         self.oracle.validate().map_err(|e| e.to_string())?;
         self.pipeline.validate().map_err(|e| format!("invalid value for `pipeline.{}`: {} ({})", e.key, e.value, e.reason))?;
         self.gate.validate()?;
+        self.faults.validate()?;
         Ok(())
     }
 

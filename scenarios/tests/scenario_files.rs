@@ -53,7 +53,7 @@ fn every_shipped_scenario_loads() {
     }
     assert_eq!(datasets, 1, "scenarios/dataset.toml");
     let listed = readme_scenarios();
-    assert_eq!(listed.len(), 8, "README: {listed:?}");
+    assert_eq!(listed.len(), 9, "README: {listed:?}");
     assert_eq!(loaded, listed, "scenario files vs the README's shipped scenarios");
 }
 

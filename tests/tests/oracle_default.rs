@@ -38,6 +38,7 @@ fn the_run_command_writes_the_report_the_events_and_the_plot() {
             "calibration",
             "economic_bar_cleared",
             "fates",
+            "faults",
             "gates_failed",
             "harvest",
             "perception",

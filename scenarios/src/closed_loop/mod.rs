@@ -1,9 +1,10 @@
 //! The closed loop (docs/design.md §1) shared by `run` and `sweep`: the robot's targets
 //! ([`perception`]) from the perception pipeline on the rendered cameras ([`targets`],
 //! with the online calibration of [`online_calibration`]) or from the ground truth (the
-//! oracle), one simulated run of a scenario ([`simulation`]) and its `report.json`
+//! oracle), the faults injected between the cameras and the pipeline ([`faults`]), one simulated run of a scenario ([`simulation`]) and its `report.json`
 //! ([`report`]).
 
+pub mod faults;
 pub mod online_calibration;
 pub mod perception;
 pub mod report;

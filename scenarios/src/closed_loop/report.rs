@@ -29,6 +29,9 @@ pub struct Report {
     pub calibration: CalibrationSummary,
     /// > 85 % success, <= 5 % collateral, <= 5 % harvested damage.
     pub economic_bar_cleared: bool,
+    /// What the scenario's `[faults]` did, and the pipeline's targets the closed loop
+    /// refused (non-finite, outside the bed, duplicates).
+    pub faults: crate::closed_loop::faults::FaultReport,
     /// The scenario's `[gate]` checks that failed (empty: passed or no gate).
     pub gates_failed: Vec<String>,
     /// Each spear's fate, in the bed's order.

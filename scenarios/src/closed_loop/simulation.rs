@@ -227,6 +227,7 @@ fn build_report(
         },
         calibration: p.calibration.clone(),
         economic_bar_cleared: s.economic_bar_cleared,
+        faults: log.faults.clone(),
         gates_failed: Vec::new(),
         fates,
     }

@@ -29,12 +29,17 @@ use sim::target::{Obstacle, Target};
 use sim::world::WorldView;
 
 use crate::Scenario;
+use crate::closed_loop::faults::{FaultInjector, FaultReport};
 use crate::closed_loop::online_calibration::OnlineCalibrator;
 use crate::io::calibration::true_calibration;
 use crate::io::mcap_out::{Cylinder, Recorder, SPEARS_TOPIC, TARGETS_TOPIC, TRACKS_TOPIC};
 
 /// JPEG quality of the camera images in a run's recording.
 pub const RECORD_JPEG_QUALITY: u8 = 90;
+
+/// How far outside the bed (its length and width) a target may lie before the closed
+/// loop refuses it as impossible, m: a base estimate's error is millimetres.
+pub const BED_TOLERANCE_M: f64 = 0.05;
 
 /// Radius given to obstacles built from tracks (the pipeline estimates no diameter), m.
 pub const OBSTACLE_RADIUS_M: f32 = 0.007;
@@ -90,6 +95,8 @@ pub struct PerceptionLog {
     pub failures: Vec<(u64, String)>,
     /// Sampled overlays.
     pub overlays: Vec<OverlayFrame>,
+    /// What the faults did, and the targets refused.
+    pub faults: FaultReport,
 }
 
 /// Renderer + pipeline as the robot's targets source.
@@ -115,6 +122,9 @@ pub struct PipelineTargets<'b> {
     log: PerceptionLog,
     recorder: Option<(std::path::PathBuf, Recorder<std::io::BufWriter<std::fs::File>>)>,
     online: Option<OnlineCalibrator>,
+    faults: FaultInjector,
+    /// The bed's extent a target must lie in: x from, x to, |y| up to, m.
+    bed_extent_m: [f64; 3],
 }
 
 impl<'b> PipelineTargets<'b> {
@@ -153,6 +163,12 @@ impl<'b> PipelineTargets<'b> {
             log: PerceptionLog::default(),
             recorder: None,
             online,
+            faults: FaultInjector::new(&scenario.faults, scenario.run.seed),
+            bed_extent_m: [
+                -BED_TOLERANCE_M,
+                f64::from(scenario.bed.length_m) + BED_TOLERANCE_M,
+                0.5 * f64::from(scenario.bed.width_m) + BED_TOLERANCE_M,
+            ],
         })
     }
 
@@ -254,8 +270,30 @@ impl<'b> PipelineTargets<'b> {
 
     /// Takes the log out.
     #[must_use]
-    pub fn into_log(self) -> PerceptionLog {
+    pub fn into_log(mut self) -> PerceptionLog {
+        self.log.faults = self.faults.report().clone();
         self.log
+    }
+
+    /// Whether the closed loop refuses a target the pipeline emitted: non-finite, outside
+    /// the bed, or a duplicate (the same track, or within 2 mm of an earlier target).
+    /// Each refusal is counted in the report's `faults`.
+    fn refuse(&mut self, track_id: u64, xy: [f64; 2], height_m: f64) -> bool {
+        let r = self.faults.report_mut();
+        if !(xy[0].is_finite() && xy[1].is_finite() && height_m.is_finite()) {
+            r.targets_non_finite += 1;
+            return true;
+        }
+        let [x0, x1, half_w] = self.bed_extent_m;
+        if !(x0..=x1).contains(&xy[0]) || xy[1].abs() > half_w {
+            r.targets_outside_bed += 1;
+            return true;
+        }
+        if self.log.targets.iter().any(|t| t.track_id == track_id || (t.xy_m[0] - xy[0]).hypot(t.xy_m[1] - xy[1]) < 0.002) {
+            r.targets_duplicate += 1;
+            return true;
+        }
+        false
     }
 
     /// World position of a rig-ground-frame point at `t_s` by odometry, m.
@@ -293,9 +331,11 @@ impl TargetSource for PipelineTargets<'_> {
         self.renderer.set_spears(&instances);
         let r0 = std::time::Instant::now();
         let frame_seed = self.seed.wrapping_mul(1_000_003).wrapping_add(frame);
+        let lighting = self.faults.lighting(&self.lighting, view.t_s).into_owned();
+        let mounts = self.faults.mounts(&self.rig_from_cameras, view.t_s).into_owned();
         let shots = self
             .renderer
-            .render(view.world_from_rig, &self.rig_from_cameras, &self.names, &self.lighting, Outputs::RGB, frame_seed)
+            .render(view.world_from_rig, &mounts, &self.names, &lighting, Outputs::RGB, frame_seed)
             .map_err(|e| SimError::Source(format!("rendering frame {frame} at t = {:.3} s: {e}", view.t_s)))?;
         self.log.render_ms.push(r0.elapsed().as_secs_f64() * 1e3);
         let source_err = |e: anyhow::Error| SimError::Source(format!("{e:#}"));
@@ -306,24 +346,31 @@ impl TargetSource for PipelineTargets<'_> {
                 RgbImage::from_raw(c.width, c.height, c.rgb).ok_or_else(|| SimError::Source(format!("camera {}: short image", c.name)))
             })
             .collect::<Result<_, _>>()?;
+        // A camera that delivers nothing: the step is skipped, the tracks predicted across it.
+        let Some(images) = self.faults.images(images, view.t_s) else {
+            return self.record_perception(view.t_s).map_err(source_err);
+        };
         if let Some(online) = &mut self.online {
             online.observe(frame, &images, &mut self.pipeline);
         }
         let refs: Vec<&RgbImage> = images.iter().collect();
-        let step = match self.pipeline.step(&refs, view.t_s) {
+        // The time stamp the machine knows (the frame's time, or a jittered one), used by
+        // the pipeline and by the odometry alike.
+        let t = self.faults.stamp(view.t_s);
+        let step = match self.pipeline.step(&refs, t) {
             Ok(s) => s,
             Err(e) => {
                 self.log.failures.push((frame, e.to_string()));
+                self.faults.report_mut().pipeline_errors += 1;
                 return self.record_perception(view.t_s).map_err(source_err);
             }
         };
-        let t = view.t_s;
         self.log.step_ms.push(step.timings.total_ms);
         self.log.stages.push(step.timings);
         let latency = self.fixed_latency_s.unwrap_or(step.timings.total_ms * 1e-3);
         for tg in &step.new_targets {
             let xy = self.to_world(t, tg.x_m, tg.y_m);
-            if !(xy[0].is_finite() && xy[1].is_finite() && tg.height_m.is_finite()) {
+            if self.refuse(tg.track_id, xy, tg.height_m) {
                 continue;
             }
             let issued = IssuedTarget { track_id: tg.track_id, t_s: t, available_s: t + latency, xy_m: xy, height_m: tg.height_m };
