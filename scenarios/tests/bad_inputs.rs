@@ -331,62 +331,57 @@ fn cases() -> Vec<Case> {
         "perceive --images {d}/images --calib {d}/calib.toml --quiet --out {d}/out",
         &["images"],
     ));
-    // calibrate.
-    let mut cal = frames();
-    cal.push(("prior.toml", calibration(|t| t)));
-    v.push(case(
+    // calibrate: the tiny frames, a prior (1024 x 768) and, where given, a config.
+    let calibrate = |name: &'static str, prior: String, config: Option<&str>, args: &'static str, expect: &'static [&'static str]| {
+        let mut files = frames();
+        files.push(("prior.toml", prior));
+        files.extend(config.map(|c| ("oc.toml", c.to_owned())));
+        case(name, files, args, expect)
+    };
+    let plain = "calibrate --images {d}/images --prior {d}/prior.toml --out {d}/out";
+    v.push(calibrate(
         "calibrate wrong-size prior",
-        cal,
-        "calibrate --images {d}/images --prior {d}/prior.toml --out {d}/out",
+        calibration(|t| t),
+        None,
+        plain,
         &["cam0.png", "32 x 24 px", "1024 x 768 px", "prior.toml"],
     ));
-    let mut cal = frames();
-    cal.push(("prior.toml", calibration(|t| t)));
-    v.push(case(
+    v.push(calibrate(
         "calibrate timesteps 0",
-        cal,
+        calibration(|t| t),
+        None,
         "calibrate --images {d}/images --prior {d}/prior.toml --timesteps 0 --out {d}/out",
         &["--timesteps 0"],
     ));
-    let mut cal = frames();
-    cal.push(("prior.toml", calibration(|t| t)));
-    v.push(case(
+    v.push(calibrate(
         "calibrate frame missing",
-        cal,
+        calibration(|t| t),
+        None,
         "calibrate --images {d}/images --prior {d}/prior.toml --frame 999 --out {d}/out",
         &["000999"],
     ));
-    let mut cal = frames();
-    cal.push(("prior.toml", calibration(|t| t)));
-    v.push(case(
+    v.push(calibrate(
         "calibrate out is the prior's folder",
-        cal,
+        calibration(|t| t),
+        None,
         "calibrate --images {d}/images --prior {d}/prior.toml --out {d}",
         &["holds this command's input", "--force"],
     ));
-    let mut cal = frames();
-    cal.push(("prior.toml", calibration(|t| t.replace("baseline_m = ", "baseline_m = -"))));
-    v.push(case(
+    v.push(calibrate(
         "calibrate negative baseline",
-        cal,
-        "calibrate --images {d}/images --prior {d}/prior.toml --out {d}/out",
+        calibration(|t| t.replace("baseline_m = ", "baseline_m = -")),
+        None,
+        plain,
         &["prior.toml", "baseline_m"],
     ));
-    for (name, body, key) in [
-        ("calibrate config ransac 1e12", "ransac_iterations = 1000000000000\n", "ransac_iterations"),
-        ("calibrate config clahe tiles 0", "clahe_tiles = 0\n", "clahe_tiles"),
-        ("calibrate config ratio 2", "ratio = 2.0\n", "ratio"),
-        ("calibrate config unknown key", "ransac_iters = 10\n", "ransac_iters"),
+    let with_config = "calibrate --images {d}/images --prior {d}/prior.toml --config {d}/oc.toml --out {d}/out";
+    for (name, body, expect) in [
+        ("calibrate config ransac 1e12", "ransac_iterations = 1000000000000\n", &["oc.toml", "ransac_iterations"]),
+        ("calibrate config clahe tiles 0", "clahe_tiles = 0\n", &["oc.toml", "clahe_tiles"]),
+        ("calibrate config ratio 2", "ratio = 2.0\n", &["oc.toml", "ratio"]),
+        ("calibrate config unknown key", "ransac_iters = 10\n", &["oc.toml", "ransac_iters"]),
     ] {
-        let mut cal = frames();
-        cal.push(("prior.toml", calibration(|t| t)));
-        cal.push(("oc.toml", body.to_owned()));
-        v.push(Case {
-            name,
-            files: cal,
-            args: "calibrate --images {d}/images --prior {d}/prior.toml --config {d}/oc.toml --out {d}/out",
-            expect: Box::leak(Box::new([key, "oc.toml"])),
-        });
+        v.push(calibrate(name, calibration(|t| t), Some(body), with_config, expect));
     }
     // Output folders.
     v.push(case(
