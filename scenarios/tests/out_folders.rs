@@ -118,3 +118,69 @@ fn a_second_sweep_on_a_folder_in_use_is_refused() {
     assert_eq!(lines.lines().count(), 4, "each of the 4 runs is recorded once:\n{lines}");
     let _ = std::fs::remove_dir_all(&root);
 }
+
+/// A `perceive` whose every frame fails leaves the previous output as it was (it used
+/// to replace a good tracks.json with an empty one), and says each frame's error once.
+#[test]
+fn a_perceive_whose_every_frame_fails_keeps_the_previous_tracks() {
+    let root = std::env::temp_dir().join(format!("out_folders_perceive_{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&root);
+    // Two frames of 32 x 24 px images against a calibration of 160 x 120 px cameras.
+    let mut sc = scenarios::Scenario::load(&repo().join("scenarios/default.toml")).unwrap();
+    (sc.cameras.width, sc.cameras.height) = (160, 120);
+    sc.bed.length_m = 1.0;
+    let bed = scenes::generate(&sc.bed, 1).unwrap();
+    std::fs::create_dir_all(&root).unwrap();
+    std::fs::write(root.join("calib.toml"), scenarios::io::calibration::calibration_toml(&sc, &bed).unwrap()).unwrap();
+    for f in ["000000", "000001"] {
+        for c in ["cam0", "cam1", "cam2"] {
+            let p = root.join("images").join(f).join(format!("{c}.png"));
+            std::fs::create_dir_all(p.parent().unwrap()).unwrap();
+            image::RgbImage::from_pixel(32, 24, image::Rgb([90, 80, 60])).save(&p).unwrap();
+        }
+    }
+    let out = root.join("out");
+    std::fs::create_dir_all(&out).unwrap();
+    std::fs::write(out.join(".harvest-twin-output.json"), "{\"kind\": \"perceive\"}\n").unwrap();
+    std::fs::write(out.join("tracks.json"), "{\"targets\": [\"a good earlier result\"]}\n").unwrap();
+    let before = snapshot(&out);
+    let o = bin()
+        .args(["perceive", "--quiet", "--images"])
+        .arg(root.join("images"))
+        .arg("--calib")
+        .arg(root.join("calib.toml"))
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{stderr}");
+    assert!(stderr.contains("none of the 2 frames") && stderr.contains("left as it was"), "{stderr}");
+    assert_eq!(stderr.matches("frame 1:").count(), 1, "each failed frame is reported once:\n{stderr}");
+    assert!(snapshot(&out) == before, "the previous tracks.json changed");
+    let _ = std::fs::remove_dir_all(&root);
+}
+
+/// A shorter render into a longer one's folder leaves no stale frame of the first.
+#[test]
+fn a_shorter_render_leaves_no_stale_frames() {
+    let root = std::env::temp_dir().join(format!("out_folders_render_{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&root);
+    std::fs::create_dir_all(&root).unwrap();
+    let sc = root.join("small.toml");
+    std::fs::write(&sc, "[bed]\nlength_m = 1.5\n[cameras]\nwidth = 160\nheight = 120\n").unwrap();
+    let out = root.join("out");
+    for frames in ["3", "1"] {
+        let o = bin().args(["render", "--quiet", "--frames", frames, "--out"]).arg(&out).arg(&sc).output().unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    }
+    let mut dirs: Vec<String> = std::fs::read_dir(out.join("frames"))
+        .unwrap()
+        .filter_map(|e| e.ok())
+        .filter(|e| e.path().is_dir())
+        .map(|e| e.file_name().to_string_lossy().into_owned())
+        .collect();
+    dirs.sort();
+    assert_eq!(dirs, ["000000"], "frames of the first render survived");
+    let _ = std::fs::remove_dir_all(&root);
+}

@@ -61,10 +61,8 @@ pub fn run(a: &PerceiveArgs) -> Result<()> {
     opts.overlay_every = a.overlay_every;
     opts.progress = !a.quiet;
     let report = pipeline::offline::perceive_folder(&opts).with_context(|| format!("perceive {}", a.images.display()))?;
+    // Each failed frame was reported by the runner as it failed.
     if report.frames_ok == 0 {
-        for (i, e) in &report.failures {
-            eprintln!("frame {i}: {e}");
-        }
         bail!(
             "none of the {} frames of {} could be processed; {} is left as it was",
             report.frames_total,
@@ -88,9 +86,6 @@ pub fn run(a: &PerceiveArgs) -> Result<()> {
         crate::outln!("  {name:18} {ms:8.2} ms");
     }
     if !report.failures.is_empty() {
-        for (i, e) in &report.failures {
-            eprintln!("frame {i}: {e}");
-        }
         bail!(
             "{} of {} frames could not be processed (results of the others are in {})",
             report.failures.len(),
