@@ -186,6 +186,20 @@ fn cases() -> Vec<Case> {
         case("sweep shard 3/2", vec![], "sweep {repo}/sweeps/ci.toml --shard 3/2 --out {d}/out", &["--shard", "3/2"]),
         case("sweep shard garbage", vec![], "sweep {repo}/sweeps/ci.toml --shard x --out {d}/out", &["--shard", "x"]),
         case("sweep shard 0/0", vec![], "sweep {repo}/sweeps/ci.toml --shard 0/0 --out {d}/out", &["--shard"]),
+        case("bench frames 0", vec![], "bench render {repo}/scenarios/default.toml --frames 0", &["--frames", "0"]),
+        case("bench frames huge", vec![], "bench render {repo}/scenarios/default.toml --frames 99999999", &["--frames", "99999999"]),
+        case(
+            "bench resolution huge",
+            vec![],
+            "bench render {repo}/scenarios/default.toml --resolution 100000x10",
+            &["--resolution", "8192"],
+        ),
+        case(
+            "bench resolution garbage",
+            vec![],
+            "bench render {repo}/scenarios/default.toml --resolution big",
+            &["--resolution", "WIDTHxHEIGHT"],
+        ),
         case("unknown subcommand", vec![], "harvest --out {d}/out", &["harvest"]),
         case("unknown flag", vec![], "render {repo}/scenarios/default.toml --colour red --out {d}/out", &["--colour"]),
         case(

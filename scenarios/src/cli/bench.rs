@@ -16,9 +16,9 @@ pub enum BenchCommand {
         /// Scenario whose bed and lighting are rendered.
         #[arg(default_value = "scenarios/default.toml")]
         scenario: PathBuf,
-        /// Frame sets timed per configuration.
-        #[arg(long, default_value_t = 20)]
-        frames: usize,
+        /// Frame sets timed per configuration, 1 to 10000.
+        #[arg(long, default_value_t = 20, value_parser = clap::value_parser!(u16).range(1..=10000))]
+        frames: u16,
         /// Only these resolutions, e.g. `--resolution 1024x768` (repeatable).
         #[arg(long, value_parser = parse_resolution)]
         resolution: Vec<(u32, u32)>,
@@ -27,7 +27,13 @@ pub enum BenchCommand {
 
 fn parse_resolution(s: &str) -> Result<(u32, u32), String> {
     let (w, h) = s.split_once('x').ok_or_else(|| format!("`{s}`: expected WIDTHxHEIGHT, e.g. 1024x768"))?;
-    Ok((w.parse().map_err(|_| format!("`{w}` is not a width"))?, h.parse().map_err(|_| format!("`{h}` is not a height"))?))
+    let (w, h): (u32, u32) =
+        (w.parse().map_err(|_| format!("`{w}` is not a width"))?, h.parse().map_err(|_| format!("`{h}` is not a height"))?);
+    // The range of `cameras.width` and `cameras.height`.
+    if !((16..=8192).contains(&w) && (16..=8192).contains(&h)) {
+        return Err(format!("`{s}`: width and height must each be in [16, 8192] pixels"));
+    }
+    Ok((w, h))
 }
 
 /// Runs a benchmark and prints its table and JSON.
@@ -38,7 +44,7 @@ pub fn run(c: BenchCommand) -> Result<()> {
     let BenchCommand::Render { scenario, frames, resolution } = c;
     let sc = Scenario::load(&scenario)?;
     let res = if resolution.is_empty() { vec![(640, 480), (1024, 768), (2048, 1536)] } else { resolution };
-    let (adapter, rows) = crate::bench::render_bench(&sc, &res, frames.max(1))?;
+    let (adapter, rows) = crate::bench::render_bench(&sc, &res, usize::from(frames))?;
     crate::outln!(
         "render benchmark on {adapter}, {} spears, {} frame sets each (ms per three-camera frame set, readback included)",
         rows.first().map_or(0, |r| r.spears),
