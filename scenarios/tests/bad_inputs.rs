@@ -279,6 +279,12 @@ fn cases() -> Vec<Case> {
             None,
             &["calib.toml", "distortion", "at most 5"],
         ),
+        perceive(
+            "calibration distortion 1e300",
+            calibration(|t| t.replacen("distortion = [", "distortion = [1e300, ", 1).replacen(", 0]", "]", 1)),
+            None,
+            &["calib.toml", "distortion[0]", "at most 10"],
+        ),
         perceive("calibration width 0", calibration(|t| t.replacen("width = 1024", "width = 0", 1)), None, &["calib.toml", "width"]),
         perceive(
             "calibration width huge",

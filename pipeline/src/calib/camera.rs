@@ -106,6 +106,18 @@ impl Camera {
                 return Err(CalibError::BadValue { camera, message: format!("`{key}` = {v} is not a finite number") });
             }
         }
+        // The ranges a real lens has (the renderer's `cameras.distortion` bound), and a
+        // focal length of at most a million pixels.
+        for (i, v) in [d.k1, d.k2, d.p1, d.p2, d.k3].into_iter().enumerate() {
+            if v.abs() > 10.0 {
+                return Err(CalibError::BadValue { camera, message: format!("`distortion[{i}]` = {v}: |value| must be at most 10") });
+            }
+        }
+        for (key, v) in [("k[0][0]", self.k[(0, 0)]), ("k[1][1]", self.k[(1, 1)])] {
+            if v.abs() > 1e6 {
+                return Err(CalibError::BadValue { camera, message: format!("`{key}` = {v}: a focal length must be at most 1e6 px") });
+            }
+        }
         let k = &self.k;
         let is_intrinsic = k[(1, 0)] == 0.0 && k[(2, 0)] == 0.0 && k[(2, 1)] == 0.0 && (k[(2, 2)] - 1.0).abs() < 1e-12;
         if !is_intrinsic || k[(0, 0)] <= 0.0 || k[(1, 1)] <= 0.0 || k.try_inverse().is_none() {
