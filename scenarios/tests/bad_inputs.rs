@@ -494,5 +494,6 @@ fn every_bad_input_is_refused_clearly() {
     }
     assert!(all.len() >= 80, "the table holds {} cases", all.len());
     assert!(problems.is_empty(), "{} of {} cases:\n{}", problems.len(), all.len(), problems.join("\n"));
+    println!("{} bad inputs refused clearly", all.len());
     let _ = std::fs::remove_dir_all(&root);
 }
