@@ -344,7 +344,7 @@ fn every_shipped_sweep_expands_and_validates() {
         }
     }
     names.sort();
-    assert_eq!(names, ["ci", "lighting", "speed", "thresholds"]);
+    assert_eq!(names, ["ci", "faults", "lighting", "speed", "thresholds"]);
     let ci = Sweep::load(&dir.join("ci.toml")).unwrap();
     assert!(ci.perception().is_ok() && !ci.file.gate.is_empty());
     let speed = Sweep::load(&dir.join("speed.toml")).unwrap();

@@ -294,6 +294,7 @@ pub fn merge(out: &Path, dirs: &[PathBuf]) -> Result<MergeSummary> {
     }
     let total = all.len();
     let records = ordered(&plan, all, out)?;
+    std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
     check_or_write_plan(out, &plan, false)?;
     let mut text = String::new();
     for r in &records {
