@@ -35,9 +35,6 @@ pub enum PipelineError {
         /// Cameras.
         want: usize,
     },
-    /// Two cameras of the calibration share a name (their images could not be told apart).
-    #[error("the calibration has two cameras named `{0}`")]
-    DuplicateCamera(String),
     /// A configuration value out of its range.
     #[error(transparent)]
     Config(#[from] crate::config::ConfigError),
@@ -205,11 +202,6 @@ impl Pipeline {
     /// [`PipelineError::Ground`] (region not in view).
     pub fn new(calibration: &Calibration, config: PipelineConfig) -> Result<Self, PipelineError> {
         config.validate()?;
-        for (i, c) in calibration.cameras.iter().enumerate() {
-            if calibration.cameras[..i].iter().any(|o| o.name == c.name) {
-                return Err(PipelineError::DuplicateCamera(c.name.clone()));
-            }
-        }
         let grid = GroundGrid::new(&config.ground)?;
         let g = &config.ground;
         let flow_grid = GroundGrid::from_bounds(g.x_min_m, g.x_max_m, g.y_min_m, g.y_max_m, config.flow.m_per_px)?;

@@ -75,11 +75,6 @@ fn load_grey(path: &Path) -> Result<image::GrayImage> {
 fn load_prior_and_config(a: &CalibrateOptions) -> Result<(Calibration, OnlineCalibConfig)> {
     let prior_text = std::fs::read_to_string(&a.prior).with_context(|| format!("cannot read prior {}", a.prior.display()))?;
     let prior = Calibration::from_toml_str(&prior_text).with_context(|| format!("prior {}", a.prior.display()))?;
-    for (i, c) in prior.cameras.iter().enumerate() {
-        if prior.cameras[..i].iter().any(|o| o.name == c.name) {
-            bail!("prior {}: two cameras are named `{}` (their images could not be told apart)", a.prior.display(), c.name);
-        }
-    }
     let mut cfg = match &a.config {
         Some(p) => {
             let text = std::fs::read_to_string(p).with_context(|| format!("cannot read config {}", p.display()))?;

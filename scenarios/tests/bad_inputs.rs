@@ -268,7 +268,7 @@ fn cases() -> Vec<Case> {
             "calibration duplicate names",
             calibration(|t| t.replace("name = \"cam1\"", "name = \"cam0\"")),
             None,
-            &["two cameras named `cam0`"],
+            &["calib.toml", "two cameras are named `cam0`"],
         ),
         perceive(
             "calibration distortion 7",

@@ -90,25 +90,27 @@ impl Camera {
                 message: format!("width {} x height {} px: each must be in [1, 16384] px", self.width, self.height),
             });
         }
-        // Name the first non-finite entry by its key in the file.
+        // Name the first non-finite entry by its key in the file (the key is spelt only
+        // then: the online calibration builds cameras in its loops).
         let d = &self.distortion;
-        let entries = (0..3)
-            .flat_map(|r| (0..3).map(move |c| (format!("k[{r}][{c}]"), (r, c))))
-            .map(|(key, (r, c))| (key, self.k[(r, c)]))
-            .chain(
-                (0..4)
-                    .flat_map(|r| (0..4).map(move |c| (r, c)))
-                    .map(|(r, c)| (format!("rig_from_camera[{r}][{c}]"), self.rig_from_camera[(r, c)])),
-            )
-            .chain([d.k1, d.k2, d.p1, d.p2, d.k3].into_iter().enumerate().map(|(i, v)| (format!("distortion[{i}]"), v)));
-        for (key, v) in entries {
-            if !v.is_finite() {
-                return Err(CalibError::BadValue { camera, message: format!("`{key}` = {v} is not a finite number") });
-            }
+        let dist = [d.k1, d.k2, d.p1, d.p2, d.k3];
+        let bad = (0..9)
+            .map(|i| (i / 3, i % 3))
+            .find(|&rc| !self.k[rc].is_finite())
+            .map(|(r, c)| (format!("k[{r}][{c}]"), self.k[(r, c)]))
+            .or_else(|| {
+                (0..16)
+                    .map(|i| (i / 4, i % 4))
+                    .find(|&rc| !self.rig_from_camera[rc].is_finite())
+                    .map(|(r, c)| (format!("rig_from_camera[{r}][{c}]"), self.rig_from_camera[(r, c)]))
+            })
+            .or_else(|| dist.iter().position(|v| !v.is_finite()).map(|i| (format!("distortion[{i}]"), dist[i])));
+        if let Some((key, v)) = bad {
+            return Err(CalibError::BadValue { camera, message: format!("`{key}` = {v} is not a finite number") });
         }
         // The ranges a real lens has (the renderer's `cameras.distortion` bound), and a
         // focal length of at most a million pixels.
-        for (i, v) in [d.k1, d.k2, d.p1, d.p2, d.k3].into_iter().enumerate() {
+        for (i, v) in dist.into_iter().enumerate() {
             if v.abs() > 10.0 {
                 return Err(CalibError::BadValue { camera, message: format!("`distortion[{i}]` = {v}: |value| must be at most 10") });
             }

@@ -96,8 +96,9 @@ impl Calibration {
     /// Parses and validates calibration TOML: the cameras and the `[rig]` table.
     ///
     /// # Errors
-    /// [`CalibError::Parse`] naming the camera or `rig` and the key, [`CalibError::CameraCount`]
-    /// when there is no camera, and the validation errors of [`Camera::new`].
+    /// [`CalibError::Parse`] naming the camera or `rig` and the key (or two cameras of one
+    /// name), [`CalibError::CameraCount`] when there is no camera, and the validation
+    /// errors of [`Camera::new`].
     pub fn from_toml_str(text: &str) -> Result<Self, CalibError> {
         let file: CalibToml = toml::from_str(text).map_err(|e| CalibError::Parse { what: "file".into(), message: e.to_string() })?;
         if file.camera.is_empty() {
@@ -116,7 +117,14 @@ impl Calibration {
                 return Err(CalibError::Parse { what: "rig".into(), message: format!("`rig.{key}` = {v} must be a finite length > 0 m") });
             }
         }
-        let cameras = file.camera.into_iter().enumerate().map(|(i, value)| camera_from_toml(i, value)).collect::<Result<_, _>>()?;
+        let cameras: Vec<Camera> =
+            file.camera.into_iter().enumerate().map(|(i, value)| camera_from_toml(i, value)).collect::<Result<_, _>>()?;
+        // Images are found by camera name: two cameras of one name could not be told apart.
+        for (i, c) in cameras.iter().enumerate() {
+            if cameras[..i].iter().any(|o| o.name == c.name) {
+                return Err(CalibError::Parse { what: format!("camera[{i}]"), message: format!("two cameras are named `{}`", c.name) });
+            }
+        }
         Ok(Self { cameras, rig })
     }
 
