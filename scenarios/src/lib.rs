@@ -27,6 +27,16 @@ macro_rules! outln {
     }};
 }
 
+/// The message of a panic's payload (`panic!` with a literal or a formatted string).
+#[must_use]
+pub fn panic_message(payload: &(dyn std::any::Any + Send)) -> String {
+    payload
+        .downcast_ref::<&str>()
+        .map(|s| (*s).to_owned())
+        .or_else(|| payload.downcast_ref::<String>().cloned())
+        .unwrap_or_else(|| "panic".into())
+}
+
 pub mod bench;
 pub mod calibrate;
 pub mod cli;

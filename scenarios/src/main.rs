@@ -8,9 +8,10 @@ fn main() -> std::process::ExitCode {
     // default hook's backtrace hint (runs inside a sweep catch theirs and go on).
     std::panic::set_hook(Box::new(|info| {
         let at = info.location().map(|l| format!(" at {}:{}", l.file(), l.line())).unwrap_or_default();
-        let msg =
-            info.payload().downcast_ref::<&str>().map(|s| (*s).to_owned()).or_else(|| info.payload().downcast_ref::<String>().cloned());
-        eprintln!("internal error{at}: {} (a bug in harvest-twin; please report it with the command line)", msg.unwrap_or_default());
+        eprintln!(
+            "internal error{at}: {} (a bug in harvest-twin; please report it with the command line)",
+            scenarios::panic_message(info.payload())
+        );
     }));
     match scenarios::cli::run(Cli::parse()) {
         Ok(()) => std::process::ExitCode::SUCCESS,

@@ -112,6 +112,11 @@ impl Exposure {
     fn active(&self) -> bool {
         self.window().active() && (self.gain - 1.0).abs() > 1e-12
     }
+
+    /// Whether it acts on camera `camera`'s frame at `t_s`.
+    fn acts_on(&self, camera: usize, t_s: f64) -> bool {
+        self.active() && self.camera == camera && self.window().covers(t_s)
+    }
 }
 
 impl Default for Exposure {
@@ -476,15 +481,13 @@ impl FaultInjector {
     pub fn images(&mut self, mut images: Vec<RgbImage>, t_s: f64) -> Option<Vec<RgbImage>> {
         let f = self.faults;
         for (i, img) in images.iter_mut().enumerate() {
-            for (which, e, count) in [(Only::Dark, f.dark, 0), (Only::Overexposed, f.overexposed, 1)] {
-                if f.on(which) && e.active() && e.camera == i && e.window().covers(t_s) {
-                    apply_gain(img, e.gain);
-                    if count == 0 {
-                        self.report.frames_dark += 1;
-                    } else {
-                        self.report.frames_overexposed += 1;
-                    }
-                }
+            if f.on(Only::Dark) && f.dark.acts_on(i, t_s) {
+                apply_gain(img, f.dark.gain);
+                self.report.frames_dark += 1;
+            }
+            if f.on(Only::Overexposed) && f.overexposed.acts_on(i, t_s) {
+                apply_gain(img, f.overexposed.gain);
+                self.report.frames_overexposed += 1;
             }
             if f.on(Only::Dirt) && f.dirt.opacity > 0.0 && f.dirt.camera == i {
                 apply_dirt(img, &f.dirt);

@@ -331,8 +331,8 @@ impl TargetSource for PipelineTargets<'_> {
         self.renderer.set_spears(&instances);
         let r0 = std::time::Instant::now();
         let frame_seed = self.seed.wrapping_mul(1_000_003).wrapping_add(frame);
-        let lighting = self.faults.lighting(&self.lighting, view.t_s).into_owned();
-        let mounts = self.faults.mounts(&self.rig_from_cameras, view.t_s).into_owned();
+        let lighting = self.faults.lighting(&self.lighting, view.t_s);
+        let mounts = self.faults.mounts(&self.rig_from_cameras, view.t_s);
         let shots = self
             .renderer
             .render(view.world_from_rig, &mounts, &self.names, &lighting, Outputs::RGB, frame_seed)

@@ -75,7 +75,7 @@ pub struct DatasetSummary {
 /// aside (a re-run with more samples extends the dataset: sample i depends only on the
 /// seed and i). A folder started with another configuration is refused, or emptied with
 /// `force`.
-fn check_or_write_config(out: &Path, cfg: &DatasetConfig, force: bool, lock: &str) -> Result<()> {
+fn check_or_write_config(out: &Path, cfg: &DatasetConfig, force: bool) -> Result<()> {
     let path = out.join("dataset.json");
     let mut mine = serde_json::to_value(cfg)?;
     if let Some(m) = mine.as_object_mut() {
@@ -102,8 +102,7 @@ fn check_or_write_config(out: &Path, cfg: &DatasetConfig, force: bool, lock: &st
                 if differs.is_empty() { "the file's layout".to_owned() } else { differs.join(", ") }
             );
         }
-        crate::io::out_dir::clear(out, lock)?;
-        crate::io::out_dir::InPlace::mark(out, crate::io::out_dir::Kind::Dataset)?;
+        crate::io::out_dir::start_over(out, crate::io::out_dir::Kind::Dataset)?;
     } else if out.join("manifest.jsonl").exists() || out.join("coco").exists() {
         // A folder from before dataset.json existed: its configuration is unknown.
         if !force {
@@ -112,8 +111,7 @@ fn check_or_write_config(out: &Path, cfg: &DatasetConfig, force: bool, lock: &st
                 out.display()
             );
         }
-        crate::io::out_dir::clear(out, lock)?;
-        crate::io::out_dir::InPlace::mark(out, crate::io::out_dir::Kind::Dataset)?;
+        crate::io::out_dir::start_over(out, crate::io::out_dir::Kind::Dataset)?;
     }
     crate::io::write_atomic(&path, text.as_bytes())
 }
@@ -132,7 +130,7 @@ pub fn run(opts: &DatasetRun<'_>) -> Result<DatasetSummary> {
     let out = opts.out;
     let lock = if n == 1 { ".lock".to_owned() } else { format!(".lock.shard{k}of{n}") };
     let _claim = crate::io::out_dir::InPlace::open(out, crate::io::out_dir::Kind::Dataset, &lock, &[], opts.force)?;
-    check_or_write_config(out, cfg, opts.force, &lock)?;
+    check_or_write_config(out, cfg, opts.force)?;
     let dirs = [
         out.join("coco/images"),
         out.join("coco/ids"),

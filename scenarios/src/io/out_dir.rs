@@ -326,31 +326,29 @@ impl InPlace {
         std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
         let lock = Lock::take(&out.join(lock_name), out)?;
         if force && held != Holds::Nothing && held != Holds::Output(kind) {
-            clear(out, lock_name)?;
+            clear(out)?;
         }
         write_marker(out, kind)?;
         Ok(Self { _lock: lock })
     }
-
-    /// Writes the marker again (after [`clear`]).
-    ///
-    /// # Errors
-    /// The marker cannot be written.
-    pub fn mark(out: &Path, kind: Kind) -> Result<()> {
-        write_marker(out, kind)
-    }
 }
 
-/// Removes everything in `dir` but the lock files (`--force` over another kind of output,
-/// or a resumable output of another configuration).
+/// Empties a resumable output folder of another configuration (`--force`) and marks it
+/// as `kind`'s again; the lock files stay.
 ///
 /// # Errors
-/// An entry cannot be removed.
-pub fn clear(dir: &Path, keep: &str) -> Result<()> {
+/// An entry cannot be removed, or the marker cannot be written.
+pub fn start_over(dir: &Path, kind: Kind) -> Result<()> {
+    clear(dir)?;
+    write_marker(dir, kind)
+}
+
+/// Removes everything in `dir` but the lock files (`.lock*`).
+fn clear(dir: &Path) -> Result<()> {
     for e in std::fs::read_dir(dir).with_context(|| format!("cannot list {}", dir.display()))? {
         let e = e.with_context(|| format!("cannot list {}", dir.display()))?;
         let name = e.file_name().to_string_lossy().into_owned();
-        if name == keep || name.starts_with(".lock") {
+        if name.starts_with(".lock") {
             continue;
         }
         let p = e.path();

@@ -41,10 +41,7 @@ pub fn run_recorded(scenario: &Scenario, perception: Perception, out: &Path, pro
     std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
     // A panic inside a dependency is this run's error, not a crash of the command.
     let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| simulate_recorded(scenario, perception, progress, record)))
-        .map_err(|p| {
-            let msg = p.downcast_ref::<&str>().map(|s| (*s).to_owned()).or_else(|| p.downcast_ref::<String>().cloned()).unwrap_or_default();
-            anyhow::anyhow!("the run failed: panicked: {msg}")
-        })??;
+        .map_err(|p| anyhow::anyhow!("the run failed: panicked: {}", crate::panic_message(p.as_ref())))??;
     write_outputs(scenario, &result, out)?;
     Ok(result.report)
 }

@@ -126,8 +126,7 @@ fn check_or_write_plan(out: &Path, plan: &Plan, force: bool) -> Result<()> {
     if path.exists() {
         let old = Plan::load(&path)?;
         if !old.same_sweep(plan) && force {
-            crate::io::out_dir::clear(out, ".lock")?;
-            crate::io::out_dir::InPlace::mark(out, crate::io::out_dir::Kind::Sweep)?;
+            crate::io::out_dir::start_over(out, crate::io::out_dir::Kind::Sweep)?;
         } else if !old.same_sweep(plan) {
             bail!(
                 "{} holds another sweep (`{}` from {}, {} runs) than `{}` from {} ({} runs); use another --out, or pass --force to start it over",

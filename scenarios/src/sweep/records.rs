@@ -48,10 +48,6 @@ pub fn metric(r: &RunRecord, path: &str) -> Option<f64> {
     r.report.as_ref().and_then(|v| lookup(v, path)).and_then(serde_json::Value::as_f64)
 }
 
-fn panic_message(p: &(dyn std::any::Any + Send)) -> String {
-    p.downcast_ref::<&str>().map(|s| (*s).to_owned()).or_else(|| p.downcast_ref::<String>().cloned()).unwrap_or_else(|| "panic".into())
-}
-
 /// Runs one point and records it; errors and panics become the record's `error`.
 pub(crate) fn execute(run: &Run, perception: Perception, sweep_gate: &Gate) -> RunRecord {
     record_run(run, sweep_gate, || {
@@ -67,7 +63,7 @@ fn record_run(run: &Run, sweep_gate: &Gate, simulate: impl FnOnce() -> Result<se
     let (report, error) = match std::panic::catch_unwind(std::panic::AssertUnwindSafe(simulate)) {
         Ok(Ok(v)) => (Some(v), None),
         Ok(Err(e)) => (None, Some(format!("{e:#}"))),
-        Err(p) => (None, Some(format!("panicked: {}", panic_message(p.as_ref())))),
+        Err(p) => (None, Some(format!("panicked: {}", crate::panic_message(p.as_ref())))),
     };
     let gates_failed = match (&report, &error) {
         // A run that failed has no figures to gate: its error is reported as such.
