@@ -12,7 +12,7 @@ use pipeline::config::PipelineConfig;
 use pipeline::flow::ground_motion;
 use pipeline::ground::{GroundGrid, GroundWarpMap, project_to_ground};
 use pipeline::hypotheses::{CameraGeometry, extract_blobs, find_hypotheses, line_mask, threshold_and_close, toe_angle_px};
-use pipeline::probability::{ColourModel, ycbcr_u8};
+use pipeline::probability::{ColourModel, ycbcr_image};
 use pipeline::synthetic::{SyntheticSpear, render};
 use pipeline::{Calibration, Pipeline};
 use std::hint::black_box;
@@ -117,12 +117,9 @@ fn bench_resolution(c: &mut Criterion, width: u32, height: u32) {
     let mut group = c.benchmark_group(format!("{width}x{height}"));
     group.sample_size(20);
     group.bench_function("ycbcr_full_image", |b| {
-        let raw = img.as_raw();
-        let mut out = vec![0u8; raw.len()];
+        let mut out = Vec::new();
         b.iter(|| {
-            for (o, p) in out.chunks_exact_mut(3).zip(raw.chunks_exact(3)) {
-                o.copy_from_slice(&ycbcr_u8(p[0], p[1], p[2]));
-            }
+            ycbcr_image(img, &mut out);
             black_box(&out);
         });
     });

@@ -53,6 +53,82 @@ pub fn ycbcr_u8(r: u8, g: u8, b: u8) -> [u8; 3] {
     [y.clamp(0, 255) as u8, cb.clamp(0, 255) as u8, cr.clamp(0, 255) as u8]
 }
 
+/// Pixels per block of the vectorised conversions.
+const BLOCK_PX: usize = 16;
+
+/// Full-range YCbCr of one block of [`BLOCK_PX`] RGB8 pixels into three planes: the
+/// arithmetic of [`ycbcr_u8`] on fixed-size arrays, which the compiler turns into SIMD
+/// lanes (the de-interleave and the three dot products).
+#[inline]
+fn ycbcr_block(src: &[u8], y: &mut [u8], cb: &mut [u8], cr: &mut [u8]) {
+    const HALF: i32 = 1 << 13;
+    let (mut r, mut g, mut b) = ([0i32; BLOCK_PX], [0i32; BLOCK_PX], [0i32; BLOCK_PX]);
+    for (i, px) in src.chunks_exact(3).take(BLOCK_PX).enumerate() {
+        r[i] = i32::from(px[0]);
+        g[i] = i32::from(px[1]);
+        b[i] = i32::from(px[2]);
+    }
+    for i in 0..BLOCK_PX.min(y.len()).min(cb.len()).min(cr.len()) {
+        y[i] = ((4899 * r[i] + 9617 * g[i] + 1868 * b[i] + HALF) >> 14).clamp(0, 255) as u8;
+        cb[i] = (((-2765 * r[i] - 5427 * g[i] + 8192 * b[i] + HALF) >> 14) + 128).clamp(0, 255) as u8;
+        cr[i] = (((8192 * r[i] - 6860 * g[i] - 1332 * b[i] + HALF) >> 14) + 128).clamp(0, 255) as u8;
+    }
+}
+
+/// Full-range YCbCr ([`ycbcr_u8`], the same values) of a run of RGB8 pixels into three
+/// planes of `src.len() / 3` pixels each (the planes are resized to fit).
+pub fn ycbcr_planes(src: &[u8], planes: &mut [Vec<u8>; 3]) {
+    let n = src.len() / 3;
+    for plane in planes.iter_mut() {
+        plane.resize(n, 0);
+    }
+    let [yp, cbp, crp] = planes;
+    let blocks = n / BLOCK_PX * BLOCK_PX;
+    for (((s, y), cb), cr) in src[..3 * blocks]
+        .chunks_exact(3 * BLOCK_PX)
+        .zip(yp.chunks_exact_mut(BLOCK_PX))
+        .zip(cbp.chunks_exact_mut(BLOCK_PX))
+        .zip(crp.chunks_exact_mut(BLOCK_PX))
+    {
+        ycbcr_block(s, y, cb, cr);
+    }
+    for (i, px) in src[3 * blocks..3 * n].chunks_exact(3).enumerate() {
+        let c = ycbcr_u8(px[0], px[1], px[2]);
+        yp[blocks + i] = c[0];
+        cbp[blocks + i] = c[1];
+        crp[blocks + i] = c[2];
+    }
+}
+
+/// Full-range YCbCr ([`ycbcr_u8`]) of an RGB8 image into interleaved Y, Cb, Cr bytes
+/// (`dst` is resized to the image's), row bands in parallel: the counterpart of OpenCV's
+/// `cvtColor(COLOR_RGB2YCrCb)` (which stores Cr before Cb).
+pub fn ycbcr_image(img: &RgbImage, dst: &mut Vec<u8>) {
+    use rayon::prelude::*;
+    const ROWS: usize = 16;
+    let raw = img.as_raw();
+    dst.resize(raw.len(), 0);
+    let row_len = 3 * img.width() as usize;
+    if row_len == 0 {
+        return;
+    }
+    dst.par_chunks_mut(row_len * ROWS).zip(raw.par_chunks(row_len * ROWS)).for_each(|(out, src)| {
+        let (mut y, mut cb, mut cr) = ([0u8; BLOCK_PX], [0u8; BLOCK_PX], [0u8; BLOCK_PX]);
+        let blocks = src.len() / (3 * BLOCK_PX) * 3 * BLOCK_PX;
+        for (s, d) in src[..blocks].chunks_exact(3 * BLOCK_PX).zip(out.chunks_exact_mut(3 * BLOCK_PX)) {
+            ycbcr_block(s, &mut y, &mut cb, &mut cr);
+            for (i, px) in d.chunks_exact_mut(3).enumerate() {
+                px[0] = y[i];
+                px[1] = cb[i];
+                px[2] = cr[i];
+            }
+        }
+        for (s, d) in src[blocks..].chunks_exact(3).zip(out[blocks..].chunks_exact_mut(3)) {
+            d.copy_from_slice(&ycbcr_u8(s[0], s[1], s[2]));
+        }
+    });
+}
+
 /// Gamma-corrected YCbCr in [0, 1] of an sRGB pixel: the colour the PCA works on.
 #[must_use]
 pub fn gamma_ycbcr(rgb: [u8; 3], gamma: f64) -> Vector3<f64> {
@@ -187,18 +263,9 @@ impl ColourModel {
     /// values as [`ColourModel::probability_u8`], as a conversion pass the compiler
     /// vectorises into the scratch planes `ycc` (3 x the run length) and a lookup pass.
     pub fn map_row(&self, src: &[u8], dst: &mut [u8], ycc: &mut [Vec<u8>; 3]) {
-        const HALF: i32 = 1 << 13;
         let n = dst.len().min(src.len() / 3);
-        for plane in ycc.iter_mut() {
-            plane.resize(n, 0);
-        }
+        ycbcr_planes(&src[..3 * n], ycc);
         let [yp, cbp, crp] = ycc;
-        for (((px, y), cb), cr) in src.chunks_exact(3).zip(yp.iter_mut()).zip(cbp.iter_mut()).zip(crp.iter_mut()) {
-            let (r, g, b) = (i32::from(px[0]), i32::from(px[1]), i32::from(px[2]));
-            *y = ((4899 * r + 9617 * g + 1868 * b + HALF) >> 14).clamp(0, 255) as u8;
-            *cb = (((-2765 * r - 5427 * g + 8192 * b + HALF) >> 14) + 128).clamp(0, 255) as u8;
-            *cr = (((8192 * r - 6860 * g - 1332 * b + HALF) >> 14) + 128).clamp(0, 255) as u8;
-        }
         let (l0, l1, l2) = (&self.lut[0], &self.lut[1], &self.lut[2]);
         for (((o, &y), &cb), &cr) in dst.iter_mut().zip(yp.iter()).zip(cbp.iter()).zip(crp.iter()) {
             let acc = l0[y as usize] + l1[cb as usize] + l2[cr as usize];

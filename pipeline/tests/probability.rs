@@ -6,7 +6,7 @@ use image::{Rgb, RgbImage};
 use kornia_image::{Image, ImageSize};
 use nalgebra::{Matrix3, SymmetricEigen, Vector3};
 use pipeline::config::ProbabilityConfig;
-use pipeline::probability::{ProbabilityError, gamma_ycbcr, probability_map, ycbcr_u8};
+use pipeline::probability::{ColourModel, ProbabilityError, gamma_ycbcr, probability_map, ycbcr_image, ycbcr_planes, ycbcr_u8};
 use pipeline::synthetic::soil_rgb;
 
 fn scene() -> RgbImage {
@@ -108,6 +108,45 @@ fn ycbcr_matches_kornia_within_one_level() {
         for c in 0..3 {
             assert!((f32::from(ours[c]) - theirs[c]).abs() <= 0.51, "pixel {p:?} channel {c}: {} vs {}", ours[c], theirs[c]);
         }
+    }
+}
+
+#[test]
+fn block_conversions_equal_the_per_pixel_one() {
+    // Widths below, at and off the 16-pixel block, and every 8-bit value in each channel.
+    for (w, h) in [(1, 3), (15, 2), (16, 4), (17, 5), (61, 7), (256, 3)] {
+        let img = RgbImage::from_fn(w, h, |x, y| {
+            let i = y * w + x;
+            Rgb([(i * 37 % 256) as u8, (i * 91 % 256 + y) as u8, (i * 13 % 256) as u8])
+        });
+        let mut inter = Vec::new();
+        ycbcr_image(&img, &mut inter);
+        let mut planes: [Vec<u8>; 3] = Default::default();
+        ycbcr_planes(img.as_raw(), &mut planes);
+        for (i, p) in img.pixels().enumerate() {
+            let want = ycbcr_u8(p[0], p[1], p[2]);
+            assert_eq!(&inter[3 * i..3 * i + 3], &want, "{w}x{h} pixel {i} interleaved");
+            assert_eq!([planes[0][i], planes[1][i], planes[2][i]], want, "{w}x{h} pixel {i} planar");
+        }
+    }
+}
+
+#[test]
+fn span_map_equals_the_per_pixel_map() {
+    let img = scene();
+    let cfg = ProbabilityConfig::default();
+    let crop = (3, 5, img.width() - 7, img.height() - 9);
+    let model = ColourModel::fit(&img, crop, &cfg).unwrap();
+    let mut full = vec![0u8; (crop.2 * crop.3) as usize];
+    model.map_crop(&img, crop, &mut full).unwrap();
+    // Spans of every length, some empty, some the whole row.
+    let spans: Vec<(u32, u32)> = (0..crop.3).map(|r| ((r * 7) % crop.2, ((r * 7) % crop.2 + r * 13).min(crop.2))).collect();
+    let mut part = vec![0u8; full.len()];
+    model.map_crop_spans(&img, crop, &spans, &mut part).unwrap();
+    for (r, &(s0, s1)) in spans.iter().enumerate() {
+        let row = r * crop.2 as usize;
+        assert_eq!(&part[row + s0 as usize..row + s1 as usize], &full[row + s0 as usize..row + s1 as usize], "row {r}");
+        assert!(part[row..row + s0 as usize].iter().chain(&part[row + s1 as usize..row + crop.2 as usize]).all(|&v| v == 0));
     }
 }
 

@@ -6,14 +6,25 @@ use super::{Blob, CameraGeometry, HypothesisError};
 use crate::config::HypothesisConfig;
 use crate::ground::GroundGrid;
 use image::{GrayImage, Luma};
-use imageproc::morphology::{Mask, grayscale_close};
+use imageproc::morphology::Mask;
 use kornia_image::{Image, ImageSize};
 use nalgebra::{Matrix2, SymmetricEigen, Vector2};
 
-/// A line structuring element of `length_px` at `angle_rad` (image coordinates, from +col
-/// towards +row).
-#[must_use]
-pub fn line_mask(length_px: u32, angle_rad: f64) -> Mask {
+/// A line structuring element: the pixel offsets (column, row) from its centre that a
+/// line of `length_px` at `angle_rad` covers (image coordinates, from +col towards +row).
+///
+/// The offsets are those of imageproc's [`Mask`] built from the same drawn line (see
+/// [`LineElement::to_mask`]), so the closing below is the one imageproc's
+/// `grayscale_close` computes with that mask.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct LineElement {
+    /// (d_col, d_row) of each covered pixel from the centre, sorted by row then column.
+    pub offsets: Vec<(i32, i32)>,
+}
+
+/// The line of `length_px` (clamped to 1..=255) at `angle_rad`, drawn into a
+/// `length_px`-square image; its centre is that image's centre pixel.
+fn drawn_line(length_px: u32, angle_rad: f64) -> (GrayImage, u8) {
     let len = length_px.clamp(1, 255);
     let half = f64::from(len - 1) / 2.0;
     let size = len;
@@ -28,19 +39,125 @@ pub fn line_mask(length_px: u32, angle_rad: f64) -> Mask {
             img.put_pixel(x as u32, y as u32, Luma([255]));
         }
     }
-    let centre = c.round() as u8;
-    Mask::from_image(&img, centre, centre)
+    (img, c.round() as u8)
+}
+
+impl LineElement {
+    /// The element of a line of `length_px` (clamped to 1..=255) at `angle_rad`.
+    #[must_use]
+    pub fn new(length_px: u32, angle_rad: f64) -> Self {
+        let (img, centre) = drawn_line(length_px, angle_rad);
+        let c = i32::from(centre);
+        let offsets = img
+            .enumerate_pixels()
+            .filter(|(_, _, p)| p.0[0] != 0)
+            .map(|(x, y, _)| (x as i32 - c, y as i32 - c))
+            .collect::<Vec<_>>();
+        let mut offsets = offsets;
+        offsets.sort_by_key(|&(dx, dy)| (dy, dx));
+        Self { offsets }
+    }
+
+    /// The same element as an imageproc mask (the reference implementation's input).
+    #[must_use]
+    pub fn to_mask(&self) -> Mask {
+        let reach = self.reach();
+        let size = (2 * reach + 1) as u32;
+        let mut img = GrayImage::new(size, size);
+        for &(dx, dy) in &self.offsets {
+            img.put_pixel((dx + reach) as u32, (dy + reach) as u32, Luma([255]));
+        }
+        Mask::from_image(&img, reach as u8, reach as u8)
+    }
+
+    /// The largest |offset| in either direction, px.
+    fn reach(&self) -> i32 {
+        self.offsets.iter().map(|&(dx, dy)| dx.abs().max(dy.abs())).max().unwrap_or(0)
+    }
+}
+
+/// A line structuring element of `length_px` at `angle_rad` (image coordinates, from +col
+/// towards +row), as [`LineElement::new`].
+#[must_use]
+pub fn line_mask(length_px: u32, angle_rad: f64) -> LineElement {
+    LineElement::new(length_px, angle_rad)
 }
 
 /// Threshold (p >= threshold → 255) and closing with a line element.
+///
+/// The closing is imageproc's `grayscale_close` (dilation then erosion with the same
+/// offsets, pixels outside the image ignored), written for a binary image and a short
+/// element: the image is thresholded into a frame of `reach` pixels (0 around it for the
+/// dilation, 255 for the erosion, which is what ignoring outside pixels means), and each
+/// output row is the OR (dilation) or AND (erosion) of the element's shifted input rows,
+/// whole-row slice operations that the compiler vectorises; row bands run in parallel.
+/// A van Herk/Gil-Werman scheme would make the cost independent of the length, but for
+/// the default 9 px element the direct form is measured faster (docs/performance.md).
 #[must_use]
-pub fn threshold_and_close(ground: &GrayImage, threshold: f64, mask: &Mask) -> GrayImage {
+pub fn threshold_and_close(ground: &GrayImage, threshold: f64, element: &LineElement) -> GrayImage {
     let t = (threshold.clamp(0.0, 1.0) * 255.0).round().max(1.0) as u8;
-    let mut bin = ground.clone();
-    for p in bin.iter_mut() {
-        *p = if *p >= t { 255 } else { 0 };
+    let (w, h) = (ground.width() as usize, ground.height() as usize);
+    if w == 0 || h == 0 || element.offsets.is_empty() {
+        let mut bin = ground.clone();
+        for p in bin.iter_mut() {
+            *p = if *p >= t { 255 } else { 0 };
+        }
+        return bin;
     }
-    grayscale_close(&bin, mask)
+    let r = element.reach() as usize;
+    let pw = w + 2 * r;
+    // Thresholded input framed by 0 (neutral for the dilation).
+    let mut framed = vec![0u8; pw * (h + 2 * r)];
+    for (src, dst) in ground.as_raw().chunks_exact(w).zip(framed[r * pw..].chunks_exact_mut(pw)) {
+        for (d, &s) in dst[r..r + w].iter_mut().zip(src) {
+            *d = if s >= t { 255 } else { 0 };
+        }
+    }
+    // Dilation into a frame of 255 (neutral for the erosion).
+    let mut dilated = vec![255u8; pw * (h + 2 * r)];
+    shifted_reduce(&framed, &mut dilated[r * pw..(r + h) * pw], pw, r, w, &element.offsets, 0, |a, b| a | b);
+    let mut out = vec![0u8; w * h];
+    shifted_reduce(&dilated, &mut out, w, r, w, &element.offsets, 255, |a, b| a & b);
+    GrayImage::from_raw(w as u32, h as u32, out).unwrap_or_else(|| GrayImage::new(w as u32, h as u32))
+}
+
+/// For each of the `dst.len() / dst_stride` output rows y: `dst[y][x] = op` over the
+/// offsets of `src[y + r + dy][x + r + dx]` for x < `w`, starting from `neutral`
+/// (`src` is framed by `r` pixels, `pw` = its row length = `w + 2 r`). Row bands in
+/// parallel.
+#[allow(clippy::too_many_arguments)]
+fn shifted_reduce(
+    src: &[u8],
+    dst: &mut [u8],
+    dst_stride: usize,
+    r: usize,
+    w: usize,
+    offsets: &[(i32, i32)],
+    neutral: u8,
+    op: impl Fn(u8, u8) -> u8 + Sync,
+) {
+    use rayon::prelude::*;
+    const ROWS: usize = 32;
+    let pw = w + 2 * r;
+    // A framed destination (stride pw) keeps its frame columns; a plain one has none.
+    let first_col = if dst_stride == w { 0 } else { r };
+    dst.par_chunks_mut(dst_stride * ROWS).enumerate().for_each(|(band, rows)| {
+        for (k, row) in rows.chunks_exact_mut(dst_stride).enumerate() {
+            let y = band * ROWS + k;
+            let out = &mut row[first_col..first_col + w];
+            out.fill(neutral);
+            for &(dx, dy) in offsets {
+                // |dx|, |dy| <= r: the shifted row lies inside the frame.
+                let sy = (y + r).wrapping_add_signed(dy as isize);
+                let sx = r.wrapping_add_signed(dx as isize);
+                let start = sy * pw + sx;
+                let Some(input) = src.get(start..start + w) else { continue };
+                for (o, &i) in out.iter_mut().zip(input) {
+                    *o = op(*o, i);
+                }
+            }
+        }
+    });
 }
 
 /// Labels a binary image (8-connectivity) and measures its blobs: area, centroid,
