@@ -19,6 +19,8 @@ pub struct Gpu {
     pub adapter_name: String,
     /// The adapter's texture size limit, texels.
     pub max_texture_dimension: u32,
+    /// The device writes GPU timestamps (per-pass times in [`crate::RenderTiming`]).
+    pub timestamps: bool,
 }
 
 /// The process-wide device, opened on first use.
@@ -75,13 +77,16 @@ impl Gpu {
             max_texture_array_layers: limits.max_texture_array_layers,
             ..wgpu::Limits::downlevel_defaults()
         };
+        // Timestamp queries time each render pass; lavapipe has them, others may not.
+        let timestamps = adapter.features().contains(wgpu::Features::TIMESTAMP_QUERY);
+        let required_features = if timestamps { wgpu::Features::TIMESTAMP_QUERY } else { wgpu::Features::empty() };
         let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
             label: Some("harvest-twin"),
-            required_features: wgpu::Features::empty(),
+            required_features,
             required_limits,
             ..Default::default()
         }))
         .map_err(|e| RenderError::Device { adapter: adapter_name.clone(), detail: e.to_string() })?;
-        Ok(Self { device, queue, adapter_name, max_texture_dimension: limits.max_texture_dimension_2d })
+        Ok(Self { device, queue, adapter_name, max_texture_dimension: limits.max_texture_dimension_2d, timestamps })
     }
 }

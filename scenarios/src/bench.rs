@@ -28,6 +28,16 @@ pub struct RenderBenchRow {
     pub spears: usize,
     /// Median split of a frame set: encoding, rasterising, readback, milliseconds.
     pub split_ms: [f64; 3],
+    /// Median GPU time of the passes of a frame set (timestamp queries): the ground
+    /// shadows, then each camera's scene pass, milliseconds; empty when the device has
+    /// no timestamps.
+    pub pass_ms: Vec<f64>,
+}
+
+/// The median of `v` (0 for none).
+fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v.get(v.len() / 2).copied().unwrap_or(0.0)
 }
 
 /// User + system CPU time of this process so far, seconds (Linux `/proc/self/stat`).
@@ -61,6 +71,7 @@ pub fn render_bench(base: &Scenario, resolutions: &[(u32, u32)], frames: usize) 
             let mut ms = Vec::with_capacity(frames);
             let mut cpu0 = None;
             let mut splits: Vec<[f64; 3]> = Vec::new();
+            let mut passes: Vec<Vec<f64>> = Vec::new();
             for i in 0..frames + 2 {
                 if i == 2 {
                     cpu0 = process_cpu_s();
@@ -74,15 +85,14 @@ pub fn render_bench(base: &Scenario, resolutions: &[(u32, u32)], frames: usize) 
                     ms.push(dt); // the first two warm up the shader cache
                     let t = r.last_timing();
                     splits.push([t.encode_ms, t.gpu_ms, t.readback_ms]);
+                    passes.push(t.shadow_pass_ms.into_iter().chain(t.camera_pass_ms.iter().copied()).collect());
                 }
             }
             let cpu_ms = cpu0.zip(process_cpu_s()).map(|(a, b)| (b - a) * 1e3 / frames as f64);
             ms.sort_by(f64::total_cmp);
-            let split_ms = [0, 1, 2].map(|k| {
-                let mut v: Vec<f64> = splits.iter().map(|s| s[k]).collect();
-                v.sort_by(f64::total_cmp);
-                v[v.len() / 2]
-            });
+            let split_ms = [0, 1, 2].map(|k| median(splits.iter().map(|s| s[k]).collect()));
+            let n_passes = passes.iter().map(Vec::len).min().unwrap_or(0);
+            let pass_ms = (0..n_passes).map(|k| median(passes.iter().map(|p| p[k]).collect())).collect();
             rows.push(RenderBenchRow {
                 width,
                 height,
@@ -92,6 +102,7 @@ pub fn render_bench(base: &Scenario, resolutions: &[(u32, u32)], frames: usize) 
                 cpu_ms,
                 spears: bed.spears.len(),
                 split_ms,
+                pass_ms,
             });
         }
     }

@@ -43,5 +43,5 @@ pub use error::SimError;
 pub use motion_limits::MotionLimits;
 pub use oracle::{OracleParams, OracleTargets, TargetSource};
 pub use robot_params::RobotParams;
-pub use runner::{RunConfig, RunOutcome, run};
+pub use runner::{RunConfig, RunOutcome, RunTiming, run, run_timed};
 pub use world::PhysicsParams;

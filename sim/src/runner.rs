@@ -97,6 +97,36 @@ pub fn run(config: &RunConfig<'_>, source: &mut dyn TargetSource, progress: &mut
     run_observed(config, source, progress, &mut |_| {})
 }
 
+/// Where a run's wall-clock time went, s (not part of the outcome: the same run gives
+/// the same [`RunOutcome`] and different timings).
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize)]
+pub struct RunTiming {
+    /// In the target source: observing frames (for the closed loop: rendering and
+    /// perception) and polling targets.
+    pub source_s: f64,
+    /// Scheduling: taking new targets, dropping severed ones, deciding swings (the
+    /// swing planner) and reporting misses.
+    pub scheduling_s: f64,
+    /// Physics: the rapier step, the commanded trajectory and the limit checks.
+    pub physics_s: f64,
+    /// Physics steps taken.
+    pub steps: usize,
+}
+
+/// [`run`], and where its wall-clock time went.
+///
+/// # Errors
+/// As [`run`].
+pub fn run_timed(
+    config: &RunConfig<'_>,
+    source: &mut dyn TargetSource,
+    progress: &mut dyn FnMut(f64),
+) -> Result<(RunOutcome, RunTiming), SimError> {
+    let mut timing = RunTiming::default();
+    let outcome = run_loop(config, source, progress, &mut |_| {}, &mut timing)?;
+    Ok((outcome, timing))
+}
+
 /// [`run`], showing the world to `after_step` after every physics step. The world is
 /// lent read-only, so the outcome is the one [`run`] returns; this is how the rapier
 /// bodies (e.g. [`HarvesterWorld::platform_body_rig_m`]) can be followed over a run.
@@ -109,6 +139,18 @@ pub fn run_observed(
     progress: &mut dyn FnMut(f64),
     after_step: &mut dyn FnMut(&HarvesterWorld),
 ) -> Result<RunOutcome, SimError> {
+    run_loop(config, source, progress, after_step, &mut RunTiming::default())
+}
+
+/// The run itself, adding its wall-clock split to `timing`.
+fn run_loop(
+    config: &RunConfig<'_>,
+    source: &mut dyn TargetSource,
+    progress: &mut dyn FnMut(f64),
+    after_step: &mut dyn FnMut(&HarvesterWorld),
+    timing: &mut RunTiming,
+) -> Result<RunOutcome, SimError> {
+    use std::time::Instant;
     let robot = Robot::new(*config.robot)?;
     let speed = checked_tractor_speed(config.tractor)?;
     let rig = RigMotion { start_x_m: f64::from(config.tractor.start_x_m), speed_m_per_s: speed };
@@ -120,17 +162,26 @@ pub fn run_observed(
     let mut last_progress = 0;
     for step in 0..steps {
         let t = run.world.time_s();
+        let w0 = Instant::now();
         if let Some(p) = frame_period
             && t + 0.5 * run.dt >= frame as f64 * p
         {
             source.observe(&run.world.view(run.traj.state_at(t).position_m))?;
             frame += 1;
         }
-        run.add_targets(source.poll(t), t);
+        let polled = source.poll(t);
+        let w1 = Instant::now();
+        run.add_targets(polled, t);
         run.drop_severed_targets();
         run.decide_swing(t, source);
         run.report_misses();
+        let w2 = Instant::now();
         run.advance(t);
+        let w3 = Instant::now();
+        timing.source_s += (w1 - w0).as_secs_f64();
+        timing.scheduling_s += (w2 - w1).as_secs_f64();
+        timing.physics_s += (w3 - w2).as_secs_f64();
+        timing.steps += 1;
         after_step(&run.world);
         let pct = step * 100 / steps.max(1);
         if pct != last_progress {

@@ -170,6 +170,23 @@ fn the_same_seed_gives_the_same_closed_loop_report() {
     assert_eq!(without_timing(&a.report), without_timing(&b.report));
     assert_eq!(a.outcome.events, b.outcome.events);
     assert_eq!(a.log.targets, b.log.targets);
+    // The wall-time split accounts for the run: its parts inside the run add up to
+    // wall_s (`other` is the remainder, so they cannot exceed it), the render part is the
+    // sum of the per-frame render times, and every camera has a pass time on lavapipe.
+    for r in [&a, &b] {
+        let t = &r.report.timing;
+        let inside: f64 = t.breakdown_s.iter().filter(|(k, _)| !matches!(k.as_str(), "scoring" | "report_writing")).map(|(_, v)| v).sum();
+        assert!((inside - t.wall_s).abs() < 0.02 * t.wall_s + 0.05, "parts {inside} s vs wall {} s: {:?}", t.wall_s, t.breakdown_s);
+        assert!(t.breakdown_s["other"] < 0.1 * t.wall_s, "{:?}", t.breakdown_s);
+        let render_s: f64 = r.log.render_ms.iter().sum::<f64>() * 1e-3;
+        assert!((t.breakdown_s["render"] - render_s).abs() < 1e-6, "{} vs {render_s}", t.breakdown_s["render"]);
+        assert!(t.breakdown_s["render"] > 0.0 && t.breakdown_s["pipeline"] > 0.0 && t.breakdown_s["physics"] > 0.0);
+        if t.adapter.as_deref().is_some_and(|a| a.contains("llvmpipe") && a.contains("Vulkan")) {
+            for name in ["cam0", "cam1", "cam2"] {
+                assert!(t.render_ms_median_by_part.contains_key(&format!("camera_pass.{name}")), "{:?}", t.render_ms_median_by_part);
+            }
+        }
+    }
 }
 
 /// Every shipped scenario loads and runs a short pass in the closed loop.

@@ -67,16 +67,28 @@ impl Renderer {
             poses.push(world_from_camera);
             self.encode_camera(&mut encoder, scene, &frame, ci, world_from_camera)?;
         }
+        let passes = 1 + rig_from_cameras.len() as u32;
+        if let Some(timer) = &self.pass_timer {
+            timer.resolve(&mut encoder, passes);
+        }
         self.gpu.queue.submit(Some(encoder.finish()));
         if let Some(e) = pollster::block_on(scope.pop()) {
             return Err(RenderError::Gpu(e.to_string()));
         }
         let (t_submit, t_done) = self.wait_for_readback(rig_from_cameras.len(), outputs)?;
-        let images = self.read_images(&poses, names, intr, outputs)?;
+        let (images, distortion_ms) = self.read_images(&poses, names, intr, outputs)?;
+        let readback_ms = t_done.elapsed().as_secs_f64() * 1e3;
+        let pass_ms = match &self.pass_timer {
+            Some(timer) => timer.read(device, passes)?,
+            None => Vec::new(),
+        };
         self.last_timing = RenderTiming {
             encode_ms: (t_submit - t_start).as_secs_f64() * 1e3,
             gpu_ms: (t_done - t_submit).as_secs_f64() * 1e3,
-            readback_ms: t_done.elapsed().as_secs_f64() * 1e3,
+            readback_ms,
+            distortion_ms,
+            shadow_pass_ms: pass_ms.first().copied(),
+            camera_pass_ms: pass_ms.get(1..).map(<[f64]>::to_vec).unwrap_or_default(),
         };
         Ok(images)
     }
@@ -105,7 +117,7 @@ impl Renderer {
         let t = &self.targets[ci];
         self.gpu.queue.write_buffer(&t.uniform, 0, bytemuck::bytes_of(&uniform));
         let x_range = visible_x_range(frame.world_from_rig, world_from_camera, &frame.intr, w, h, &scene.enclosure, frame.walls_on);
-        self.draw_scene(encoder, scene, t, frame, x_range)?;
+        self.draw_scene(encoder, scene, t, frame, ci, x_range)?;
         copy_to_readback(encoder, &t.colour, &t.readback[0], self.padded_row, (w, h));
         if frame.outputs.depth {
             copy_to_readback(encoder, &t.depth_bits, &t.readback[1], self.padded_row, (w, h));
@@ -116,7 +128,7 @@ impl Renderer {
         Ok(())
     }
 
-    /// The scene pass into `t`: spears, leaves and soil chunks within `(x_lo, x_hi)`,
+    /// The scene pass of camera `ci` into `t`: spears, leaves and soil chunks within `(x_lo, x_hi)`,
     /// and the enclosure's walls when the cover is on.
     fn draw_scene(
         &self,
@@ -124,6 +136,7 @@ impl Renderer {
         scene: &SceneGpu,
         t: &Targets,
         frame: &FrameSetup,
+        ci: usize,
         (x_lo, x_hi): (f32, f32),
     ) -> Result<(), RenderError> {
         let full = frame.outputs.depth || frame.outputs.id;
@@ -144,6 +157,7 @@ impl Renderer {
         let atts_rgb = [colour_att];
         let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
             label: Some("scene"),
+            timestamp_writes: self.pass_timer.as_ref().and_then(|p| p.writes(1 + ci as u32)),
             color_attachments: if full { &atts_full } else { &atts_rgb },
             depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
                 view: &t.zbuf_view,

@@ -16,6 +16,7 @@ mod culling;
 mod frame;
 mod gpu_types;
 mod instances;
+mod pass_timer;
 mod pipelines;
 mod readback;
 mod shadows;
@@ -91,18 +92,26 @@ pub struct Renderer {
     padded_row: u32,
     distortion_maps: Option<post::DistortionMap>,
     shadows: Shadows,
+    pass_timer: Option<pass_timer::PassTimer>,
     last_timing: RenderTiming,
 }
 
 /// Time spent by one [`Renderer::render`] call, milliseconds.
-#[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize)]
+#[derive(Debug, Clone, Default, PartialEq, serde::Serialize)]
 pub struct RenderTiming {
     /// Recording and submitting the passes.
     pub encode_ms: f64,
     /// Waiting for the rasteriser to finish (the software GPU's work).
     pub gpu_ms: f64,
-    /// Reading back and converting the images (and lens distortion, if any).
+    /// Reading back and converting the images, lens distortion included.
     pub readback_ms: f64,
+    /// Of `readback_ms`, applying the lens distortion (0 without distortion).
+    pub distortion_ms: f64,
+    /// GPU time of the ground shadow pass (timestamp queries; `None` when the device
+    /// has none).
+    pub shadow_pass_ms: Option<f64>,
+    /// GPU time of each camera's scene pass, in camera order (empty without timestamps).
+    pub camera_pass_ms: Vec<f64>,
 }
 
 impl Renderer {
@@ -131,6 +140,7 @@ impl Renderer {
         let spear_tpl = upload_template(device, &spear_template());
         let leaf_tpl = upload_template(device, &leaf_template());
         let distortion_maps = params.has_distortion().then(|| post::DistortionMap::new(params));
+        let pass_timer = pass_timer::PassTimer::new(&gpu, 1 + camera_count as u32);
         if let Some(e) = pollster::block_on(scope.pop()) {
             return Err(RenderError::Gpu(e.to_string()));
         }
@@ -150,6 +160,7 @@ impl Renderer {
             padded_row,
             distortion_maps,
             shadows,
+            pass_timer,
             last_timing: RenderTiming::default(),
         })
     }
@@ -193,7 +204,7 @@ impl Renderer {
     /// Where the last [`Renderer::render`] call spent its time.
     #[must_use]
     pub fn last_timing(&self) -> RenderTiming {
-        self.last_timing
+        self.last_timing.clone()
     }
 }
 

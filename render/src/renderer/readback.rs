@@ -39,14 +39,16 @@ impl Renderer {
         Ok((t_submit, t_done))
     }
 
-    /// The mapped images of the cameras at `poses`, unmapping their buffers.
+    /// The mapped images of the cameras at `poses`, unmapping their buffers, and the
+    /// time spent applying lens distortion, ms.
     pub(super) fn read_images(
         &self,
         poses: &[Affine3A],
         names: &[String],
         intr: Intrinsics,
         outputs: Outputs,
-    ) -> Result<Vec<CameraImage>, RenderError> {
+    ) -> Result<(Vec<CameraImage>, f64), RenderError> {
+        let mut distortion_ms = 0.0;
         let n = poses.len();
         let (w, h) = (self.params.width, self.params.height);
         let mut images = Vec::with_capacity(n);
@@ -69,11 +71,13 @@ impl Renderer {
                 world_from_camera: poses[ci],
             };
             if let Some(map) = &self.distortion_maps {
+                let t = Instant::now();
                 map.apply(&mut img);
+                distortion_ms += t.elapsed().as_secs_f64() * 1e3;
             }
             images.push(img);
         }
-        Ok(images)
+        Ok((images, distortion_ms))
     }
 
     /// Readback buffer `k` of `t` as u32 texels, rows in parallel straight from the

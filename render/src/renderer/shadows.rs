@@ -176,6 +176,7 @@ impl Renderer {
         }
         let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
             label: Some("ground shadows"),
+            timestamp_writes: self.pass_timer.as_ref().and_then(|p| p.writes(0)),
             color_attachments: &[Some(wgpu::RenderPassColorAttachment {
                 view: &self.shadows.view,
                 depth_slice: None,

@@ -101,6 +101,16 @@ pub struct Timing {
     pub pipeline_ms_median: Option<f64>,
     /// Median of each pipeline stage, ms.
     pub pipeline_stage_ms_median: std::collections::BTreeMap<String, f64>,
+    /// Where the wall time went, s, summed over the run: `setup` (bed, renderer,
+    /// pipeline), the closed loop's frames (`frame_upload`, `render`, `frame_images`,
+    /// `online_calibration`, `pipeline`, `recording`, `frame_bookkeeping`),
+    /// `scheduling`, `physics` and `other` (the rest of `wall_s`); after the run,
+    /// `scoring` and `report_writing` (all files but report.json), which are not in `wall_s`.
+    pub breakdown_s: std::collections::BTreeMap<String, f64>,
+    /// Median of each part of a three-camera render, ms: `encode`, `gpu_wait` (the
+    /// rasteriser), `readback` (of which `distortion`), and with GPU timestamps the GPU
+    /// time of the `shadow_pass` and of each `camera_pass.NAME` (empty for the oracle).
+    pub render_ms_median_by_part: std::collections::BTreeMap<String, f64>,
     /// GPU adapter that rendered (null for the oracle).
     pub adapter: Option<String>,
 }

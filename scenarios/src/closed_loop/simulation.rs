@@ -8,7 +8,7 @@ use std::time::Instant;
 
 use anyhow::{Context, Result};
 use sim::oracle::OracleTargets;
-use sim::runner::{RunConfig, RunOutcome};
+use sim::runner::{RunConfig, RunOutcome, RunTiming};
 
 use crate::Scenario;
 use crate::closed_loop::online_calibration::CalibrationSummary;
@@ -44,6 +44,10 @@ struct Perceived {
     log: PerceptionLog,
     adapter: Option<String>,
     calibration: CalibrationSummary,
+    /// The run's wall-time split.
+    run_timing: RunTiming,
+    /// Wall time of the run itself (setup excluded), s.
+    run_s: f64,
 }
 
 /// Runs a scenario and returns the report and the full outcome (nothing written).
@@ -92,6 +96,7 @@ pub fn simulate_recorded(scenario: &Scenario, perception: Perception, progress: 
     };
     let wall_s = wall.elapsed().as_secs_f64();
     bar.finish_and_clear();
+    let scoring = Instant::now();
     let (mut perception_report, matched) =
         crate::perception_score::score(perception.name(), &bed, &perceived.targets, &perceived.tracks, &perceived.latencies_ms);
     perception_report.frames = perceived.log.frames;
@@ -100,6 +105,7 @@ pub fn simulate_recorded(scenario: &Scenario, perception: Perception, progress: 
     let breakdown = crate::losses::breakdown(&bed, &perceived.outcome, &perceived.tracks, (window.min_height_m, window.max_height_m));
     let fates = spear_fates(&bed, &perceived, &matched, &breakdown.per_spear);
     let mut report = build_report(scenario, perception, (perceived.outcome.sim_s, wall_s), perception_report, fates, breakdown, &perceived);
+    report.timing.breakdown_s.insert("scoring".into(), scoring.elapsed().as_secs_f64());
     report.gates_failed = scenario.gate.failures(&serde_json::to_value(&report)?);
     Ok(RunResult { report, outcome: perceived.outcome, log: perceived.log })
 }
@@ -107,7 +113,9 @@ pub fn simulate_recorded(scenario: &Scenario, perception: Perception, progress: 
 /// The run with ground-truth targets (the scenario's `[oracle]` noise and latency).
 fn run_oracle(scenario: &Scenario, config: &RunConfig<'_>, on_progress: &mut dyn FnMut(f64)) -> Result<Perceived> {
     let mut source = OracleTargets::new(config.bed, &scenario.tractor, &scenario.oracle, scenario.run.seed);
-    let outcome = sim::runner::run(config, &mut source, on_progress).context("running the harvester")?;
+    let t = Instant::now();
+    let (outcome, run_timing) = sim::runner::run_timed(config, &mut source, on_progress).context("running the harvester")?;
+    let run_s = t.elapsed().as_secs_f64();
     let targets: Vec<Estimate> = source
         .targets()
         .iter()
@@ -116,7 +124,17 @@ fn run_oracle(scenario: &Scenario, config: &RunConfig<'_>, on_progress: &mut dyn
     let latencies_ms = vec![scenario.oracle.latency_s * 1e3; targets.len()];
     let mut calibration = CalibrationSummary::truth();
     calibration.source = "none".into();
-    Ok(Perceived { outcome, targets, tracks: Vec::new(), latencies_ms, log: PerceptionLog::default(), adapter: None, calibration })
+    Ok(Perceived {
+        outcome,
+        targets,
+        tracks: Vec::new(),
+        latencies_ms,
+        log: PerceptionLog::default(),
+        adapter: None,
+        calibration,
+        run_timing,
+        run_s,
+    })
 }
 
 /// The closed loop: the pipeline on the rendered cameras, recorded into `record`.
@@ -128,7 +146,9 @@ fn run_pipeline(scenario: &Scenario, config: &RunConfig<'_>, on_progress: &mut d
         source.record_to(path)?;
     }
     let adapter = source.adapter_name().to_owned();
-    let outcome = sim::runner::run(config, &mut source, on_progress).context("running the closed loop")?;
+    let t = Instant::now();
+    let (outcome, run_timing) = sim::runner::run_timed(config, &mut source, on_progress).context("running the closed loop")?;
+    let run_s = t.elapsed().as_secs_f64();
     source.finish_recording()?;
     let calibration = source.online_calibration().map_or_else(CalibrationSummary::truth, |online| online.summary());
     let log = source.into_log();
@@ -138,7 +158,7 @@ fn run_pipeline(scenario: &Scenario, config: &RunConfig<'_>, on_progress: &mut d
         Some(l) => vec![l * 1e3; log.step_ms.len()],
         None => log.step_ms.clone(),
     };
-    Ok(Perceived { outcome, targets, tracks, latencies_ms, log, adapter: Some(adapter), calibration })
+    Ok(Perceived { outcome, targets, tracks, latencies_ms, log, adapter: Some(adapter), calibration, run_timing, run_s })
 }
 
 /// Each spear's fate, in the bed's order; `matched` is the target matched to each spear.
@@ -163,6 +183,63 @@ fn spear_fates(bed: &scenes::Bed, p: &Perceived, matched: &[Option<usize>], loss
             loss: *loss,
         })
         .collect()
+}
+
+/// Where the run's wall time went, s: the setup (bed, renderer, pipeline), each part of
+/// the closed loop's frames, the scheduling and the physics; `other` is the rest of
+/// `wall_s` (the loop itself, polling targets).
+fn wall_breakdown(wall_s: f64, p: &Perceived) -> BTreeMap<String, f64> {
+    let c = &p.log.cost;
+    let rt = &p.run_timing;
+    let mut b = BTreeMap::new();
+    let parts = [
+        ("setup", (wall_s - p.run_s).max(0.0)),
+        ("frame_upload", c.upload_s),
+        ("render", c.render_s),
+        ("frame_images", c.images_s),
+        ("online_calibration", c.online_calibration_s),
+        ("pipeline", c.pipeline_s),
+        ("recording", c.recording_s),
+        ("frame_bookkeeping", c.bookkeeping_s),
+        ("scheduling", rt.scheduling_s),
+        ("physics", rt.physics_s),
+    ];
+    let mut sum = 0.0;
+    for (k, v) in parts {
+        b.insert(k.to_owned(), v);
+        sum += v;
+    }
+    b.insert("other".to_owned(), (wall_s - sum).max(0.0));
+    b
+}
+
+/// The median of each part of a render over the frames, ms: encoding, waiting for the
+/// rasteriser, readback (of which lens distortion), and, where the device has
+/// timestamps, the GPU time of the shadow pass and of each camera's pass.
+fn render_medians(log: &PerceptionLog) -> BTreeMap<String, f64> {
+    let r = &log.render_timing;
+    let mut m = BTreeMap::new();
+    if r.is_empty() {
+        return m;
+    }
+    let med = |f: &dyn Fn(&render::RenderTiming) -> Option<f64>| {
+        let v: Vec<f64> = r.iter().filter_map(f).collect();
+        (v.len() == r.len()).then(|| percentile(&v, 0.5))
+    };
+    let mut put = |k: String, v: Option<f64>| {
+        if let Some(v) = v {
+            m.insert(k, v);
+        }
+    };
+    put("encode".into(), med(&|t| Some(t.encode_ms)));
+    put("gpu_wait".into(), med(&|t| Some(t.gpu_ms)));
+    put("readback".into(), med(&|t| Some(t.readback_ms)));
+    put("distortion".into(), med(&|t| Some(t.distortion_ms)));
+    put("shadow_pass".into(), med(&|t| t.shadow_pass_ms));
+    for (i, name) in log.camera_names.iter().enumerate() {
+        put(format!("camera_pass.{name}"), med(&|t| t.camera_pass_ms.get(i).copied()));
+    }
+    m
 }
 
 /// The median of each pipeline stage over the steps, ms.
@@ -223,6 +300,8 @@ fn build_report(
             render_ms_median: (!log.render_ms.is_empty()).then(|| percentile(&log.render_ms, 0.5)),
             pipeline_ms_median: (!log.step_ms.is_empty()).then(|| percentile(&log.step_ms, 0.5)),
             pipeline_stage_ms_median: stage_medians(log),
+            breakdown_s: wall_breakdown(wall_s, p),
+            render_ms_median_by_part: render_medians(log),
             adapter: p.adapter.clone(),
         },
         calibration: p.calibration.clone(),

@@ -97,6 +97,47 @@ pub struct PerceptionLog {
     pub overlays: Vec<OverlayFrame>,
     /// What the faults did, and the targets refused.
     pub faults: FaultReport,
+    /// Where each render's time went (encoding, rasterising by pass, readback).
+    pub render_timing: Vec<render::RenderTiming>,
+    /// Wall time of the frames by part, s.
+    pub cost: FrameCost,
+    /// The cameras' names, in render order.
+    pub camera_names: Vec<String>,
+}
+
+/// Wall time the closed loop's frames spent in each part, s (sums over the run).
+#[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize)]
+pub struct FrameCost {
+    /// Uploading each frame's spear instances to the renderer.
+    pub upload_s: f64,
+    /// Rendering the three cameras, readback and lens distortion included.
+    pub render_s: f64,
+    /// Turning the renders into images and applying the faults.
+    pub images_s: f64,
+    /// The online calibration's observation of each frame.
+    pub online_calibration_s: f64,
+    /// The pipeline's steps.
+    pub pipeline_s: f64,
+    /// Writing the MCAP recording.
+    pub recording_s: f64,
+    /// The rest: issuing targets, tracks and obstacles, and the overlays.
+    pub bookkeeping_s: f64,
+}
+
+impl FrameCost {
+    /// The sum of the parts, s.
+    #[must_use]
+    pub fn total_s(&self) -> f64 {
+        self.upload_s + self.render_s + self.images_s + self.online_calibration_s + self.pipeline_s + self.recording_s + self.bookkeeping_s
+    }
+}
+
+/// Seconds since `*mark`, moving `*mark` to now.
+fn lap(mark: &mut std::time::Instant) -> f64 {
+    let now = std::time::Instant::now();
+    let dt = (now - *mark).as_secs_f64();
+    *mark = now;
+    dt
 }
 
 /// Renderer + pipeline as the robot's targets source.
@@ -160,7 +201,7 @@ impl<'b> PipelineTargets<'b> {
             obstacle_of_track: BTreeMap::new(),
             lean_of_track: BTreeMap::new(),
             overlay_at: overlay_frames,
-            log: PerceptionLog::default(),
+            log: PerceptionLog { camera_names: mounts.iter().map(|c| c.name.clone()).collect(), ..PerceptionLog::default() },
             recorder: None,
             online,
             faults: FaultInjector::new(&scenario.faults, scenario.run.seed),
@@ -238,6 +279,14 @@ impl<'b> PipelineTargets<'b> {
 
     /// Records the pipeline's tracks and targets so far, at `t_s`.
     fn record_perception(&mut self, t_s: f64) -> anyhow::Result<()> {
+        let t0 = std::time::Instant::now();
+        let r = self.record_perception_untimed(t_s);
+        self.log.cost.recording_s += t0.elapsed().as_secs_f64();
+        r
+    }
+
+    /// [`Self::record_perception`] without its timing.
+    fn record_perception_untimed(&mut self, t_s: f64) -> anyhow::Result<()> {
         use anyhow::Context;
         let Some((path, rec)) = self.recorder.as_mut() else { return Ok(()) };
         let t_ns = (t_s * 1e9).round().max(0.0) as u64;
@@ -315,21 +364,16 @@ impl<'b> PipelineTargets<'b> {
     }
 }
 
-impl TargetSource for PipelineTargets<'_> {
-    fn name(&self) -> &str {
-        "pipeline"
-    }
-
-    fn frame_period_s(&self) -> Option<f64> {
-        Some(self.period_s)
-    }
-
-    fn observe(&mut self, view: &WorldView<'_>) -> Result<(), SimError> {
+impl PipelineTargets<'_> {
+    /// One frame: render, perceive, issue targets (the body of [`TargetSource::observe`]),
+    /// adding each part's wall time to the log's [`FrameCost`].
+    fn observe_frame(&mut self, view: &WorldView<'_>) -> Result<(), SimError> {
         let frame = self.log.frames;
         self.log.frames += 1;
+        let mut mark = std::time::Instant::now();
         let instances = self.instances(view);
         self.renderer.set_spears(&instances);
-        let r0 = std::time::Instant::now();
+        self.log.cost.upload_s += lap(&mut mark);
         let frame_seed = self.seed.wrapping_mul(1_000_003).wrapping_add(frame);
         let lighting = self.faults.lighting(&self.lighting, view.t_s);
         let mounts = self.faults.mounts(&self.rig_from_cameras, view.t_s);
@@ -337,9 +381,13 @@ impl TargetSource for PipelineTargets<'_> {
             .renderer
             .render(view.world_from_rig, &mounts, &self.names, &lighting, Outputs::RGB, frame_seed)
             .map_err(|e| SimError::Source(format!("rendering frame {frame} at t = {:.3} s: {e}", view.t_s)))?;
-        self.log.render_ms.push(r0.elapsed().as_secs_f64() * 1e3);
+        let render_s = lap(&mut mark);
+        self.log.cost.render_s += render_s;
+        self.log.render_ms.push(render_s * 1e3);
+        self.log.render_timing.push(self.renderer.last_timing());
         let source_err = |e: anyhow::Error| SimError::Source(format!("{e:#}"));
         self.record_frame(view, &shots).map_err(source_err)?;
+        self.log.cost.recording_s += lap(&mut mark);
         let images: Vec<RgbImage> = shots
             .into_iter()
             .map(|c| {
@@ -348,16 +396,21 @@ impl TargetSource for PipelineTargets<'_> {
             .collect::<Result<_, _>>()?;
         // A camera that delivers nothing: the step is skipped, the tracks predicted across it.
         let Some(images) = self.faults.images(images, view.t_s) else {
+            self.log.cost.images_s += lap(&mut mark);
             return self.record_perception(view.t_s).map_err(source_err);
         };
+        self.log.cost.images_s += lap(&mut mark);
         if let Some(online) = &mut self.online {
             online.observe(frame, &images, &mut self.pipeline);
+            self.log.cost.online_calibration_s += lap(&mut mark);
         }
         let refs: Vec<&RgbImage> = images.iter().collect();
         // The time stamp the machine knows (the frame's time, or a jittered one), used by
         // the pipeline and by the odometry alike.
         let t = self.faults.stamp(view.t_s);
-        let step = match self.pipeline.step(&refs, t) {
+        let step = self.pipeline.step(&refs, t);
+        self.log.cost.pipeline_s += lap(&mut mark);
+        let step = match step {
             Ok(s) => s,
             Err(e) => {
                 self.log.failures.push((frame, e.to_string()));
@@ -424,6 +477,25 @@ impl TargetSource for PipelineTargets<'_> {
             self.log.overlays.push(OverlayFrame { frame, t_s: t, image });
         }
         self.record_perception(t).map_err(source_err)
+    }
+}
+
+impl TargetSource for PipelineTargets<'_> {
+    fn name(&self) -> &str {
+        "pipeline"
+    }
+
+    fn frame_period_s(&self) -> Option<f64> {
+        Some(self.period_s)
+    }
+
+    fn observe(&mut self, view: &WorldView<'_>) -> Result<(), SimError> {
+        let t0 = std::time::Instant::now();
+        let before = self.log.cost.total_s();
+        let r = self.observe_frame(view);
+        let c = &mut self.log.cost;
+        c.bookkeeping_s += (t0.elapsed().as_secs_f64() - (c.total_s() - before)).max(0.0);
+        r
     }
 
     fn poll(&mut self, t_s: f64) -> Vec<Target> {

@@ -154,6 +154,9 @@ fn timing(s: &mut String, r: &Report) {
     if let Some(v) = t.render_ms_median {
         s.push_str(&row("render, median", format!("{v:.1} ms per three-camera frame")));
     }
+    for (k, v) in &t.render_ms_median_by_part {
+        s.push_str(&row(&format!("&nbsp;&nbsp;{}", esc(k)), format!("{v:.2} ms")));
+    }
     if let Some(v) = t.pipeline_ms_median {
         s.push_str(&row("pipeline, median", format!("{v:.1} ms per timestep")));
     }
@@ -162,6 +165,21 @@ fn timing(s: &mut String, r: &Report) {
     }
     if let Some(a) = &t.adapter {
         s.push_str(&row("adapter", esc(a)));
+    }
+    // Where the wall time went, largest first, with its share of the run's wall time.
+    let mut parts: Vec<(&String, &f64)> = t.breakdown_s.iter().filter(|(_, v)| **v > 0.0).collect();
+    parts.sort_by(|a, b| b.1.total_cmp(a.1));
+    if !parts.is_empty() && t.wall_s > 0.0 {
+        s.push_str(&row("wall time", format!("{:.1} s, of which", t.wall_s)));
+        for (k, v) in parts {
+            // Scoring and report writing come after the run, outside its wall time.
+            let share = if matches!(k.as_str(), "scoring" | "report_writing") {
+                "after the run".to_owned()
+            } else {
+                format!("{:.0} %", 100.0 * v / t.wall_s)
+            };
+            s.push_str(&row(&format!("&nbsp;&nbsp;{}", esc(k)), format!("{v:.2} s ({share})")));
+        }
     }
 }
 

@@ -51,9 +51,8 @@ pub fn run_recorded(scenario: &Scenario, perception: Perception, out: &Path, pro
 /// # Errors
 /// A file that cannot be written (named in the error).
 pub fn write_outputs(scenario: &Scenario, result: &RunResult, out: &Path) -> Result<()> {
-    let (report, outcome) = (&result.report, &result.outcome);
-    let path = out.join("report.json");
-    std::fs::write(&path, serde_json::to_string_pretty(report)? + "\n").with_context(|| format!("cannot write {}", path.display()))?;
+    let t0 = std::time::Instant::now();
+    let outcome = &result.outcome;
     let path = out.join("events.jsonl");
     let mut f = std::io::BufWriter::new(std::fs::File::create(&path).with_context(|| format!("cannot create {}", path.display()))?);
     for e in &outcome.events {
@@ -70,7 +69,13 @@ pub fn write_outputs(scenario: &Scenario, result: &RunResult, out: &Path) -> Res
         });
         std::fs::write(&path, serde_json::to_string_pretty(&doc)? + "\n").with_context(|| format!("cannot write {}", path.display()))?;
     }
-    write_report(scenario, result, out)
+    write_report(scenario, result, out)?;
+    // report.json last, with the time the other files took.
+    let mut report = result.report.clone();
+    report.timing.breakdown_s.insert("report_writing".into(), t0.elapsed().as_secs_f64());
+    let path = out.join("report.json");
+    std::fs::write(&path, serde_json::to_string_pretty(&report)? + "\n").with_context(|| format!("cannot write {}", path.display()))?;
+    Ok(())
 }
 
 /// A track of `perception.json`: the closed loop's world-frame [`TrackRecord`] as its base
