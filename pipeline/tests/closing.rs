@@ -77,3 +77,42 @@ fn closing_bridges_a_gap_along_the_line_only() {
     let e = LineElement::new(9, 0.0);
     assert_eq!(e.offsets, (-4..=4).map(|dx| (dx, 0)).collect::<Vec<_>>());
 }
+
+/// The run-based labelling against kornia's `connected_components` (8-connectivity):
+/// the same components with the same numbering, on random speckle and blob images.
+#[test]
+fn components_equal_kornia_labels() {
+    use kornia_image::{Image, ImageSize};
+    use pipeline::hypotheses::components_8;
+    let mut rng = ChaCha8Rng::seed_from_u64(5);
+    for case in 0..150 {
+        let (w, h) = match case % 5 {
+            0 => (1, rng.random_range(1..30)),
+            1 => (rng.random_range(1..30), 1),
+            _ => (rng.random_range(2..120), rng.random_range(2..90)),
+        };
+        let density = rng.random_range(0.05..0.7);
+        let px: Vec<u8> = (0..w * h).map(|_| if rng.random_bool(density) { 255 } else { 0 }).collect();
+        let size = ImageSize { width: w, height: h };
+        let src = Image::<u8, 1>::new(size, px.clone()).unwrap();
+        let mut labels = Image::<i32, 1>::from_size_val(size, 0).unwrap();
+        let n = kornia_imgproc::connected_components::connected_components(
+            &src,
+            &mut labels,
+            kornia_imgproc::connected_components::Connectivity::Eight,
+        )
+        .unwrap();
+        let ours = components_8(&px, w);
+        // kornia counts the background as label 0.
+        assert_eq!(ours.len() as i32, n - 1, "case {case}: {w}x{h}, density {density:.2}");
+        let mut mine = vec![0i32; w * h];
+        for (k, runs) in ours.iter().enumerate() {
+            for &(row, c0, c1) in runs {
+                for c in c0..c1 {
+                    mine[row as usize * w + c as usize] = k as i32 + 1;
+                }
+            }
+        }
+        assert_eq!(mine, labels.as_slice(), "case {case}: {w}x{h}");
+    }
+}

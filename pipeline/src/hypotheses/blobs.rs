@@ -1,5 +1,5 @@
 //! Blobs of one camera's ground image: threshold and closing with a line element along
-//! the camera's toe direction, connected components (kornia-imgproc), the split of each
+//! the camera's toe direction, connected components (run-based, [`components_8`]), the split of each
 //! component by bearing from the camera's ground foot, and each blob's measures.
 
 use super::{Blob, CameraGeometry, HypothesisError};
@@ -7,7 +7,6 @@ use crate::config::HypothesisConfig;
 use crate::ground::GroundGrid;
 use image::{GrayImage, Luma};
 use imageproc::morphology::Mask;
-use kornia_image::{Image, ImageSize};
 use nalgebra::{Matrix2, SymmetricEigen, Vector2};
 
 /// A line structuring element: the pixel offsets (column, row) from its centre that a
@@ -178,36 +177,25 @@ pub fn extract_blobs(
     cfg: &HypothesisConfig,
 ) -> Result<Vec<Blob>, HypothesisError> {
     let (w, h) = (binary.width() as usize, binary.height() as usize);
-    let size = ImageSize { width: w, height: h };
-    let src = Image::<u8, 1>::new(size, binary.as_raw().clone()).map_err(|e| HypothesisError::Labelling(e.to_string()))?;
-    let mut labels = Image::<i32, 1>::from_size_val(size, 0).map_err(|e| HypothesisError::Labelling(e.to_string()))?;
-    let n = kornia_imgproc::connected_components::connected_components(
-        &src,
-        &mut labels,
-        kornia_imgproc::connected_components::Connectivity::Eight,
-    )
-    .map_err(|e| HypothesisError::Labelling(e.to_string()))?;
-    let n = usize::try_from(n.max(1)).unwrap_or(1);
-    // Pixel lists per label (pixel-centre coordinates), and border flags.
-    let mut pixels: Vec<Vec<(f64, f64)>> = vec![Vec::new(); n];
-    let mut border = vec![false; n];
-    let lab = labels.as_slice();
-    for (row, line) in lab.chunks_exact(w).enumerate() {
-        let at_border_row = row == 0 || row + 1 == h;
-        for (col, &l) in line.iter().enumerate() {
-            if l <= 0 {
-                continue;
-            }
-            let li = usize::try_from(l).unwrap_or(0);
-            if let Some(list) = pixels.get_mut(li) {
-                list.push((col as f64 + 0.5, row as f64 + 0.5));
-                border[li] |= at_border_row || col == 0 || col + 1 == w;
-            }
+    if binary.as_raw().len() != w * h {
+        return Err(HypothesisError::Labelling(format!("{} bytes for a {w}x{h} image", binary.as_raw().len())));
+    }
+    // Pixel lists per component (pixel-centre coordinates, raster order), and border flags.
+    let mut pixels: Vec<Vec<(f64, f64)>> = Vec::new();
+    let mut border: Vec<bool> = Vec::new();
+    for runs in components_8(binary.as_raw(), w) {
+        let mut list = Vec::with_capacity(runs.iter().map(|r| (r.2 - r.1) as usize).sum());
+        let mut at_border = false;
+        for &(row, c0, c1) in &runs {
+            at_border |= row == 0 || row as usize + 1 == h || c0 == 0 || c1 as usize == w;
+            list.extend((c0..c1).map(|col| (f64::from(col) + 0.5, f64::from(row) + 0.5)));
         }
+        pixels.push(list);
+        border.push(at_border);
     }
     let min_area = cfg.min_blob_area_px.max(3) as usize;
     let mut blobs = Vec::new();
-    for (label, px) in pixels.iter().enumerate().skip(1) {
+    for (label, px) in pixels.iter().enumerate() {
         if px.len() < min_area {
             continue;
         }
@@ -221,6 +209,81 @@ pub fn extract_blobs(
         }
     }
     Ok(blobs)
+}
+
+/// The 8-connected components of the non-zero pixels of a `w`-wide row-major image,
+/// each as its runs (row, first column, end column exclusive) in raster order, the
+/// components ordered by their first pixel in raster order (OpenCV's and kornia's label
+/// order). Run-based union-find: each row's runs are joined with the runs of the row
+/// above that touch them, so the cost follows the runs, not the pixels, and no label
+/// image is written (kornia's `connected_components` is the same algorithm but fills a
+/// full `i32` label image, which we would then scan again; see docs/performance.md).
+#[must_use]
+pub fn components_8(pixels: &[u8], w: usize) -> Vec<Vec<(u32, u32, u32)>> {
+    if w == 0 {
+        return Vec::new();
+    }
+    let mut runs: Vec<(u32, u32, u32)> = Vec::new();
+    let mut parent: Vec<u32> = Vec::new();
+    fn find(parent: &mut [u32], mut x: u32) -> u32 {
+        while parent[x as usize] != x {
+            let p = parent[x as usize];
+            parent[x as usize] = parent[p as usize];
+            x = p;
+        }
+        x
+    }
+    let mut prev = 0..0usize;
+    for (row, line) in pixels.chunks_exact(w).enumerate() {
+        let first = runs.len();
+        let mut x = 0usize;
+        let mut pi = prev.start;
+        while x < w {
+            // Skip zeros eight at a time.
+            while x + 8 <= w && line[x..x + 8].iter().all(|&v| v == 0) {
+                x += 8;
+            }
+            while x < w && line[x] == 0 {
+                x += 1;
+            }
+            if x >= w {
+                break;
+            }
+            let start = x;
+            while x < w && line[x] != 0 {
+                x += 1;
+            }
+            let id = runs.len() as u32;
+            runs.push((row as u32, start as u32, x as u32));
+            parent.push(id);
+            // Runs of the row above touching [start - 1, x] (8-connectivity).
+            while pi < prev.end && (runs[pi].2 as usize) < start {
+                pi += 1;
+            }
+            let mut k = pi;
+            while k < prev.end && (runs[k].1 as usize) <= x {
+                let (a, b) = (find(&mut parent, id), find(&mut parent, k as u32));
+                // The smaller id (the earlier run in raster order) becomes the root.
+                let (lo, hi) = if a < b { (a, b) } else { (b, a) };
+                parent[hi as usize] = lo;
+                k += 1;
+            }
+            // The last touching run may also touch the next run of this row.
+            pi = k.saturating_sub(1).max(prev.start);
+        }
+        prev = first..runs.len();
+    }
+    let mut label_of_root = vec![u32::MAX; runs.len()];
+    let mut out: Vec<Vec<(u32, u32, u32)>> = Vec::new();
+    for id in 0..runs.len() {
+        let root = find(&mut parent, id as u32) as usize;
+        if label_of_root[root] == u32::MAX {
+            label_of_root[root] = out.len() as u32;
+            out.push(Vec::new());
+        }
+        out[label_of_root[root] as usize].push(runs[id]);
+    }
+    out
 }
 
 /// Splits a component's pixels by their bearing from the camera foot: a histogram in

@@ -33,7 +33,7 @@ mod blobs;
 mod evaluate;
 mod geometry;
 
-pub use blobs::{LineElement, extract_blobs, line_mask, threshold_and_close, toe_angle_px};
+pub use blobs::{LineElement, components_8, extract_blobs, line_mask, threshold_and_close, toe_angle_px};
 pub use evaluate::refine_base;
 pub use geometry::{height_from_toe, intersect_lines, steiner_matrix, tls_line, toe_from_height, triangulate_tip};
 
