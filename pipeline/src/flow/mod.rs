@@ -1,18 +1,21 @@
 //! Stage 4a, ground motion U_k between timesteps (thesis §4.1.3: "Lucas–Kanade optical
 //! flow ... u_k, v_k, Sigma_u, Sigma_v obtained from the pixel-wise displacement").
 //!
-//! Sparse pyramidal Lucas–Kanade (kornia-imgproc `calc_optical_flow_pyr_lk`) on a
-//! regular grid of points between consecutive summed ground images; U_k is the median
-//! displacement and the spread (1.4826 MAD, squared, plus a floor) gives Sigma_u, Sigma_v.
+//! Sparse pyramidal Lucas–Kanade ([`lk`], hand-written after OpenCV's; see there why not
+//! kornia's) on a regular grid of points between consecutive summed ground images; U_k
+//! is the median displacement and the spread (1.4826 MAD, squared, plus a floor) gives
+//! Sigma_u, Sigma_v.
 //! Deliberate difference: the flow runs on the ground-projected *luminance* rather than
 //! the probability map, because the probability map is flat (0) on soil and so has no
 //! texture to track; luminance of the same ground cells carries the soil texture.
 
+pub mod lk;
+
 use crate::config::FlowConfig;
 use crate::ground::GroundGrid;
-use kornia_image::{Image, ImageSize};
-use kornia_imgproc::optical_flow_pyr_lk::{BorderMode, PyrLKParams, calc_optical_flow_pyr_lk};
+use lk::{LkParams, Pyramid};
 use nalgebra::Vector2;
+use std::cell::RefCell;
 
 /// Flow errors.
 #[derive(Debug, thiserror::Error)]
@@ -53,11 +56,61 @@ fn median(v: &mut [f64]) -> f64 {
     crate::stats::median(v).unwrap_or(0.0)
 }
 
+/// The pyramids of one `ground_motion` call, kept to reuse their buffers and, in
+/// [`FlowState`], the next image's pyramid as the following call's previous one.
+#[derive(Debug, Clone, Default)]
+pub struct FlowState {
+    prev: Pyramid,
+    next: Pyramid,
+}
+
+thread_local! {
+    /// Buffers of the stateless [`ground_motion`], one set per thread.
+    static WORKSPACE: RefCell<FlowState> = RefCell::new(FlowState::default());
+}
+
+impl FlowState {
+    /// An empty state (the first call builds both pyramids).
+    #[must_use]
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// [`ground_motion`], reusing the previous call's `next` pyramid when `prev` is the
+    /// image it was built from (compared byte for byte, so the result is always that of
+    /// the stateless call).
+    ///
+    /// # Errors
+    /// As [`ground_motion`].
+    pub fn ground_motion(
+        &mut self,
+        prev: &[u8],
+        next: &[u8],
+        grid: &GroundGrid,
+        initial_m: [f64; 2],
+        cfg: &FlowConfig,
+    ) -> Result<GroundMotion, FlowError> {
+        let (w, h) = (grid.width_px as usize, grid.height_px as usize);
+        if prev.len() != w * h || next.len() != w * h {
+            return Err(FlowError::BadInput(format!("{} and {} px for a {w}x{h} grid", prev.len(), next.len())));
+        }
+        let levels = cfg.pyramid_levels;
+        let (wb, hb, base) = self.next.level(0).unwrap_or((0, 0, &[]));
+        if (wb, hb) == (w, h) && self.next.max_level() == Some(levels) && base == prev {
+            std::mem::swap(&mut self.prev, &mut self.next);
+        } else {
+            self.prev.build(prev, w, h, levels)?;
+        }
+        self.next.build(next, w, h, levels)?;
+        motion_from_pyramids(&self.prev, &self.next, grid, initial_m, cfg)
+    }
+}
+
 /// Measures U_k from `prev` to `next` (luminance on `grid`, row-major u8).
 /// `initial_m` is a guess of the displacement (e.g. the previous U_k) that seeds LK.
 ///
 /// # Errors
-/// [`FlowError::BadInput`] for mismatched sizes, [`FlowError::Solver`].
+/// [`FlowError::BadInput`] for mismatched sizes.
 pub fn ground_motion(
     prev: &[u8],
     next: &[u8],
@@ -65,14 +118,24 @@ pub fn ground_motion(
     initial_m: [f64; 2],
     cfg: &FlowConfig,
 ) -> Result<GroundMotion, FlowError> {
-    let (w, h) = (grid.width_px as usize, grid.height_px as usize);
-    if prev.len() != w * h || next.len() != w * h {
-        return Err(FlowError::BadInput(format!("{} and {} px for a {w}x{h} grid", prev.len(), next.len())));
-    }
-    let size = ImageSize { width: w, height: h };
-    let to_f32 = |v: &[u8]| v.iter().map(|&p| f32::from(p) / 255.0).collect::<Vec<f32>>();
-    let a = Image::<f32, 1>::new(size, to_f32(prev)).map_err(|e| FlowError::Solver(e.to_string()))?;
-    let b = Image::<f32, 1>::new(size, to_f32(next)).map_err(|e| FlowError::Solver(e.to_string()))?;
+    WORKSPACE.with(|ws| match ws.try_borrow_mut() {
+        Ok(mut ws) => {
+            // Stateless: never reuse a pyramid across calls, only the buffers.
+            let ws = &mut *ws;
+            let (w, h) = (grid.width_px as usize, grid.height_px as usize);
+            if prev.len() != w * h || next.len() != w * h {
+                return Err(FlowError::BadInput(format!("{} and {} px for a {w}x{h} grid", prev.len(), next.len())));
+            }
+            ws.prev.build(prev, w, h, cfg.pyramid_levels)?;
+            ws.next.build(next, w, h, cfg.pyramid_levels)?;
+            motion_from_pyramids(&ws.prev, &ws.next, grid, initial_m, cfg)
+        }
+        Err(_) => FlowState::new().ground_motion(prev, next, grid, initial_m, cfg),
+    })
+}
+
+/// The seed points: `cols` x `rows` cell centres of the image less a 12 px margin.
+fn seed_points(w: usize, h: usize, cfg: &FlowConfig) -> Vec<[f32; 2]> {
     let margin = 12.0f32;
     let (cols, rows) = (cfg.grid_cols.max(1), cfg.grid_rows.max(1));
     let mut pts = Vec::with_capacity(cols * rows);
@@ -83,23 +146,31 @@ pub fn ground_motion(
             pts.push([x, y]);
         }
     }
+    pts
+}
+
+/// U_k from the two images' pyramids (built on `grid` with `cfg.pyramid_levels`).
+fn motion_from_pyramids(
+    prev: &Pyramid,
+    next: &Pyramid,
+    grid: &GroundGrid,
+    initial_m: [f64; 2],
+    cfg: &FlowConfig,
+) -> Result<GroundMotion, FlowError> {
+    let (w, h) = (grid.width_px as usize, grid.height_px as usize);
+    let pts = seed_points(w, h, cfg);
     // Ground displacement (dx, dy) -> pixel (dcol, drow) = (-dy, -dx) / res.
     let res = grid.m_per_px;
     let guess = [(-initial_m[1] / res) as f32, (-initial_m[0] / res) as f32];
     let init: Vec<[f32; 2]> = pts.iter().map(|p| [p[0] + guess[0], p[1] + guess[1]]).collect();
-    let params = PyrLKParams {
-        max_level: cfg.pyramid_levels,
-        use_initial_flow: true,
-        border_mode: BorderMode::Reject,
-        min_eigen_threshold: cfg.min_eigen_threshold as f32,
-        ..PyrLKParams::default()
-    };
-    let res_lk = calc_optical_flow_pyr_lk(&a, &b, &pts, Some(&init), &params).map_err(|e| FlowError::Solver(e.to_string()))?;
+    let params = LkParams { min_eigen_threshold: cfg.min_eigen_threshold, ..LkParams::default() };
+    let tracked = lk::track(prev, next, &pts, &init, &params)?;
     let (wf, hf) = (w as f32, h as f32);
     let mut du = Vec::new();
     let mut dv = Vec::new();
-    for ((p, q), &s) in pts.iter().zip(&res_lk.next_pts).zip(&res_lk.status) {
-        if s == 0 || !q[0].is_finite() || !q[1].is_finite() || q[0] < 0.0 || q[1] < 0.0 || q[0] >= wf || q[1] >= hf {
+    for (p, q) in pts.iter().zip(&tracked) {
+        let Some(q) = q else { continue };
+        if !q[0].is_finite() || !q[1].is_finite() || q[0] < 0.0 || q[1] < 0.0 || q[0] >= wf || q[1] >= hf {
             continue;
         }
         // pixel displacement -> ground metres
