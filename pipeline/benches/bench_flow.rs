@@ -62,6 +62,9 @@ fn bench(c: &mut Criterion) {
         });
     });
     let (mut pa, mut pb) = (Pyramid::new(), Pyramid::new());
+    // Built here too so that `track` runs when filtered alone.
+    pa.build(&fa, w, h, levels).unwrap();
+    pb.build(&fb, w, h, levels).unwrap();
     group.bench_function("pyramids", |b| {
         b.iter(|| {
             pa.build(black_box(&fa), w, h, levels).unwrap();

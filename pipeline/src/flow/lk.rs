@@ -40,6 +40,13 @@ pub const WIN: usize = 2 * HALF_WIN + 1;
 const DW: usize = WIN + 1;
 /// The derivative patch plus Scharr's 1 px border on each side.
 const SW: usize = DW + 2;
+/// A window row padded to a multiple of 8 i16 lanes; the padding's derivatives are 0.
+const PW: usize = 24;
+/// A source or derivative row of a patch, padded so that lane `PW` + 1 exists.
+const SP: usize = 32;
+/// Bytes after each level's pixels, so that a window row may be read `PW` + 1 wide
+/// wherever the window (`DW` wide) fits.
+const SLACK: usize = 32;
 /// Bits of the bilinear weights (OpenCV's `W_BITS`).
 const W_BITS: u32 = 14;
 /// Fractional bits kept in the interpolated intensities (OpenCV keeps 5).
@@ -68,7 +75,7 @@ impl Default for LkParams {
     }
 }
 
-/// One u8 pyramid level, row-major.
+/// One u8 pyramid level, row-major, followed by `SLACK` zero bytes.
 #[derive(Debug, Clone, Default, PartialEq, Eq)]
 struct Level {
     width: usize,
@@ -99,6 +106,13 @@ fn reflect101(i: isize, n: usize) -> usize {
     r.clamp(0, n - 1) as usize
 }
 
+impl Level {
+    /// The pixels without the slack.
+    fn pixels(&self) -> &[u8] {
+        &self.data[..self.width * self.height]
+    }
+}
+
 /// `pyrDown`: 5 x 5 Gaussian ([1 4 6 4 1] / 16 each way), every second pixel, rounded.
 fn pyr_down(src: &Level, dst: &mut Level, row: &mut Vec<u16>) {
     let (w, h) = (src.width, src.height);
@@ -106,7 +120,7 @@ fn pyr_down(src: &Level, dst: &mut Level, row: &mut Vec<u16>) {
     dst.width = dw;
     dst.height = dh;
     dst.data.clear();
-    dst.data.resize(dw * dh, 0);
+    dst.data.resize(dw * dh + SLACK, 0);
     if dw == 0 || dh == 0 {
         return;
     }
@@ -114,7 +128,7 @@ fn pyr_down(src: &Level, dst: &mut Level, row: &mut Vec<u16>) {
     row.resize(w, 0);
     // Output columns 1..xe need source columns 2x-2 ..= 2x+2 inside the row.
     let xe = if w >= 3 { (w - 1) / 2 } else { 1 };
-    for (y, out) in dst.data.chunks_exact_mut(dw).enumerate() {
+    for (y, out) in dst.data[..dw * dh].chunks_exact_mut(dw).enumerate() {
         let line = |k: isize| {
             let r = reflect101(2 * y as isize + k, h);
             &src.data[r * w..(r + 1) * w]
@@ -163,6 +177,7 @@ impl Pyramid {
         base.height = height;
         base.data.clear();
         base.data.extend_from_slice(img);
+        base.data.resize(img.len() + SLACK, 0);
         for l in 1..=max_level {
             let (lower, upper) = self.levels.split_at_mut(l);
             pyr_down(&lower[l - 1], &mut upper[0], &mut self.row);
@@ -179,13 +194,13 @@ impl Pyramid {
     /// The base image (level 0), empty when never built.
     #[must_use]
     pub fn base(&self) -> &[u8] {
-        self.levels.first().map_or(&[], |l| &l.data[..])
+        self.levels.first().map_or(&[], Level::pixels)
     }
 
     /// Level `l` as (width, height, row-major pixels).
     #[must_use]
     pub fn level(&self, l: usize) -> Option<(usize, usize, &[u8])> {
-        self.levels.get(l).map(|v| (v.width, v.height, &v.data[..]))
+        self.levels.get(l).map(|v| (v.width, v.height, v.pixels()))
     }
 
     /// Same number of levels with the same sizes.
@@ -199,7 +214,7 @@ impl Pyramid {
 /// bilinear weights (w00, w01, w10, w11), or `None` when the window and its bilinear
 /// neighbour (`DW` x `DW` px) are not inside `width` x `height` (or `x`, `y` not finite).
 #[inline]
-fn window_origin(x: f32, y: f32, width: usize, height: usize) -> Option<(usize, usize, [i32; 4])> {
+fn window_origin(x: f32, y: f32, width: usize, height: usize) -> Option<(usize, usize, [i16; 4])> {
     let (fx, fy) = (x.floor(), y.floor());
     // `!(a >= b)` also rejects NaN.
     if !(fx >= 0.0 && fy >= 0.0 && fx + DW as f32 <= width as f32 && fy + DW as f32 <= height as f32) {
@@ -211,7 +226,9 @@ fn window_origin(x: f32, y: f32, width: usize, height: usize) -> Option<(usize, 
     let w01 = (a * (1.0 - b) * one).round() as i32;
     let w10 = ((1.0 - a) * b * one).round() as i32;
     let w11 = (1 << W_BITS) - w00 - w01 - w10;
-    Some((fx as usize, fy as usize, [w00, w01, w10, w11]))
+    // The weights are i16 (|w| <= 2^14) so that, widened, the compiler knows the
+    // products are 16 x 16 bit (SSE2 has no 32-bit vector multiply).
+    Some((fx as usize, fy as usize, [w00, w01, w10, w11].map(|v| v as i16)))
 }
 
 /// Descale with rounding (OpenCV's `CV_DESCALE`).
@@ -221,26 +238,64 @@ fn descale(v: i32, bits: u32) -> i32 {
 }
 
 /// The previous image's window at one level: interpolated intensities (x 32) and
-/// derivatives, and the structure tensor.
+/// derivatives, rows padded to `PW` lanes (padding 0), and the structure tensor.
 struct Patch {
-    i: [[i16; WIN]; WIN],
-    ix: [[i16; WIN]; WIN],
-    iy: [[i16; WIN]; WIN],
+    i: [[i16; PW]; WIN],
+    ix: [[i16; PW]; WIN],
+    iy: [[i16; PW]; WIN],
     /// Structure tensor sums (A11, A12, A22) in our units.
     a: [i64; 3],
 }
 
+/// Bilinear interpolation of 16-bit rows `t0`, `t1` (lanes `k`, `k + 1`) into `out`,
+/// descaled by `bits`.
+///
+/// Not inlined, on purpose (measured): inlined into the row loop, the widened weights
+/// are hoisted out of it and the instruction selector, which sees one block at a time,
+/// no longer knows they are 16-bit, so it emulates 32-bit vector multiplies (SSE2 has
+/// none) instead of using 16-bit ones.
+#[inline(never)]
+fn interpolate_row(t0: &[i16; SP], t1: &[i16; SP], w: [i16; 4], bits: u32, out: &mut [i16; PW]) {
+    let [w00, w01, w10, w11] = w.map(i32::from);
+    for (k, o) in out.iter_mut().enumerate() {
+        let v = i32::from(t0[k]) * w00 + i32::from(t0[k + 1]) * w01 + i32::from(t1[k]) * w10 + i32::from(t1[k + 1]) * w11;
+        *o = descale(v, bits) as i16;
+    }
+}
+
+/// One row of [`Patch::mismatch`]: (sum (J - I) Ix, sum (J - I) Iy) with J
+/// interpolated from u8 rows `r0`, `r1`. Not inlined, as [`interpolate_row`].
+#[inline(never)]
+fn mismatch_row(r0: &[u8; PW + 1], r1: &[u8; PW + 1], w: [i16; 4], i: &[i16; PW], ix: &[i16; PW], iy: &[i16; PW]) -> (i32, i32) {
+    let [w00, w01, w10, w11] = w.map(i32::from);
+    let mut diff = [0i16; PW];
+    for (k, d) in diff.iter_mut().enumerate() {
+        let j = i32::from(r0[k]) * w00 + i32::from(r0[k + 1]) * w01 + i32::from(r1[k]) * w10 + i32::from(r1[k + 1]) * w11;
+        // |J - I| <= 8160 fits i16.
+        *d = (descale(j, W_BITS - I_BITS) as i16).wrapping_sub(i[k]);
+    }
+    // 21 * 8160 * 4080 < 2^31 (lanes WIN.. meet zero derivatives).
+    (dot(&diff, ix), dot(&diff, iy))
+}
+
+/// Sum of `a[k] * b[k]` (16 x 16 bit products; |sum| < 2^31 for our rows).
+#[inline(always)]
+fn dot(a: &[i16; PW], b: &[i16; PW]) -> i32 {
+    a.iter().zip(b).map(|(&x, &y)| i32::from(x) * i32::from(y)).sum()
+}
+
 impl Patch {
     fn new() -> Self {
-        Self { i: [[0; WIN]; WIN], ix: [[0; WIN]; WIN], iy: [[0; WIN]; WIN], a: [0; 3] }
+        Self { i: [[0; PW]; WIN], ix: [[0; PW]; WIN], iy: [[0; PW]; WIN], a: [0; 3] }
     }
 
     /// Samples the window centred at `(xc, yc)` of `lvl`; `None` when it leaves the level.
     fn build(&mut self, lvl: &Level, xc: f32, yc: f32) -> Option<()> {
         let (w, h) = (lvl.width, lvl.height);
-        let (x0, y0, [w00, w01, w10, w11]) = window_origin(xc - HALF_WIN as f32, yc - HALF_WIN as f32, w, h)?;
-        // Source pixels x0-1 ..= x0+DW, y0-1 ..= y0+DW, replicated at the image border.
-        let mut src = [[0i16; SW]; SW];
+        let (x0, y0, wts) = window_origin(xc - HALF_WIN as f32, yc - HALF_WIN as f32, w, h)?;
+        // Source pixels x0-1 ..= x0+DW, y0-1 ..= y0+DW (lanes 0..SW), replicated at the
+        // image border; lanes SW.. stay 0.
+        let mut src = [[0i16; SP]; SW];
         for (j, row) in src.iter_mut().enumerate() {
             let y = (y0 + j).saturating_sub(1).min(h - 1);
             let line = &lvl.data[y * w..(y + 1) * w];
@@ -249,55 +304,51 @@ impl Patch {
                     *o = i16::from(v);
                 }
             } else {
-                for (i, o) in row.iter_mut().enumerate() {
+                for (i, o) in row.iter_mut().take(SW).enumerate() {
                     *o = i16::from(line[(x0 + i).saturating_sub(1).min(w - 1)]);
                 }
             }
         }
         // Separable Scharr: horizontal difference and [3 10 3] smoothing per row, then
-        // the vertical pass. |values| <= 16 * 255.
-        let mut hd = [[0i16; DW]; SW];
-        let mut hs = [[0i16; DW]; SW];
+        // the vertical pass. |values| <= 16 * 255. Lanes DW.. are junk, zeroed below.
+        let mut hd = [[0i16; SP]; SW];
+        let mut hs = [[0i16; SP]; SW];
         for ((s, d), m) in src.iter().zip(hd.iter_mut()).zip(hs.iter_mut()) {
-            for (k, (d, m)) in d.iter_mut().zip(m.iter_mut()).enumerate() {
+            for k in 0..PW {
                 let (a, b, c) = (s[k], s[k + 1], s[k + 2]);
-                *d = c - a;
-                *m = 3 * (a + c) + 10 * b;
+                d[k] = c - a;
+                m[k] = 3 * (a + c) + 10 * b;
             }
         }
-        let mut dx = [[0i16; DW]; DW];
-        let mut dy = [[0i16; DW]; DW];
+        let mut dx = [[0i16; SP]; DW];
+        let mut dy = [[0i16; SP]; DW];
         for j in 0..DW {
             let (d0, d1, d2) = (&hd[j], &hd[j + 1], &hd[j + 2]);
             let (m0, m2) = (&hs[j], &hs[j + 2]);
-            for k in 0..DW {
+            for k in 0..PW {
                 dx[j][k] = 3 * (d0[k] + d2[k]) + 10 * d1[k];
                 dy[j][k] = m2[k] - m0[k];
             }
         }
+        // The window's first pixel is source lane 1 of row y + 1.
+        let mut shifted = [[0i16; SP]; DW];
+        for (o, s) in shifted.iter_mut().zip(&src[1..]) {
+            o[..SP - 1].copy_from_slice(&s[1..]);
+        }
         let (mut a11, mut a12, mut a22) = (0i64, 0i64, 0i64);
-        let bil = |t0: &[i16], t1: &[i16], k: usize| {
-            i32::from(t0[k]) * w00 + i32::from(t0[k + 1]) * w01 + i32::from(t1[k]) * w10 + i32::from(t1[k + 1]) * w11
-        };
         for y in 0..WIN {
-            let (s0, s1) = (&src[y + 1][1..], &src[y + 2][1..]);
-            let (x0r, x1r) = (&dx[y], &dx[y + 1]);
-            let (y0r, y1r) = (&dy[y], &dy[y + 1]);
-            let (ir, ixr, iyr) = (&mut self.i[y], &mut self.ix[y], &mut self.iy[y]);
-            let (mut s11, mut s12, mut s22) = (0i32, 0i32, 0i32);
-            for k in 0..WIN {
-                ir[k] = descale(bil(s0, s1, k), W_BITS - I_BITS) as i16;
-                let gx = descale(bil(x0r, x1r, k), W_BITS);
-                let gy = descale(bil(y0r, y1r, k), W_BITS);
-                ixr[k] = gx as i16;
-                iyr[k] = gy as i16;
-                s11 += gx * gx;
-                s12 += gx * gy;
-                s22 += gy * gy;
+            // |I| <= 8160 and |Ix|, |Iy| <= 4080 fit i16.
+            interpolate_row(&shifted[y], &shifted[y + 1], wts, W_BITS - I_BITS, &mut self.i[y]);
+            interpolate_row(&dx[y], &dx[y + 1], wts, W_BITS, &mut self.ix[y]);
+            interpolate_row(&dy[y], &dy[y + 1], wts, W_BITS, &mut self.iy[y]);
+            for r in [&mut self.i[y], &mut self.ix[y], &mut self.iy[y]] {
+                r[WIN..].fill(0);
             }
-            a11 += i64::from(s11);
-            a12 += i64::from(s12);
-            a22 += i64::from(s22);
+            let (gx, gy) = (&self.ix[y], &self.iy[y]);
+            // A row of 21: 21 * 4080^2 < 2^31.
+            a11 += i64::from(dot(gx, gx));
+            a12 += i64::from(dot(gx, gy));
+            a22 += i64::from(dot(gy, gy));
         }
         self.a = [a11, a12, a22];
         Some(())
@@ -307,20 +358,14 @@ impl Patch {
     /// the next image's `lvl`; `None` when the window leaves it.
     fn mismatch(&self, lvl: &Level, xc: f32, yc: f32) -> Option<(i64, i64)> {
         let (w, h) = (lvl.width, lvl.height);
-        let (x0, y0, [w00, w01, w10, w11]) = window_origin(xc - HALF_WIN as f32, yc - HALF_WIN as f32, w, h)?;
+        let (x0, y0, wts) = window_origin(xc - HALF_WIN as f32, yc - HALF_WIN as f32, w, h)?;
         let (mut b1, mut b2) = (0i64, 0i64);
         for y in 0..WIN {
+            // PW + 1 bytes from the window's row: in bounds thanks to the slack.
             let o = (y0 + y) * w + x0;
-            let r0: &[u8; DW] = lvl.data.get(o..o + DW)?.try_into().ok()?;
-            let r1: &[u8; DW] = lvl.data.get(o + w..o + w + DW)?.try_into().ok()?;
-            let (ir, ixr, iyr) = (&self.i[y], &self.ix[y], &self.iy[y]);
-            let (mut s1, mut s2) = (0i32, 0i32);
-            for k in 0..WIN {
-                let j = i32::from(r0[k]) * w00 + i32::from(r0[k + 1]) * w01 + i32::from(r1[k]) * w10 + i32::from(r1[k + 1]) * w11;
-                let diff = descale(j, W_BITS - I_BITS) - i32::from(ir[k]);
-                s1 += diff * i32::from(ixr[k]);
-                s2 += diff * i32::from(iyr[k]);
-            }
+            let r0: &[u8; PW + 1] = lvl.data.get(o..o + PW + 1)?.try_into().ok()?;
+            let r1: &[u8; PW + 1] = lvl.data.get(o + w..o + w + PW + 1)?.try_into().ok()?;
+            let (s1, s2) = mismatch_row(r0, r1, wts, &self.i[y], &self.ix[y], &self.iy[y]);
             b1 += i64::from(s1);
             b2 += i64::from(s2);
         }
