@@ -88,7 +88,7 @@ struct Level {
 #[derive(Debug, Clone, Default)]
 pub struct Pyramid {
     levels: Vec<Level>,
-    /// Vertically filtered row, reused by `pyr_down`.
+    /// Row buffers of `pyr_down`.
     row: Vec<u16>,
 }
 
@@ -114,7 +114,7 @@ impl Level {
 }
 
 /// `pyrDown`: 5 x 5 Gaussian ([1 4 6 4 1] / 16 each way), every second pixel, rounded.
-fn pyr_down(src: &Level, dst: &mut Level, row: &mut Vec<u16>) {
+fn pyr_down(src: &Level, dst: &mut Level, buf: &mut Vec<u16>) {
     let (w, h) = (src.width, src.height);
     let (dw, dh) = (w.div_ceil(2), h.div_ceil(2));
     dst.width = dw;
@@ -124,8 +124,12 @@ fn pyr_down(src: &Level, dst: &mut Level, row: &mut Vec<u16>) {
     if dw == 0 || dh == 0 {
         return;
     }
-    row.clear();
-    row.resize(w, 0);
+    // The vertically filtered row, then its even and odd columns apart so that the
+    // horizontal pass reads contiguous lanes (vectorised) instead of every second one.
+    buf.clear();
+    buf.resize(w + dw + w / 2, 0);
+    let (row, rest) = buf.split_at_mut(w);
+    let (even, odd) = rest.split_at_mut(dw);
     // Output columns 1..xe need source columns 2x-2 ..= 2x+2 inside the row.
     let xe = if w >= 3 { (w - 1) / 2 } else { 1 };
     for (y, out) in dst.data[..dw * dh].chunks_exact_mut(dw).enumerate() {
@@ -137,14 +141,21 @@ fn pyr_down(src: &Level, dst: &mut Level, row: &mut Vec<u16>) {
         for (((((o, &a), &b), &c), &d), &e) in row.iter_mut().zip(r0).zip(r1).zip(r2).zip(r3).zip(r4) {
             *o = u16::from(a) + u16::from(e) + 4 * (u16::from(b) + u16::from(d)) + 6 * u16::from(c);
         }
-        // Interior: the five taps of output x start at 2x - 2. The sum is at most
-        // 16 * 4080 + 128 < 2^16.
-        let row = &row[..];
+        for ((e, o), p) in even.iter_mut().zip(odd.iter_mut()).zip(row.chunks_exact(2)) {
+            *e = p[0];
+            *o = p[1];
+        }
+        if w % 2 == 1 {
+            even[dw - 1] = row[w - 1];
+        }
+        // Interior: source columns 2x-2 ..= 2x+2 are even[x-1], odd[x-1], even[x],
+        // odd[x], even[x+1]. The sum is at most 16 * 4080 + 128 < 2^16.
         if xe > 1 {
-            for (o, t) in out[1..xe].iter_mut().zip(row.windows(5).step_by(2)) {
-                if let &[a, b, c, d, e] = t {
-                    *o = ((a + e + 4 * (b + d) + 6 * c + 128) >> 8) as u8;
-                }
+            let n = xe - 1;
+            for (((((o, &a), &b), &c), &d), &e) in
+                out[1..xe].iter_mut().zip(&even[..n]).zip(&odd[..n]).zip(&even[1..=n]).zip(&odd[1..=n]).zip(&even[2..n + 2])
+            {
+                *o = ((a + e + 4 * (b + d) + 6 * c + 128) >> 8) as u8;
             }
         }
         for x in std::iter::once(0).chain(xe..dw) {
