@@ -295,6 +295,13 @@ fn dot(a: &[i16; PW], b: &[i16; PW]) -> i32 {
     a.iter().zip(b).map(|(&x, &y)| i32::from(x) * i32::from(y)).sum()
 }
 
+/// [`dot`], not inlined, for the structure tensor: with the three sums of a row
+/// inlined together the compiler computed the products one by one (measured).
+#[inline(never)]
+fn dot_row(a: &[i16; PW], b: &[i16; PW]) -> i32 {
+    dot(a, b)
+}
+
 impl Patch {
     fn new() -> Self {
         Self { i: [[0; PW]; WIN], ix: [[0; PW]; WIN], iy: [[0; PW]; WIN], a: [0; 3] }
@@ -346,7 +353,6 @@ impl Patch {
         for (o, s) in shifted.iter_mut().zip(&src[1..]) {
             o[..SP - 1].copy_from_slice(&s[1..]);
         }
-        let (mut a11, mut a12, mut a22) = (0i64, 0i64, 0i64);
         for y in 0..WIN {
             // |I| <= 8160 and |Ix|, |Iy| <= 4080 fit i16.
             interpolate_row(&shifted[y], &shifted[y + 1], wts, W_BITS - I_BITS, &mut self.i[y]);
@@ -355,13 +361,15 @@ impl Patch {
             for r in [&mut self.i[y], &mut self.ix[y], &mut self.iy[y]] {
                 r[WIN..].fill(0);
             }
-            let (gx, gy) = (&self.ix[y], &self.iy[y]);
-            // A row of 21: 21 * 4080^2 < 2^31.
-            a11 += i64::from(dot(gx, gx));
-            a12 += i64::from(dot(gx, gy));
-            a22 += i64::from(dot(gy, gy));
         }
-        self.a = [a11, a12, a22];
+        let mut a = [0i64; 3];
+        for (gx, gy) in self.ix.iter().zip(&self.iy) {
+            // A row of 21: 21 * 4080^2 < 2^31.
+            for (s, r) in a.iter_mut().zip([dot_row(gx, gx), dot_row(gx, gy), dot_row(gy, gy)]) {
+                *s += i64::from(r);
+            }
+        }
+        self.a = a;
         Some(())
     }
 
