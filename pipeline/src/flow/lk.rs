@@ -482,6 +482,6 @@ mod tests {
         assert!(window_origin(f32::NAN, 0.0, 40, 40).is_none());
         assert!(window_origin(f32::INFINITY, 0.0, 40, 40).is_none());
         let Some((_, _, w)) = window_origin(3.25, 4.75, 40, 40) else { panic!() };
-        assert_eq!(w.iter().sum::<i32>(), 1 << W_BITS);
+        assert_eq!(w.iter().map(|&v| i32::from(v)).sum::<i32>(), 1 << W_BITS);
     }
 }
