@@ -9,7 +9,7 @@
 use crate::calib::{Calibration, Camera};
 use crate::config::PipelineConfig;
 use crate::decision::{HarvestTarget, decide};
-use crate::flow::{FlowError, GroundMotion, ground_motion};
+use crate::flow::{FlowError, FlowState, GroundMotion, ground_motion};
 use crate::ground::{GroundError, GroundGrid, GroundWarpMap};
 use crate::hypotheses::{CameraGeometry, HypothesisError, HypothesisOutput, find_hypotheses};
 use crate::probability::{ColourModel, ProbabilityError};
@@ -145,6 +145,8 @@ pub struct Pipeline {
     flow_warp: Vec<GroundWarpMap>,
     tracker: Tracker,
     prev_flow: Option<Vec<u8>>,
+    /// The flow's pyramids: this step's previous pyramid is the last step's next one.
+    flow_state: std::sync::Mutex<FlowState>,
     last_motion_m: [f64; 2],
     prev_t_s: Option<f64>,
     frame: u64,
@@ -218,6 +220,7 @@ impl Pipeline {
             flow_warp,
             tracker: Tracker::new(),
             prev_flow: None,
+            flow_state: std::sync::Mutex::new(FlowState::new()),
             last_motion_m: [0.0, 0.0],
             prev_t_s: None,
             frame: 0,
@@ -428,7 +431,13 @@ impl Pipeline {
             || {
                 let t = Instant::now();
                 let m = match &self.prev_flow {
-                    Some(prev) => ground_motion(prev, flow_img, &self.flow_grid, self.last_motion_m, flow_cfg),
+                    // FlowState reuses its pyramid only when `prev` is the image it was
+                    // built from, so the result is the stateless call's; a poisoned lock
+                    // just costs the reuse.
+                    Some(prev) => match self.flow_state.lock() {
+                        Ok(mut st) => st.ground_motion(prev, flow_img, &self.flow_grid, self.last_motion_m, flow_cfg),
+                        Err(_) => ground_motion(prev, flow_img, &self.flow_grid, self.last_motion_m, flow_cfg),
+                    },
                     None => Ok(GroundMotion::unmeasured([0.0, 0.0], flow_cfg.min_motion_variance_m2)),
                 };
                 (m, ms(t))

@@ -477,7 +477,12 @@ mod tests {
     #[test]
     fn window_origin_rejects_outside_and_nan() {
         assert!(window_origin(0.0, 0.0, 22, 22).is_some());
-        assert!(window_origin(0.5, 0.0, 22, 22).is_none());
+        // 22 px (the window and the bilinear neighbour) fit from a fractional origin,
+        // one more px to the right does not.
+        assert!(window_origin(0.5, 0.0, 22, 22).is_some());
+        assert!(window_origin(1.0, 0.0, 22, 22).is_none());
+        assert!(window_origin(0.0, 0.5, 22, 22).is_some());
+        assert!(window_origin(0.0, 1.0, 22, 22).is_none());
         assert!(window_origin(-0.1, 0.0, 40, 40).is_none());
         assert!(window_origin(f32::NAN, 0.0, 40, 40).is_none());
         assert!(window_origin(f32::INFINITY, 0.0, 40, 40).is_none());
