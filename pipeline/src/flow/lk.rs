@@ -2,9 +2,13 @@
 //! `modules/video/src/lkpyramid.cpp`) on u8 images, written for few points.
 //!
 //! Why not kornia-imgproc's `calc_optical_flow_pyr_lk`: for the 40 points of the ground
-//! flow it builds float pyramids of both images and Scharr gradients of the *whole*
-//! previous image at every level, which is where its time goes; on the 500 x 300 px
-//! flow grid it took FIGURE_KORNIA against OpenCV's FIGURE_OPENCV (7x slower). Here:
+//! flow it converts both images to f32, builds their float pyramids and the Scharr
+//! gradients of the *whole* previous image at every level, which is where its time
+//! goes. On bench_stages' 1024x768 flow inputs (500 x 300 px, 3 levels) it took 4.7 ms
+//! (`1024x768/flow_lk`; 4.4-5.2 ms as bench_flow's `kornia_lk`) against OpenCV 4.14's
+//! 0.78 ms (`calcOpticalFlowPyrLK`, 2 threads; 0.45 ms on an idle machine): 6-10x
+//! slower. This one takes 0.30-0.37 ms on the same machine at the same time (one thread).
+//! Here:
 //!
 //! * the pyramids are u8, built with the 5-tap [1 4 6 4 1]/16 separable Gaussian and
 //!   decimation of `pyrDown` (reflect-101 borders, rounded), into buffers a
@@ -14,8 +18,11 @@
 //!   patch read with replicated borders (as kornia's whole-image Scharr);
 //! * bilinear interpolation uses OpenCV's 14-bit fixed-point weights; the window
 //!   intensities keep 5 fractional bits (x 32) and the derivatives none, so every
-//!   product fits i32 and a row of 21 sums fits i32 (8160 * 4080 * 21 < 2^31); rows add
-//!   up in i64, so the sums are exact;
+//!   product is 16 x 16 bit, a row of 21 sums fits i32 (8160 * 4080 * 21 < 2^31), and
+//!   rows add up in i64, so the sums are exact. Window rows are padded to 24 lanes
+//!   (zero derivatives in the padding) and the per-row kernels are kept out of line so
+//!   that the baseline x86-64 target (SSE2, no 32-bit vector multiply) vectorises them
+//!   with 16-bit multiplies; no `unsafe`, no SIMD intrinsics;
 //! * Gauss–Newton per level with kornia's termination (today's criteria, so results do
 //!   not shift): at most `max_iter` (30) steps, stop when the step is below `epsilon`
 //!   (0.01 px); no OpenCV oscillation halving;
@@ -23,7 +30,11 @@
 //!   the window (with its bilinear neighbour) leaves the previous image, when the moving
 //!   window leaves the next image, or when the structure tensor's minimum eigenvalue per
 //!   window pixel, for intensities in [0, 1], is below `min_eigen_threshold` (or its
-//!   determinant is below kornia's 1e-7).
+//!   determinant is below kornia's 1e-7). (OpenCV instead pads its pyramid and rejects
+//!   only at level 0, so it tracks all 40 grid points where this, as kornia, tracks those
+//!   whose window fits the 63 x 38 px top level: 12 of 40 on the bench inputs.)
+//! * one thread: spreading the points or the two pyramids over rayon did not measurably
+//!   help on the 2-core machine (the stage already runs beside stage 3).
 //!
 //! Units: one unit of our I is 1/32 of a u8 level, one unit of our derivative is 1/32 u8
 //! level per px (raw Scharr sums 32 x the derivative), so for intensities in [0, 1] both
