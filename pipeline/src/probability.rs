@@ -53,26 +53,81 @@ pub fn ycbcr_u8(r: u8, g: u8, b: u8) -> [u8; 3] {
     [y.clamp(0, 255) as u8, cb.clamp(0, 255) as u8, cr.clamp(0, 255) as u8]
 }
 
-/// Pixels per block of the vectorised conversions.
-const BLOCK_PX: usize = 16;
-
-/// Full-range YCbCr of one block of [`BLOCK_PX`] RGB8 pixels into three planes: the
-/// arithmetic of [`ycbcr_u8`] on fixed-size arrays, which the compiler turns into SIMD
-/// lanes (the de-interleave and the three dot products).
-#[inline]
-fn ycbcr_block(src: &[u8], y: &mut [u8], cb: &mut [u8], cr: &mut [u8]) {
+/// The conversion loops below are written once (`#[inline(always)]` bodies) and
+/// compiled twice: for the baseline x86-64 target (SSE2, which has no byte shuffle, so
+/// the three-channel de-interleave stays scalar) and with AVX2, chosen at run time when
+/// the CPU has it (as OpenCV dispatches its kernels). The arithmetic is integer, so
+/// both give the same bytes; measured at 1024x768 on one thread: 2.4 ms baseline,
+/// 0.7 ms with AVX2 (docs/performance.md).
+#[inline(always)]
+fn ycbcr_interleaved_body(src: &[u8], dst: &mut [u8]) {
     const HALF: i32 = 1 << 13;
-    let (mut r, mut g, mut b) = ([0i32; BLOCK_PX], [0i32; BLOCK_PX], [0i32; BLOCK_PX]);
-    for (i, px) in src.chunks_exact(3).take(BLOCK_PX).enumerate() {
-        r[i] = i32::from(px[0]);
-        g[i] = i32::from(px[1]);
-        b[i] = i32::from(px[2]);
+    for (o, px) in dst.chunks_exact_mut(3).zip(src.chunks_exact(3)) {
+        let (r, g, b) = (i32::from(px[0]), i32::from(px[1]), i32::from(px[2]));
+        o[0] = ((4899 * r + 9617 * g + 1868 * b + HALF) >> 14).clamp(0, 255) as u8;
+        o[1] = (((-2765 * r - 5427 * g + 8192 * b + HALF) >> 14) + 128).clamp(0, 255) as u8;
+        o[2] = (((8192 * r - 6860 * g - 1332 * b + HALF) >> 14) + 128).clamp(0, 255) as u8;
     }
-    for i in 0..BLOCK_PX.min(y.len()).min(cb.len()).min(cr.len()) {
-        y[i] = ((4899 * r[i] + 9617 * g[i] + 1868 * b[i] + HALF) >> 14).clamp(0, 255) as u8;
-        cb[i] = (((-2765 * r[i] - 5427 * g[i] + 8192 * b[i] + HALF) >> 14) + 128).clamp(0, 255) as u8;
-        cr[i] = (((8192 * r[i] - 6860 * g[i] - 1332 * b[i] + HALF) >> 14) + 128).clamp(0, 255) as u8;
+}
+
+/// As [`ycbcr_interleaved_body`], into three planes.
+#[inline(always)]
+fn ycbcr_planar_body(src: &[u8], yp: &mut [u8], cbp: &mut [u8], crp: &mut [u8]) {
+    const HALF: i32 = 1 << 13;
+    for (((px, y), cb), cr) in src.chunks_exact(3).zip(yp.iter_mut()).zip(cbp.iter_mut()).zip(crp.iter_mut()) {
+        let (r, g, b) = (i32::from(px[0]), i32::from(px[1]), i32::from(px[2]));
+        *y = ((4899 * r + 9617 * g + 1868 * b + HALF) >> 14).clamp(0, 255) as u8;
+        *cb = (((-2765 * r - 5427 * g + 8192 * b + HALF) >> 14) + 128).clamp(0, 255) as u8;
+        *cr = (((8192 * r - 6860 * g - 1332 * b + HALF) >> 14) + 128).clamp(0, 255) as u8;
     }
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn ycbcr_interleaved_avx2(src: &[u8], dst: &mut [u8]) {
+    ycbcr_interleaved_body(src, dst);
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn ycbcr_planar_avx2(src: &[u8], yp: &mut [u8], cbp: &mut [u8], crp: &mut [u8]) {
+    ycbcr_planar_body(src, yp, cbp, crp);
+}
+
+/// Whether the AVX2 versions may run (checked once, then cached by std).
+#[cfg(target_arch = "x86_64")]
+fn has_avx2() -> bool {
+    std::is_x86_feature_detected!("avx2")
+}
+
+/// [`ycbcr_interleaved_body`] with the fastest code the CPU runs.
+fn ycbcr_interleaved(src: &[u8], dst: &mut [u8]) {
+    #[cfg(target_arch = "x86_64")]
+    if has_avx2() {
+        #[allow(unsafe_code)]
+        // SAFETY: the CPU supports AVX2 (checked just above), the only requirement of
+        // calling a function compiled with `target_feature(enable = "avx2")`.
+        unsafe {
+            ycbcr_interleaved_avx2(src, dst);
+        }
+        return;
+    }
+    ycbcr_interleaved_body(src, dst);
+}
+
+/// [`ycbcr_planar_body`] with the fastest code the CPU runs.
+fn ycbcr_planar(src: &[u8], yp: &mut [u8], cbp: &mut [u8], crp: &mut [u8]) {
+    #[cfg(target_arch = "x86_64")]
+    if has_avx2() {
+        #[allow(unsafe_code)]
+        // SAFETY: the CPU supports AVX2 (checked just above), the only requirement of
+        // calling a function compiled with `target_feature(enable = "avx2")`.
+        unsafe {
+            ycbcr_planar_avx2(src, yp, cbp, crp);
+        }
+        return;
+    }
+    ycbcr_planar_body(src, yp, cbp, crp);
 }
 
 /// Full-range YCbCr ([`ycbcr_u8`], the same values) of a run of RGB8 pixels into three
@@ -83,21 +138,7 @@ pub fn ycbcr_planes(src: &[u8], planes: &mut [Vec<u8>; 3]) {
         plane.resize(n, 0);
     }
     let [yp, cbp, crp] = planes;
-    let blocks = n / BLOCK_PX * BLOCK_PX;
-    for (((s, y), cb), cr) in src[..3 * blocks]
-        .chunks_exact(3 * BLOCK_PX)
-        .zip(yp.chunks_exact_mut(BLOCK_PX))
-        .zip(cbp.chunks_exact_mut(BLOCK_PX))
-        .zip(crp.chunks_exact_mut(BLOCK_PX))
-    {
-        ycbcr_block(s, y, cb, cr);
-    }
-    for (i, px) in src[3 * blocks..3 * n].chunks_exact(3).enumerate() {
-        let c = ycbcr_u8(px[0], px[1], px[2]);
-        yp[blocks + i] = c[0];
-        cbp[blocks + i] = c[1];
-        crp[blocks + i] = c[2];
-    }
+    ycbcr_planar(&src[..3 * n], yp, cbp, crp);
 }
 
 /// Full-range YCbCr ([`ycbcr_u8`]) of an RGB8 image into interleaved Y, Cb, Cr bytes
@@ -112,21 +153,7 @@ pub fn ycbcr_image(img: &RgbImage, dst: &mut Vec<u8>) {
     if row_len == 0 {
         return;
     }
-    dst.par_chunks_mut(row_len * ROWS).zip(raw.par_chunks(row_len * ROWS)).for_each(|(out, src)| {
-        let (mut y, mut cb, mut cr) = ([0u8; BLOCK_PX], [0u8; BLOCK_PX], [0u8; BLOCK_PX]);
-        let blocks = src.len() / (3 * BLOCK_PX) * 3 * BLOCK_PX;
-        for (s, d) in src[..blocks].chunks_exact(3 * BLOCK_PX).zip(out.chunks_exact_mut(3 * BLOCK_PX)) {
-            ycbcr_block(s, &mut y, &mut cb, &mut cr);
-            for (i, px) in d.chunks_exact_mut(3).enumerate() {
-                px[0] = y[i];
-                px[1] = cb[i];
-                px[2] = cr[i];
-            }
-        }
-        for (s, d) in src[blocks..].chunks_exact(3).zip(out[blocks..].chunks_exact_mut(3)) {
-            d.copy_from_slice(&ycbcr_u8(s[0], s[1], s[2]));
-        }
-    });
+    dst.par_chunks_mut(row_len * ROWS).zip(raw.par_chunks(row_len * ROWS)).for_each(|(out, src)| ycbcr_interleaved(src, out));
 }
 
 /// Gamma-corrected YCbCr in [0, 1] of an sRGB pixel: the colour the PCA works on.

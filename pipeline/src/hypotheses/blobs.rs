@@ -114,49 +114,90 @@ pub fn threshold_and_close(ground: &GrayImage, threshold: f64, element: &LineEle
     }
     // Dilation into a frame of 255 (neutral for the erosion).
     let mut dilated = vec![255u8; pw * (h + 2 * r)];
-    shifted_reduce(&framed, &mut dilated[r * pw..(r + h) * pw], pw, r, w, &element.offsets, 0, |a, b| a | b);
+    shifted_reduce(&framed, &mut dilated[r * pw..(r + h) * pw], pw, r, w, &element.offsets, Reduce::Or);
     let mut out = vec![0u8; w * h];
-    shifted_reduce(&dilated, &mut out, w, r, w, &element.offsets, 255, |a, b| a & b);
+    shifted_reduce(&dilated, &mut out, w, r, w, &element.offsets, Reduce::And);
     GrayImage::from_raw(w as u32, h as u32, out).unwrap_or_else(|| GrayImage::new(w as u32, h as u32))
 }
 
 /// For each of the `dst.len() / dst_stride` output rows y: `dst[y][x] = op` over the
-/// offsets of `src[y + r + dy][x + r + dx]` for x < `w`, starting from `neutral`
-/// (`src` is framed by `r` pixels, `pw` = its row length = `w + 2 r`). Row bands in
-/// parallel.
-#[allow(clippy::too_many_arguments)]
-fn shifted_reduce(
-    src: &[u8],
-    dst: &mut [u8],
+/// offsets of `src[y + r + dy][x + r + dx]` for x < `w`, starting from its neutral
+/// value (`src` is framed by `r` pixels, `w + 2 r` wide). Row bands in parallel.
+fn shifted_reduce(src: &[u8], dst: &mut [u8], dst_stride: usize, r: usize, w: usize, offsets: &[(i32, i32)], op: Reduce) {
+    use rayon::prelude::*;
+    const ROWS: usize = 32;
+    dst.par_chunks_mut(dst_stride * ROWS).enumerate().for_each(|(band, rows)| {
+        let shape = BandShape { first_row: band * ROWS, dst_stride, r, w };
+        reduce_band(src, rows, shape, offsets, op);
+    });
+}
+
+/// The two reductions of the closing.
+#[derive(Clone, Copy)]
+enum Reduce {
+    /// Dilation of a binary image (max = OR), neutral 0.
+    Or,
+    /// Erosion of a binary image (min = AND), neutral 255.
+    And,
+}
+
+/// Where a band of output rows lies: its first row, the destination stride, the frame
+/// width and the image width (px).
+#[derive(Clone, Copy)]
+struct BandShape {
+    first_row: usize,
     dst_stride: usize,
     r: usize,
     w: usize,
-    offsets: &[(i32, i32)],
-    neutral: u8,
-    op: impl Fn(u8, u8) -> u8 + Sync,
-) {
-    use rayon::prelude::*;
-    const ROWS: usize = 32;
+}
+
+/// One band of [`shifted_reduce`], with the fastest code the CPU runs (the same loops,
+/// compiled for AVX2 when the CPU has it: 32 bytes per instruction instead of 16).
+fn reduce_band(src: &[u8], rows: &mut [u8], shape: BandShape, offsets: &[(i32, i32)], op: Reduce) {
+    #[cfg(target_arch = "x86_64")]
+    if std::is_x86_feature_detected!("avx2") {
+        #[allow(unsafe_code)]
+        // SAFETY: the CPU supports AVX2 (checked just above), the only requirement of
+        // calling a function compiled with `target_feature(enable = "avx2")`.
+        unsafe {
+            reduce_band_avx2(src, rows, shape, offsets, op);
+        }
+        return;
+    }
+    reduce_band_body(src, rows, shape, offsets, op);
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn reduce_band_avx2(src: &[u8], rows: &mut [u8], shape: BandShape, offsets: &[(i32, i32)], op: Reduce) {
+    reduce_band_body(src, rows, shape, offsets, op);
+}
+
+#[inline(always)]
+fn reduce_band_body(src: &[u8], rows: &mut [u8], shape: BandShape, offsets: &[(i32, i32)], op: Reduce) {
+    let BandShape { first_row, dst_stride, r, w } = shape;
     let pw = w + 2 * r;
     // A framed destination (stride pw) keeps its frame columns; a plain one has none.
     let first_col = if dst_stride == w { 0 } else { r };
-    dst.par_chunks_mut(dst_stride * ROWS).enumerate().for_each(|(band, rows)| {
-        for (k, row) in rows.chunks_exact_mut(dst_stride).enumerate() {
-            let y = band * ROWS + k;
-            let out = &mut row[first_col..first_col + w];
-            out.fill(neutral);
-            for &(dx, dy) in offsets {
-                // |dx|, |dy| <= r: the shifted row lies inside the frame.
-                let sy = (y + r).wrapping_add_signed(dy as isize);
-                let sx = r.wrapping_add_signed(dx as isize);
-                let start = sy * pw + sx;
-                let Some(input) = src.get(start..start + w) else { continue };
-                for (o, &i) in out.iter_mut().zip(input) {
-                    *o = op(*o, i);
-                }
+    for (k, row) in rows.chunks_exact_mut(dst_stride).enumerate() {
+        let y = first_row + k;
+        let out = &mut row[first_col..first_col + w];
+        out.fill(match op {
+            Reduce::Or => 0,
+            Reduce::And => 255,
+        });
+        for &(dx, dy) in offsets {
+            // |dx|, |dy| <= r: the shifted row lies inside the frame.
+            let sy = (y + r).wrapping_add_signed(dy as isize);
+            let sx = r.wrapping_add_signed(dx as isize);
+            let start = sy * pw + sx;
+            let Some(input) = src.get(start..start + w) else { continue };
+            match op {
+                Reduce::Or => out.iter_mut().zip(input).for_each(|(o, &i)| *o |= i),
+                Reduce::And => out.iter_mut().zip(input).for_each(|(o, &i)| *o &= i),
             }
         }
-    });
+    }
 }
 
 /// Labels a binary image (8-connectivity) and measures its blobs: area, centroid,
