@@ -105,19 +105,33 @@ pub fn threshold_and_close(ground: &GrayImage, threshold: f64, element: &LineEle
     }
     let r = element.reach() as usize;
     let pw = w + 2 * r;
+    let n = pw * (h + 2 * r);
+    let mut out = vec![0u8; w * h];
+    // The two framed images live in per-thread scratch buffers reused across calls
+    // (fresh megabyte allocations cost page faults). They are taken out for the call and
+    // put back after it, so a nested call on the same thread (rayon may run another
+    // camera's closing while this one waits for its row bands) gets buffers of its own.
+    let (mut framed, mut dilated) = CLOSING_SCRATCH.take();
     // Thresholded input framed by 0 (neutral for the dilation).
-    let mut framed = vec![0u8; pw * (h + 2 * r)];
+    framed.clear();
+    framed.resize(n, 0);
     for (src, dst) in ground.as_raw().chunks_exact(w).zip(framed[r * pw..].chunks_exact_mut(pw)) {
         for (d, &s) in dst[r..r + w].iter_mut().zip(src) {
             *d = if s >= t { 255 } else { 0 };
         }
     }
     // Dilation into a frame of 255 (neutral for the erosion).
-    let mut dilated = vec![255u8; pw * (h + 2 * r)];
+    dilated.clear();
+    dilated.resize(n, 255);
     shifted_reduce(&framed, &mut dilated[r * pw..(r + h) * pw], pw, r, w, &element.offsets, Reduce::Or);
-    let mut out = vec![0u8; w * h];
     shifted_reduce(&dilated, &mut out, w, r, w, &element.offsets, Reduce::And);
+    CLOSING_SCRATCH.set((framed, dilated));
     GrayImage::from_raw(w as u32, h as u32, out).unwrap_or_else(|| GrayImage::new(w as u32, h as u32))
+}
+
+thread_local! {
+    /// The framed threshold and dilation images of [`threshold_and_close`].
+    static CLOSING_SCRATCH: std::cell::Cell<(Vec<u8>, Vec<u8>)> = const { std::cell::Cell::new((Vec::new(), Vec::new())) };
 }
 
 /// For each of the `dst.len() / dst_stride` output rows y: `dst[y][x] = op` over the
@@ -316,13 +330,13 @@ pub fn components_8(pixels: &[u8], w: usize) -> Vec<Vec<(u32, u32, u32)>> {
     }
     let mut label_of_root = vec![u32::MAX; runs.len()];
     let mut out: Vec<Vec<(u32, u32, u32)>> = Vec::new();
-    for id in 0..runs.len() {
+    for (id, &run) in runs.iter().enumerate() {
         let root = find(&mut parent, id as u32) as usize;
         if label_of_root[root] == u32::MAX {
             label_of_root[root] = out.len() as u32;
             out.push(Vec::new());
         }
-        out[label_of_root[root] as usize].push(runs[id]);
+        out[label_of_root[root] as usize].push(run);
     }
     out
 }
