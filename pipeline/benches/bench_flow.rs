@@ -26,8 +26,8 @@ fn load(dir: &std::path::Path, name: &str) -> (u32, u32, Vec<u8>) {
 }
 
 fn bench(c: &mut Criterion) {
-    let dir = std::path::PathBuf::from(std::env::var("PIPELINE_BENCH_DIR").unwrap_or_else(|_| "/tmp/pipeline-bench".into()))
-        .join("1024x768");
+    let dir =
+        std::path::PathBuf::from(std::env::var("PIPELINE_BENCH_DIR").unwrap_or_else(|_| "/tmp/pipeline-bench".into())).join("1024x768");
     let cfg = PipelineConfig::default();
     let g = &cfg.ground;
     let grid = GroundGrid::from_bounds(g.x_min_m, g.x_max_m, g.y_min_m, g.y_max_m, cfg.flow.m_per_px).unwrap();

@@ -201,16 +201,16 @@ fn windows_leaving_the_image_are_rejected() {
     let (pa, pb) = pyramids(&a, &b, w, h, 3);
     let params = LkParams { min_eigen_threshold: 1e-6, ..LkParams::default() };
     let pts = [
-        [5.0f32, 150.0],    // window leaves the left edge at level 0
-        [496.0, 150.0],     // right edge
-        [250.0, 4.0],       // top
-        [250.0, 291.0],     // bottom
-        [40.0, 150.0],      // fits level 0 but not level 3 (x = 5 there)
-        [-30.0, 150.0],     // outside
-        [f32::NAN, 150.0],  // not a position
+        [5.0f32, 150.0],   // window leaves the left edge at level 0
+        [496.0, 150.0],    // right edge
+        [250.0, 4.0],      // top
+        [250.0, 291.0],    // bottom
+        [40.0, 150.0],     // fits level 0 but not level 3 (x = 5 there)
+        [-30.0, 150.0],    // outside
+        [f32::NAN, 150.0], // not a position
         [250.0, f32::INFINITY],
-        [250.0, 150.0],     // guess leaves the image: below
-        [250.0, 150.0],     // interior, tracked
+        [250.0, 150.0], // guess leaves the image: below
+        [250.0, 150.0], // interior, tracked
     ];
     let mut init = pts;
     init[8] = [250.0, 600.0];

@@ -448,7 +448,13 @@ fn track_point(prev: &Pyramid, next: &Pyramid, pt: [f32; 2], init: [f32; 2], p: 
 /// # Errors
 /// [`FlowError::BadInput`] when the pyramids differ in shape, are empty, or `init`
 /// and `pts` differ in length.
-pub fn track(prev: &Pyramid, next: &Pyramid, pts: &[[f32; 2]], init: &[[f32; 2]], params: &LkParams) -> Result<Vec<Option<[f32; 2]>>, FlowError> {
+pub fn track(
+    prev: &Pyramid,
+    next: &Pyramid,
+    pts: &[[f32; 2]],
+    init: &[[f32; 2]],
+    params: &LkParams,
+) -> Result<Vec<Option<[f32; 2]>>, FlowError> {
     if !prev.same_shape(next) || prev.levels.is_empty() {
         return Err(FlowError::BadInput("the two pyramids differ in shape or are empty".into()));
     }

@@ -47,11 +47,8 @@ impl LineElement {
     pub fn new(length_px: u32, angle_rad: f64) -> Self {
         let (img, centre) = drawn_line(length_px, angle_rad);
         let c = i32::from(centre);
-        let offsets = img
-            .enumerate_pixels()
-            .filter(|(_, _, p)| p.0[0] != 0)
-            .map(|(x, y, _)| (x as i32 - c, y as i32 - c))
-            .collect::<Vec<_>>();
+        let offsets =
+            img.enumerate_pixels().filter(|(_, _, p)| p.0[0] != 0).map(|(x, y, _)| (x as i32 - c, y as i32 - c)).collect::<Vec<_>>();
         let mut offsets = offsets;
         offsets.sort_by_key(|&(dx, dy)| (dy, dx));
         Self { offsets }

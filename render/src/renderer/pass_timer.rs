@@ -24,7 +24,8 @@ impl PassTimer {
         let device = &gpu.device;
         let count = 2 * passes;
         let bytes = u64::from(count) * 8;
-        let queries = device.create_query_set(&wgpu::QuerySetDescriptor { label: Some("pass times"), ty: wgpu::QueryType::Timestamp, count });
+        let queries =
+            device.create_query_set(&wgpu::QuerySetDescriptor { label: Some("pass times"), ty: wgpu::QueryType::Timestamp, count });
         let resolve = device.create_buffer(&wgpu::BufferDescriptor {
             label: Some("pass times resolve"),
             size: bytes,
@@ -78,7 +79,8 @@ impl PassTimer {
             .map_err(|e| RenderError::Readback(format!("pass times: {e}")))?;
         let ms = {
             let view = slice.get_mapped_range().map_err(|e| RenderError::Readback(e.to_string()))?;
-            let ticks: Vec<u64> = view.chunks_exact(8).map(|b| u64::from_le_bytes([b[0], b[1], b[2], b[3], b[4], b[5], b[6], b[7]])).collect();
+            let ticks: Vec<u64> =
+                view.chunks_exact(8).map(|b| u64::from_le_bytes([b[0], b[1], b[2], b[3], b[4], b[5], b[6], b[7]])).collect();
             ticks.chunks_exact(2).map(|p| p[1].saturating_sub(p[0]) as f64 * self.period_ns * 1e-6).collect()
         };
         self.readback.unmap();

@@ -63,11 +63,8 @@ pub fn run(c: BenchCommand) -> Result<()> {
     for r in &rows {
         let cpu = r.cpu_ms.map_or_else(|| "-".to_owned(), |c| format!("{c:.1}"));
         let split = format!("{:.1}/{:.1}/{:.1}", r.split_ms[0], r.split_ms[1], r.split_ms[2]);
-        let passes = if r.pass_ms.is_empty() {
-            "-".to_owned()
-        } else {
-            r.pass_ms.iter().map(|v| format!("{v:.1}")).collect::<Vec<_>>().join("/")
-        };
+        let passes =
+            if r.pass_ms.is_empty() { "-".to_owned() } else { r.pass_ms.iter().map(|v| format!("{v:.1}")).collect::<Vec<_>>().join("/") };
         crate::outln!(
             "{:>11} {:>14} {:>10.1} {:>10.1} {:>10} {:>26}  {}",
             format!("{}x{}", r.width, r.height),
