@@ -16,6 +16,10 @@ fn default_scenario() -> Scenario {
 fn without_wall_time(mut r: Report) -> Report {
     r.timing.wall_s = 0.0;
     r.timing.real_time_factor = 0.0;
+    // Where the wall time went: the same parts, other seconds.
+    for v in r.timing.breakdown_s.values_mut() {
+        *v = 0.0;
+    }
     r
 }
 
