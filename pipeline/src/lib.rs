@@ -17,6 +17,31 @@
 //! [`Pipeline`] runs them per timestep; [`offline`] runs a folder of frames
 //! (`harvest-twin perceive`). All thresholds are in [`config::PipelineConfig`].
 
+/// Calls `$avx2(args..)` (a function compiled with `#[target_feature(enable = "avx2")]`)
+/// when the CPU has AVX2, else `$base(args..)`: the one place the crate's run-time kernel
+/// dispatch (and its `unsafe`) is written. Both must compute the same result.
+macro_rules! avx2_or {
+    ($avx2:path, $base:path, $($arg:expr),* $(,)?) => {{
+        #[cfg(target_arch = "x86_64")]
+        {
+            if std::is_x86_feature_detected!("avx2") {
+                #[allow(unsafe_code)]
+                // SAFETY: the CPU supports AVX2 (checked just above), the only requirement
+                // of calling a function compiled with `target_feature(enable = "avx2")`.
+                unsafe {
+                    $avx2($($arg),*)
+                }
+            } else {
+                $base($($arg),*)
+            }
+        }
+        #[cfg(not(target_arch = "x86_64"))]
+        {
+            $base($($arg),*)
+        }
+    }};
+}
+
 pub mod akaze;
 pub mod calib;
 pub mod config;

@@ -90,20 +90,40 @@ impl FlowState {
         initial_m: [f64; 2],
         cfg: &FlowConfig,
     ) -> Result<GroundMotion, FlowError> {
-        let (w, h) = (grid.width_px as usize, grid.height_px as usize);
-        if prev.len() != w * h || next.len() != w * h {
-            return Err(FlowError::BadInput(format!("{} and {} px for a {w}x{h} grid", prev.len(), next.len())));
-        }
-        let levels = cfg.pyramid_levels;
+        let (w, h) = checked_size(prev, next, grid)?;
         let (wb, hb, base) = self.next.level(0).unwrap_or((0, 0, &[]));
-        if (wb, hb) == (w, h) && self.next.max_level() == Some(levels) && base == prev {
+        if (wb, hb) == (w, h) && self.next.max_level() == Some(cfg.pyramid_levels) && base == prev {
             std::mem::swap(&mut self.prev, &mut self.next);
+            self.next.build(next, w, h, cfg.pyramid_levels)?;
+            motion_from_pyramids(&self.prev, &self.next, grid, initial_m, cfg)
         } else {
-            self.prev.build(prev, w, h, levels)?;
+            self.ground_motion_fresh(prev, next, grid, initial_m, cfg)
         }
-        self.next.build(next, w, h, levels)?;
+    }
+
+    /// [`ground_motion`] with both pyramids built afresh (only the buffers are reused).
+    fn ground_motion_fresh(
+        &mut self,
+        prev: &[u8],
+        next: &[u8],
+        grid: &GroundGrid,
+        initial_m: [f64; 2],
+        cfg: &FlowConfig,
+    ) -> Result<GroundMotion, FlowError> {
+        let (w, h) = checked_size(prev, next, grid)?;
+        self.prev.build(prev, w, h, cfg.pyramid_levels)?;
+        self.next.build(next, w, h, cfg.pyramid_levels)?;
         motion_from_pyramids(&self.prev, &self.next, grid, initial_m, cfg)
     }
+}
+
+/// The grid's size (w, h) px, if both images have it.
+fn checked_size(prev: &[u8], next: &[u8], grid: &GroundGrid) -> Result<(usize, usize), FlowError> {
+    let (w, h) = (grid.width_px as usize, grid.height_px as usize);
+    if prev.len() != w * h || next.len() != w * h {
+        return Err(FlowError::BadInput(format!("{} and {} px for a {w}x{h} grid", prev.len(), next.len())));
+    }
+    Ok((w, h))
 }
 
 /// Measures U_k from `prev` to `next` (luminance on `grid`, row-major u8).
@@ -118,19 +138,11 @@ pub fn ground_motion(
     initial_m: [f64; 2],
     cfg: &FlowConfig,
 ) -> Result<GroundMotion, FlowError> {
+    // Stateless: never a pyramid of an earlier call, only its buffers (a nested call on
+    // the same thread gets buffers of its own).
     WORKSPACE.with(|ws| match ws.try_borrow_mut() {
-        Ok(mut ws) => {
-            // Stateless: never reuse a pyramid across calls, only the buffers.
-            let ws = &mut *ws;
-            let (w, h) = (grid.width_px as usize, grid.height_px as usize);
-            if prev.len() != w * h || next.len() != w * h {
-                return Err(FlowError::BadInput(format!("{} and {} px for a {w}x{h} grid", prev.len(), next.len())));
-            }
-            ws.prev.build(prev, w, h, cfg.pyramid_levels)?;
-            ws.next.build(next, w, h, cfg.pyramid_levels)?;
-            motion_from_pyramids(&ws.prev, &ws.next, grid, initial_m, cfg)
-        }
-        Err(_) => FlowState::new().ground_motion(prev, next, grid, initial_m, cfg),
+        Ok(mut ws) => ws.ground_motion_fresh(prev, next, grid, initial_m, cfg),
+        Err(_) => FlowState::new().ground_motion_fresh(prev, next, grid, initial_m, cfg),
     })
 }
 

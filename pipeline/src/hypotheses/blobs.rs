@@ -47,10 +47,8 @@ impl LineElement {
     pub fn new(length_px: u32, angle_rad: f64) -> Self {
         let (img, centre) = drawn_line(length_px, angle_rad);
         let c = i32::from(centre);
-        let offsets =
-            img.enumerate_pixels().filter(|(_, _, p)| p.0[0] != 0).map(|(x, y, _)| (x as i32 - c, y as i32 - c)).collect::<Vec<_>>();
-        let mut offsets = offsets;
-        offsets.sort_by_key(|&(dx, dy)| (dy, dx));
+        // enumerate_pixels runs in raster order: sorted by row, then column.
+        let offsets = img.enumerate_pixels().filter(|(_, _, p)| p.0[0] != 0).map(|(x, y, _)| (x as i32 - c, y as i32 - c)).collect();
         Self { offsets }
     }
 
@@ -165,17 +163,7 @@ struct BandShape {
 /// One band of [`shifted_reduce`], with the fastest code the CPU runs (the same loops,
 /// compiled for AVX2 when the CPU has it: 32 bytes per instruction instead of 16).
 fn reduce_band(src: &[u8], rows: &mut [u8], shape: BandShape, offsets: &[(i32, i32)], op: Reduce) {
-    #[cfg(target_arch = "x86_64")]
-    if std::is_x86_feature_detected!("avx2") {
-        #[allow(unsafe_code)]
-        // SAFETY: the CPU supports AVX2 (checked just above), the only requirement of
-        // calling a function compiled with `target_feature(enable = "avx2")`.
-        unsafe {
-            reduce_band_avx2(src, rows, shape, offsets, op);
-        }
-        return;
-    }
-    reduce_band_body(src, rows, shape, offsets, op);
+    avx2_or!(reduce_band_avx2, reduce_band_body, src, rows, shape, offsets, op);
 }
 
 #[cfg(target_arch = "x86_64")]
