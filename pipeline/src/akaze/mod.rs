@@ -163,15 +163,23 @@ pub fn detect_and_describe(img: &image::GrayImage, cfg: &AkazeConfig) -> Result<
     if cfg.max_keypoints > 0 {
         raw.truncate(cfg.max_keypoints);
     }
-    let described: Vec<(Keypoint, Descriptor)> = raw
+    // Described in the order of their level and row, so that consecutive keypoints read
+    // the same cache lines of the level's planes (in response order each one's samples
+    // are misses to L3), then put back in response order.
+    let mut order: Vec<usize> = (0..raw.len()).collect();
+    order.sort_by_key(|&i| (raw[i].level, raw[i].y_px as u32, raw[i].x_px as u32));
+    let mut described: Vec<(usize, Keypoint, Descriptor)> = order
         .par_iter()
-        .map(|r| {
+        .map(|&i| {
+            let r = &raw[i];
             let level = &levels[r.level];
             let angle_rad = orientation::main_orientation(level, r.x_px, r.y_px);
             let kp = Keypoint { x_px: r.x_px, y_px: r.y_px, size_px: r.size_px, angle_rad, response: r.response, octave: r.octave };
-            (kp, descriptor::mldb(level, r.x_px, r.y_px, angle_rad))
+            (i, kp, descriptor::mldb(level, r.x_px, r.y_px, angle_rad))
         })
         .collect();
+    described.sort_unstable_by_key(|d| d.0);
+    let described: Vec<(Keypoint, Descriptor)> = described.into_iter().map(|(_, k, d)| (k, d)).collect();
     Ok(described.into_iter().unzip())
 }
 

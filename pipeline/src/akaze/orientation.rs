@@ -20,6 +20,15 @@ const SLICES: usize = 42;
 /// Slices per window: 7 · 2π/42 = π/3, SURF's 60° window.
 const WINDOW_SLICES: usize = 7;
 
+/// The Gaussian weight of a grid point by its squared distance i² + j² (< 36) from the
+/// centre, computed once instead of per sample and keypoint (the same expression, so the
+/// same values).
+static WEIGHTS: std::sync::LazyLock<[f32; (RADIUS_STEPS * RADIUS_STEPS) as usize]> = std::sync::LazyLock::new(|| {
+    let s2 = 2.0 * WEIGHT_SIGMA_STEPS * WEIGHT_SIGMA_STEPS;
+    let norm = 1.0 / (std::f32::consts::PI * s2);
+    std::array::from_fn(|d2| norm * (-(d2 as f32) / s2).exp())
+});
+
 /// The dominant orientation (rad, in [0, 2π), image axes: x right, y down) of a keypoint at
 /// (x_px, y_px) input pixels on `level`. 0 where the disc has no gradient.
 pub(crate) fn main_orientation(level: &Level, x_px: f32, y_px: f32) -> f32 {
@@ -28,14 +37,13 @@ pub(crate) fn main_orientation(level: &Level, x_px: f32, y_px: f32) -> f32 {
     let y0 = (y_px / level.ratio).round() as isize;
     let mut sx = [0.0f32; SLICES];
     let mut sy = [0.0f32; SLICES];
-    let s2 = 2.0 * WEIGHT_SIGMA_STEPS * WEIGHT_SIGMA_STEPS;
-    let norm = 1.0 / (std::f32::consts::PI * s2);
+    let weights = &*WEIGHTS;
     for i in -RADIUS_STEPS..=RADIUS_STEPS {
         for j in -RADIUS_STEPS..=RADIUS_STEPS {
             if i * i + j * j >= RADIUS_STEPS * RADIUS_STEPS {
                 continue;
             }
-            let wgt = norm * (-((i * i + j * j) as f32) / s2).exp();
+            let wgt = weights[(i * i + j * j) as usize];
             let (x, y) = (x0 + j as isize * scale, y0 + i as isize * scale);
             let gx = wgt * level.lx.at_clamped(x, y);
             let gy = wgt * level.ly.at_clamped(x, y);

@@ -51,9 +51,16 @@ const DESCRIPTOR_RADIUS_SIGMAS: f32 = 14.142_136;
 /// Image rows per rayon task: enough work (≥ 10 µs at the widths used) to amortise the
 /// task overhead, few enough to balance two to eight cores on a 40-row level.
 const ROWS_PER_TASK: usize = 8;
-/// Output rows per band of a separable filter: the band's intermediate rows (plus the
-/// kernel's reach, at most 4 px above and below) stay in the L2 cache at 2048 px a row.
-const BAND_ROWS: usize = 16;
+/// Floats of one band's intermediate rows that stay in a core's L2 cache (192 KiB).
+const BAND_FLOATS: usize = 48 * 1024;
+
+/// Output rows per band of a separable filter of width `w`: the band's intermediate rows
+/// (plus the kernel's reach, at most 4 px above and below) stay in the L2 cache, and the
+/// rows the reach adds are recomputed by fewer bands (16-row bands at 1024 px filtered a
+/// derivative's rows 1.5 times, 48-row bands 1.17 times).
+fn band_rows(w: usize) -> usize {
+    (BAND_FLOATS / w.max(1)).clamp(16, 64)
+}
 /// Pixels per rayon task in per-pixel maps.
 const PIXELS_PER_TASK: usize = 16 * 1024;
 /// Centre weight of the Scharr smoothing kernel [1, 10/3, 1] (Weickert & Scharr 2002).
@@ -132,6 +139,7 @@ fn border_index(i: isize, n: usize, border: Border) -> usize {
 }
 
 /// Correlation of one row with sparse taps (offset px, weight); `buf` is scratch.
+#[inline(always)]
 fn filter_row(s: &[f32], taps: &[(isize, f32)], border: Border, buf: &mut Vec<f32>, o: &mut [f32]) {
     let w = s.len();
     let pad = taps.iter().map(|t| t.0.unsigned_abs()).max().unwrap_or(0);
@@ -151,7 +159,7 @@ fn filter_row(s: &[f32], taps: &[(isize, f32)], border: Border, buf: &mut Vec<f3
     }
 }
 
-/// Separable correlation, rows then columns, into `out`. Bands of `BAND_ROWS` output rows
+/// Separable correlation, rows then columns, into `out`. Bands of [`band_rows`] output rows
 /// run in parallel; each filters the rows its band needs into a band-local buffer, so the
 /// intermediate image stays in cache instead of going through memory.
 fn sep_filter(src: &Plane, row_taps: &[(isize, f32)], col_taps: &[(isize, f32)], border: Border, out: &mut Plane) {
@@ -161,30 +169,57 @@ fn sep_filter(src: &Plane, row_taps: &[(isize, f32)], col_taps: &[(isize, f32)],
         return;
     }
     let pad = col_taps.iter().map(|t| t.0.unsigned_abs()).max().unwrap_or(0);
-    out.data.par_chunks_mut(w * BAND_ROWS).enumerate().for_each_init(
+    let band = band_rows(w);
+    out.data.par_chunks_mut(w * band).enumerate().for_each_init(
         || (Vec::new(), Vec::new()),
-        |(rows, buf), (band, o)| {
-            let y0 = band * BAND_ROWS;
-            let y1 = y0 + o.len() / w;
-            // Every row a tap of the band reaches, after the border mapping, is in [r0, r1).
-            let (r0, r1) = (y0.saturating_sub(pad), (y1 + pad).min(h));
-            rows.resize((r1 - r0) * w, 0.0);
-            for (r, dst) in (r0..r1).zip(rows.chunks_mut(w)) {
-                filter_row(&src.data[r * w..(r + 1) * w], row_taps, border, buf, dst);
-            }
-            for (y, orow) in (y0..y1).zip(o.chunks_mut(w)) {
-                for (t, &(off, wt)) in col_taps.iter().enumerate() {
-                    let r = border_index(y as isize + off, h, border) - r0;
-                    let row = &rows[r * w..(r + 1) * w];
-                    if t == 0 {
-                        orow.iter_mut().zip(row).for_each(|(d, v)| *d = wt * v);
-                    } else {
-                        orow.iter_mut().zip(row).for_each(|(d, v)| *d += wt * v);
-                    }
-                }
-            }
+        |(rows, buf), (b, o)| {
+            let f = Filter { src, row_taps, col_taps, border, pad };
+            avx2_or!(filter_band_avx2, filter_band, &f, rows, buf, b * band, o);
         },
     );
+}
+
+/// What every band of one [`sep_filter`] shares.
+struct Filter<'a> {
+    src: &'a Plane,
+    row_taps: &'a [(isize, f32)],
+    col_taps: &'a [(isize, f32)],
+    border: Border,
+    /// Reach of the column taps (rows).
+    pad: usize,
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn filter_band_avx2(f: &Filter<'_>, rows: &mut Vec<f32>, buf: &mut Vec<f32>, y0: usize, o: &mut [f32]) {
+    filter_band(f, rows, buf, y0, o);
+}
+
+/// One band of [`sep_filter`]: output rows from `y0` into `o` (compiled for AVX2 when the
+/// CPU has it: eight lanes per instruction instead of four; no FMA, so the sums are
+/// rounded as in the baseline build).
+#[inline(always)]
+fn filter_band(f: &Filter<'_>, rows: &mut Vec<f32>, buf: &mut Vec<f32>, y0: usize, o: &mut [f32]) {
+    let Filter { src, row_taps, col_taps, border, pad } = *f;
+    let (w, h) = (src.w, src.h);
+    let y1 = y0 + o.len() / w;
+    // Every row a tap of the band reaches, after the border mapping, is in [r0, r1).
+    let (r0, r1) = (y0.saturating_sub(pad), (y1 + pad).min(h));
+    rows.resize((r1 - r0) * w, 0.0);
+    for (r, dst) in (r0..r1).zip(rows.chunks_mut(w)) {
+        filter_row(&src.data[r * w..(r + 1) * w], row_taps, border, buf, dst);
+    }
+    for (y, orow) in (y0..y1).zip(o.chunks_mut(w)) {
+        for (t, &(off, wt)) in col_taps.iter().enumerate() {
+            let r = border_index(y as isize + off, h, border) - r0;
+            let row = &rows[r * w..(r + 1) * w];
+            if t == 0 {
+                orow.iter_mut().zip(row).for_each(|(d, v)| *d = wt * v);
+            } else {
+                orow.iter_mut().zip(row).for_each(|(d, v)| *d += wt * v);
+            }
+        }
+    }
 }
 
 /// Normalised Gaussian taps of odd size `ksize` (OpenCV `getGaussianKernel`).
@@ -287,35 +322,48 @@ fn conductivity_g2(smooth: &Plane, k: f32, sc: &mut Scratch) {
 
 /// One explicit step L + tau · div(c ∇L) (BMVC eq. 5), written into `out`.
 fn diffusion_step(lt: &Plane, c: &Plane, tau: f32, out: &mut Plane) {
+    let w = lt.w;
+    out.data.par_chunks_mut(w).enumerate().with_min_len(ROWS_PER_TASK).for_each(|(y, o)| {
+        avx2_or!(diffusion_row_avx2, diffusion_row, lt, c, tau, y, o);
+    });
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn diffusion_row_avx2(lt: &Plane, c: &Plane, tau: f32, y: usize, o: &mut [f32]) {
+    diffusion_row(lt, c, tau, y, o);
+}
+
+/// Row `y` of [`diffusion_step`] (compiled for AVX2 when the CPU has it, without FMA).
+#[inline(always)]
+fn diffusion_row(lt: &Plane, c: &Plane, tau: f32, y: usize, o: &mut [f32]) {
     let (w, h) = (lt.w, lt.h);
     let half_tau = 0.5 * tau;
-    out.data.par_chunks_mut(w).enumerate().with_min_len(ROWS_PER_TASK).for_each(|(y, o)| {
-        let l = &lt.data[y * w..(y + 1) * w];
-        let cc = &c.data[y * w..(y + 1) * w];
-        // Horizontal fluxes (no flux across the left/right border).
-        if w == 1 {
-            o[0] = 0.0;
-        } else {
-            o[0] = (cc[0] + cc[1]) * (l[1] - l[0]);
-            for x in 1..w - 1 {
-                o[x] = (cc[x] + cc[x + 1]) * (l[x + 1] - l[x]) + (cc[x] + cc[x - 1]) * (l[x - 1] - l[x]);
-            }
-            o[w - 1] = (cc[w - 1] + cc[w - 2]) * (l[w - 2] - l[w - 1]);
+    let l = &lt.data[y * w..(y + 1) * w];
+    let cc = &c.data[y * w..(y + 1) * w];
+    // Horizontal fluxes (no flux across the left/right border).
+    if w == 1 {
+        o[0] = 0.0;
+    } else {
+        o[0] = (cc[0] + cc[1]) * (l[1] - l[0]);
+        for x in 1..w - 1 {
+            o[x] = (cc[x] + cc[x + 1]) * (l[x + 1] - l[x]) + (cc[x] + cc[x - 1]) * (l[x - 1] - l[x]);
         }
-        // Vertical fluxes.
-        for yy in [y.wrapping_sub(1), y + 1] {
-            if yy < h {
-                let ln = &lt.data[yy * w..(yy + 1) * w];
-                let cn = &c.data[yy * w..(yy + 1) * w];
-                for x in 0..w {
-                    o[x] += (cc[x] + cn[x]) * (ln[x] - l[x]);
-                }
+        o[w - 1] = (cc[w - 1] + cc[w - 2]) * (l[w - 2] - l[w - 1]);
+    }
+    // Vertical fluxes.
+    for yy in [y.wrapping_sub(1), y + 1] {
+        if yy < h {
+            let ln = &lt.data[yy * w..(yy + 1) * w];
+            let cn = &c.data[yy * w..(yy + 1) * w];
+            for x in 0..w {
+                o[x] += (cc[x] + cn[x]) * (ln[x] - l[x]);
             }
         }
-        for x in 0..w {
-            o[x] = l[x] + half_tau * o[x];
-        }
-    });
+    }
+    for x in 0..w {
+        o[x] = l[x] + half_tau * o[x];
+    }
 }
 
 /// 2:1 downsampling by the mean of each 2x2 block (OpenCV's INTER_AREA for an exact
