@@ -34,15 +34,21 @@ const MAX_MOVE_PX: f64 = 2.0;
 const MIN_NCC: f64 = 0.5;
 
 /// Bilinear grey level (0–255) at (x, y) px, None outside the image.
+#[inline]
 fn bilinear(img: &GrayImage, x: f64, y: f64) -> Option<f64> {
     let (w, h) = (f64::from(img.width()), f64::from(img.height()));
     if !(x >= 0.0 && y >= 0.0 && x < w - 1.0 && y < h - 1.0) {
         return None;
     }
-    let (i, j) = (x as u32, y as u32);
-    let (fx, fy) = (x - f64::from(i), y - f64::from(j));
-    let p = |a: u32, b: u32| f64::from(img.get_pixel(a, b)[0]);
-    Some((p(i, j) * (1.0 - fx) + p(i + 1, j) * fx) * (1.0 - fy) + (p(i, j + 1) * (1.0 - fx) + p(i + 1, j + 1) * fx) * fy)
+    let stride = img.width() as usize;
+    let (i, j) = (x as usize, y as usize);
+    let (fx, fy) = (x - i as f64, y - j as f64);
+    // In the image: the test above keeps (i + 1, j + 1) inside.
+    let raw = img.as_raw();
+    let top = &raw[j * stride + i..j * stride + i + 2];
+    let bottom = &raw[(j + 1) * stride + i..(j + 1) * stride + i + 2];
+    let p = |v: u8| f64::from(v);
+    Some((p(top[0]) * (1.0 - fx) + p(top[1]) * fx) * (1.0 - fy) + (p(bottom[0]) * (1.0 - fx) + p(bottom[1]) * fx) * fy)
 }
 
 /// Pixel of undistorted normalised coordinates in `cam`.
@@ -71,24 +77,80 @@ fn project(cam: &Camera, pose: &CamFromWorld, p: &Vector3<f64>) -> Option<Point2
     (y.z > 1e-9).then(|| to_pixel(cam, y.x / y.z, y.y / y.z))
 }
 
+/// An image's grey levels with its size, for sampling that the caller has bounded.
+struct Raster<'a> {
+    raw: &'a [u8],
+    stride: usize,
+    /// Width and height less one (px): [`bilinear`]'s bounds.
+    x_end: f64,
+    y_end: f64,
+}
+
+impl<'a> Raster<'a> {
+    fn new(img: &'a GrayImage) -> Self {
+        Self { raw: img.as_raw(), stride: img.width() as usize, x_end: f64::from(img.width()) - 1.0, y_end: f64::from(img.height()) - 1.0 }
+    }
+
+    /// [`bilinear`] at a point its bounds test passes (0 <= x < w - 1, 0 <= y < h - 1).
+    #[inline(always)]
+    fn at(&self, x: f64, y: f64) -> f64 {
+        let (i, j) = (x as usize, y as usize);
+        let (fx, fy) = (x - i as f64, y - j as f64);
+        let k = j * self.stride + i;
+        let p = |k: usize| f64::from(self.raw[k]);
+        (p(k) * (1.0 - fx) + p(k + 1) * fx) * (1.0 - fy) + (p(k + self.stride) * (1.0 - fx) + p(k + self.stride + 1) * fx) * fy
+    }
+}
+
 /// Aligns the template `t` (grey levels at the reference patch) in `img` at the warped
 /// patch positions `q` shifted by δ, starting from `delta`; the final δ and the NCC.
+///
+/// Each iteration samples every patch pixel and the four points half a pixel either side;
+/// when any of them falls outside the image the alignment fails. The shifted positions'
+/// bounding box decides that once per iteration (addition is monotone, so the box is
+/// inside exactly when every sample is), and the samples are then read unchecked.
 fn align(img: &GrayImage, t: &[f64], q: &[Point2<f64>], mut delta: Vector2<f64>) -> Option<(Vector2<f64>, f64)> {
+    let raster = Raster::new(img);
     let (mut gain, mut offset) = (1.0, 0.0);
+    let mut shifted: Vec<(f64, f64)> = Vec::with_capacity(q.len());
     for _ in 0..ITERATIONS {
+        shifted.clear();
+        let (mut lo, mut hi) = ((f64::INFINITY, f64::INFINITY), (f64::NEG_INFINITY, f64::NEG_INFINITY));
+        for p in q {
+            let (x, y) = (p.x + delta.x, p.y + delta.y);
+            if !(x.is_finite() && y.is_finite()) {
+                return None;
+            }
+            (lo, hi) = ((lo.0.min(x), lo.1.min(y)), (hi.0.max(x), hi.1.max(y)));
+            shifted.push((x, y));
+        }
+        let inside = |x: f64, y: f64| x >= 0.0 && y >= 0.0 && x < raster.x_end && y < raster.y_end;
+        if !(inside(lo.0 - 0.5, lo.1 - 0.5) && inside(hi.0 + 0.5, hi.1 + 0.5)) {
+            return None;
+        }
         let mut jtj = Matrix4::<f64>::zeros();
         let mut jtr = Vector4::<f64>::zeros();
-        for (tv, p) in t.iter().zip(q) {
-            let (x, y) = (p.x + delta.x, p.y + delta.y);
+        for (tv, &(x, y)) in t.iter().zip(&shifted) {
             // Central differences half a pixel either side: the bilinear surface's own
             // derivative jumps at pixel borders, and Gauss–Newton with it stops short.
-            let v = bilinear(img, x, y)?;
-            let gx = bilinear(img, x + 0.5, y)? - bilinear(img, x - 0.5, y)?;
-            let gy = bilinear(img, x, y + 0.5)? - bilinear(img, x, y - 0.5)?;
+            let v = raster.at(x, y);
+            let gx = raster.at(x + 0.5, y) - raster.at(x - 0.5, y);
+            let gy = raster.at(x, y + 0.5) - raster.at(x, y - 0.5);
             let r = gain * v + offset - tv;
-            let j = Vector4::new(gain * gx, gain * gy, v, 1.0);
-            jtj += j * j.transpose();
-            jtr += j * r;
+            let j = [gain * gx, gain * gy, v, 1.0];
+            // The upper triangle (J^T J is symmetric; a product is the same either way
+            // round, so the mirrored sums are the full ones bit for bit).
+            for a in 0..4 {
+                for b in a..4 {
+                    jtj[(a, b)] += j[a] * j[b];
+                }
+                jtr[a] += j[a] * r;
+            }
+        }
+        for a in 0..4 {
+            for b in 0..a {
+                jtj[(a, b)] = jtj[(b, a)];
+            }
         }
         let step = jtj.cholesky()?.solve(&(-jtr));
         delta += Vector2::new(step[0], step[1]);
