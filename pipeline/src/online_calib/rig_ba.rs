@@ -11,6 +11,9 @@
 //! parameters, a few thousand points), so the reduced camera system is dense: per
 //! Levenberg–Marquardt iteration, the points are eliminated by their 3 × 3 blocks (Schur
 //! complement), the pose step is a dense Cholesky solve and the points are back-substituted.
+//! Each point's point–pose blocks are kept only for the poses that see it, and the build
+//! and the elimination run in parallel over fixed chunks of points whose partial sums are
+//! added in order (the result does not depend on the thread count).
 //! The loss is Huber on the residual's norm (iteratively reweighted); increments are
 //! left-multiplied: `R ← exp([ω]×) R`, `t ← exp([ω]×) t + v`.
 
@@ -166,26 +169,61 @@ impl Layout {
     }
 }
 
+/// Points per task of the normal equations' build and reduction. The tasks' partial sums
+/// are added in task order, so the result does not depend on the number of threads.
+const POINTS_PER_TASK: usize = 256;
+
+/// A 6-parameter pose block's contribution to one point's W (3 × 6), by its column.
+type WBlock = (usize, SMatrix<f64, 3, 6>);
+
+/// One point's part of the normal equations: its 3 × 3 block V, its gradient and its
+/// point–pose blocks Wᵀ, only for the free poses that see it (a point seen by few views
+/// touches few of the reduced system's blocks), sorted by column.
+#[derive(Clone, Default)]
+struct PointBlock {
+    v: Matrix3<f64>,
+    g: Vector3<f64>,
+    w: Vec<WBlock>,
+}
+
+impl PointBlock {
+    /// The block of column `col`, added (zero) when missing.
+    fn w_mut(&mut self, col: usize) -> &mut SMatrix<f64, 3, 6> {
+        let at = match self.w.binary_search_by_key(&col, |b| b.0) {
+            Ok(i) => i,
+            Err(i) => {
+                self.w.insert(i, (col, SMatrix::zeros()));
+                i
+            }
+        };
+        &mut self.w[at].1
+    }
+}
+
 /// The Huber-reweighted normal equations at the current estimate, allocated once per
-/// adjustment and refilled per iteration: the pose block `hpp` and gradient `gp`, per
-/// point its 3 × 3 block V, gradient and Wᵀ (3 × np, the point–pose blocks).
+/// adjustment and refilled per iteration: the pose block `hpp`, its gradient `gp` and
+/// every point's [`PointBlock`]. Built and reduced in parallel over fixed chunks of points.
 struct NormalEquations {
     hpp: DMatrix<f64>,
     gp: DVector<f64>,
-    v_blocks: Vec<Matrix3<f64>>,
-    gl: Vec<Vector3<f64>>,
-    wt_blocks: Vec<DMatrix<f64>>,
+    points: Vec<PointBlock>,
+}
+
+/// What one chunk of points adds to the pose block and its gradient.
+struct PosePart {
+    h: DMatrix<f64>,
+    g: DVector<f64>,
+}
+
+impl PosePart {
+    fn zeros(np: usize) -> Self {
+        Self { h: DMatrix::zeros(np, np), g: DVector::zeros(np) }
+    }
 }
 
 impl NormalEquations {
     fn new(np: usize, n_points: usize) -> Self {
-        Self {
-            hpp: DMatrix::<f64>::zeros(np, np),
-            gp: DVector::<f64>::zeros(np),
-            v_blocks: vec![Matrix3::<f64>::zeros(); n_points],
-            gl: vec![Vector3::<f64>::zeros(); n_points],
-            wt_blocks: vec![DMatrix::<f64>::zeros(3, np); n_points],
-        }
+        Self { hpp: DMatrix::<f64>::zeros(np, np), gp: DVector::<f64>::zeros(np), points: vec![PointBlock::default(); n_points] }
     }
 
     /// Clears and accumulates the equations of every observation (point by point).
@@ -200,52 +238,31 @@ impl NormalEquations {
         k: f64,
         layout: &Layout,
     ) {
-        self.hpp.fill(0.0);
-        self.gp.fill(0.0);
-        self.v_blocks.iter_mut().for_each(|v| v.fill(0.0));
-        self.gl.iter_mut().for_each(|g| g.fill(0.0));
-        self.wt_blocks.iter_mut().for_each(|w| w.fill(0.0));
-        for (j, list) in by_point.iter().enumerate() {
-            for &i in list {
-                let o = &obs[i];
-                let (mount, motion) = (&mounts[o.camera], &motions[o.timestep]);
-                let q = motion.r * points[j] + motion.t;
-                let y = mount.r * q + mount.t;
-                if y.z <= 1e-9 {
-                    continue;
-                }
-                let r = Vector2::new(y.x / y.z, y.y / y.z) - o.x;
-                let n = r.norm();
-                let w = if n <= k { 1.0 } else { k / n };
-                let jp = Matrix2x3::new(1.0 / y.z, 0.0, -y.x / (y.z * y.z), 0.0, 1.0 / y.z, -y.y / (y.z * y.z));
-                // d y / d point, d y / d mount increment, d y / d motion increment.
-                let jl = jp * (mount.r * motion.r);
-                let mut blocks: [(Option<usize>, SMatrix<f64, 2, 6>); 2] = [(None, SMatrix::zeros()), (None, SMatrix::zeros())];
-                if let Some(col) = layout.mount_col(o.camera) {
-                    let mut d = SMatrix::<f64, 3, 6>::zeros();
-                    d.fixed_view_mut::<3, 3>(0, 0).copy_from(&Matrix3::identity());
-                    d.fixed_view_mut::<3, 3>(0, 3).copy_from(&(-y.cross_matrix()));
-                    blocks[0] = (Some(col), jp * d);
-                }
-                if let Some(col) = layout.motion_col(o.timestep) {
-                    let mut d = SMatrix::<f64, 3, 6>::zeros();
-                    d.fixed_view_mut::<3, 3>(0, 0).copy_from(&mount.r);
-                    d.fixed_view_mut::<3, 3>(0, 3).copy_from(&(-mount.r * q.cross_matrix()));
-                    blocks[1] = (Some(col), jp * d);
-                }
-                self.v_blocks[j] += w * jl.transpose() * jl;
-                self.gl[j] += w * jl.transpose() * r;
-                for (ca, ja) in blocks.iter().filter_map(|(c, m)| c.map(|c| (c, m))) {
-                    let mut g = self.gp.rows_mut(ca, 6);
-                    g += w * ja.transpose() * r;
-                    let mut wb = self.wt_blocks[j].view_mut((0, ca), (3, 6));
-                    wb += w * jl.transpose() * ja;
-                    for (cb, jb) in blocks.iter().filter_map(|(c, m)| c.map(|c| (c, m))) {
-                        let mut h = self.hpp.view_mut((ca, cb), (6, 6));
-                        h += w * ja.transpose() * jb;
+        use rayon::prelude::*;
+        let np = layout.np;
+        let parts: Vec<PosePart> = self
+            .points
+            .par_chunks_mut(POINTS_PER_TASK)
+            .enumerate()
+            .map(|(chunk, blocks)| {
+                let mut part = PosePart::zeros(np);
+                for (jj, pb) in blocks.iter_mut().enumerate() {
+                    let j = chunk * POINTS_PER_TASK + jj;
+                    pb.v.fill(0.0);
+                    pb.g.fill(0.0);
+                    pb.w.clear();
+                    for &i in &by_point[j] {
+                        accumulate(pb, &mut part, &obs[i], mounts, motions, &points[j], k, layout);
                     }
                 }
-            }
+                part
+            })
+            .collect();
+        self.hpp.fill(0.0);
+        self.gp.fill(0.0);
+        for part in &parts {
+            self.hpp += &part.h;
+            self.gp += &part.g;
         }
     }
 
@@ -254,26 +271,45 @@ impl NormalEquations {
     /// blocks' inverses for the back-substitution. `None` when the reduced system is not
     /// positive definite.
     fn solve(&self, lambda: f64) -> Option<(DVector<f64>, Vec<Matrix3<f64>>)> {
+        use rayon::prelude::*;
         let np = self.gp.len();
+        let reduced: Vec<(PosePart, Vec<Matrix3<f64>>)> = self
+            .points
+            .par_chunks(POINTS_PER_TASK)
+            .map(|blocks| {
+                let mut part = PosePart::zeros(np);
+                let mut invs = Vec::with_capacity(blocks.len());
+                for pb in blocks {
+                    let mut v = pb.v;
+                    for d in 0..3 {
+                        v[(d, d)] += lambda * v[(d, d)] + 1e-12;
+                    }
+                    let inv = v.try_inverse().unwrap_or_else(Matrix3::zeros);
+                    // S -= W V⁻¹ Wᵀ and b += W V⁻¹ g_l, block by block (V⁻¹ is symmetric).
+                    for &(ca, ref wa) in &pb.w {
+                        let a = inv * wa;
+                        let mut g = part.g.rows_mut(ca, 6);
+                        g += a.transpose() * pb.g;
+                        for &(cb, ref wb) in &pb.w {
+                            let mut h = part.h.view_mut((ca, cb), (6, 6));
+                            h -= a.transpose() * wb;
+                        }
+                    }
+                    invs.push(inv);
+                }
+                (part, invs)
+            })
+            .collect();
         let mut s = self.hpp.clone();
         for d in 0..np {
             s[(d, d)] += lambda * (self.hpp[(d, d)] + 1e-9);
         }
         let mut b = -self.gp.clone();
-        let mut v_inv = Vec::with_capacity(self.v_blocks.len());
-        for j in 0..self.v_blocks.len() {
-            let mut v = self.v_blocks[j];
-            for d in 0..3 {
-                v[(d, d)] += lambda * v[(d, d)] + 1e-12;
-            }
-            let inv = v.try_inverse().unwrap_or_else(Matrix3::zeros);
-            if np > 0 {
-                // S -= W V⁻¹ Wᵀ and b += W V⁻¹ g_l, in place (V⁻¹ is symmetric).
-                let a = inv * &self.wt_blocks[j];
-                s.gemm_tr(-1.0, &a, &self.wt_blocks[j], 1.0);
-                b.gemv_tr(1.0, &a, &self.gl[j], 1.0);
-            }
-            v_inv.push(inv);
+        let mut v_inv = Vec::with_capacity(self.points.len());
+        for (part, invs) in reduced {
+            s += &part.h;
+            b += &part.g;
+            v_inv.extend(invs);
         }
         let dp = if np > 0 { s.cholesky()?.solve(&b) } else { DVector::zeros(0) };
         Some((dp, v_inv))
@@ -290,7 +326,6 @@ impl NormalEquations {
         v_inv: &[Matrix3<f64>],
         layout: &Layout,
     ) -> (Vec<CamFromWorld>, Vec<CamFromWorld>, Vec<Vector3<f64>>) {
-        let np = layout.np;
         let new_mounts: Vec<CamFromWorld> = mounts
             .iter()
             .enumerate()
@@ -303,18 +338,67 @@ impl NormalEquations {
             .collect();
         let new_points: Vec<Vector3<f64>> = points
             .iter()
-            .enumerate()
-            .map(|(j, p)| {
-                let wtd = if np > 0 {
-                    let v = &self.wt_blocks[j] * dp;
-                    Vector3::new(v[0], v[1], v[2])
-                } else {
-                    Vector3::zeros()
-                };
-                p - v_inv[j] * (self.gl[j] + wtd)
+            .zip(&self.points)
+            .zip(v_inv)
+            .map(|((p, pb), inv)| {
+                let mut wtd = Vector3::zeros();
+                for &(c, ref w) in &pb.w {
+                    wtd += w * dp.fixed_rows::<6>(c);
+                }
+                p - inv * (pb.g + wtd)
             })
             .collect();
         (new_mounts, new_motions, new_points)
+    }
+}
+
+/// Adds observation `o` of `point` to its point's block and to the pose part.
+#[allow(clippy::too_many_arguments)]
+fn accumulate(
+    pb: &mut PointBlock,
+    part: &mut PosePart,
+    o: &RigObservation,
+    mounts: &[CamFromWorld],
+    motions: &[CamFromWorld],
+    point: &Vector3<f64>,
+    k: f64,
+    layout: &Layout,
+) {
+    let (mount, motion) = (&mounts[o.camera], &motions[o.timestep]);
+    let q = motion.r * point + motion.t;
+    let y = mount.r * q + mount.t;
+    if y.z <= 1e-9 {
+        return;
+    }
+    let r = Vector2::new(y.x / y.z, y.y / y.z) - o.x;
+    let n = r.norm();
+    let w = if n <= k { 1.0 } else { k / n };
+    let jp = Matrix2x3::new(1.0 / y.z, 0.0, -y.x / (y.z * y.z), 0.0, 1.0 / y.z, -y.y / (y.z * y.z));
+    // d y / d point, d y / d mount increment, d y / d motion increment.
+    let jl = jp * (mount.r * motion.r);
+    let mut blocks: [(Option<usize>, SMatrix<f64, 2, 6>); 2] = [(None, SMatrix::zeros()), (None, SMatrix::zeros())];
+    if let Some(col) = layout.mount_col(o.camera) {
+        let mut d = SMatrix::<f64, 3, 6>::zeros();
+        d.fixed_view_mut::<3, 3>(0, 0).copy_from(&Matrix3::identity());
+        d.fixed_view_mut::<3, 3>(0, 3).copy_from(&(-y.cross_matrix()));
+        blocks[0] = (Some(col), jp * d);
+    }
+    if let Some(col) = layout.motion_col(o.timestep) {
+        let mut d = SMatrix::<f64, 3, 6>::zeros();
+        d.fixed_view_mut::<3, 3>(0, 0).copy_from(&mount.r);
+        d.fixed_view_mut::<3, 3>(0, 3).copy_from(&(-mount.r * q.cross_matrix()));
+        blocks[1] = (Some(col), jp * d);
+    }
+    pb.v += w * jl.transpose() * jl;
+    pb.g += w * jl.transpose() * r;
+    for (ca, ja) in blocks.iter().filter_map(|(c, m)| c.map(|c| (c, m))) {
+        let mut g = part.g.rows_mut(ca, 6);
+        g += w * ja.transpose() * r;
+        *pb.w_mut(ca) += w * jl.transpose() * ja;
+        for (cb, jb) in blocks.iter().filter_map(|(c, m)| c.map(|c| (c, m))) {
+            let mut h = part.h.view_mut((ca, cb), (6, 6));
+            h += w * ja.transpose() * jb;
+        }
     }
 }
 
@@ -433,6 +517,127 @@ mod tests {
         for k in 1..4 {
             let rel = motions[k].r * motions_true[k].r.transpose();
             assert!(super::super::geometry::rotation_angle_rad(&rel) < 1e-7, "motion {k}");
+        }
+    }
+
+    /// The reduced step (points eliminated block by block, sparse point–pose blocks,
+    /// chunked in parallel) is the step of the full damped normal equations JᵀWJ δ = −JᵀWr,
+    /// with J from central differences of the projections under the same increments and the
+    /// system solved densely: over two chunks of points, with some residuals past the
+    /// Huber knee and some views blind to some points.
+    #[test]
+    fn reduced_step_matches_the_full_dense_solve() {
+        let (nc, nk) = (3usize, 3usize);
+        let mounts: Vec<CamFromWorld> = (0..nc)
+            .map(|c| {
+                let centre = Vector3::new(0.01 * c as f64, -0.45 + 0.45 * c as f64, 0.6);
+                let p = pose(0.02 * c as f64, 0.1 - 0.1 * c as f64, Vector3::zeros());
+                apply_step(&CamFromWorld { r: p.r, t: -(p.r * centre) }, &[0.003, -0.002, 0.001 * c as f64, 0.004, -0.003, 0.002])
+            })
+            .collect();
+        let motions: Vec<CamFromWorld> = (0..nk)
+            .map(|k| {
+                let r = nalgebra::Rotation3::from_euler_angles(0.01 * k as f64, -0.008 * k as f64, 0.003 * k as f64).into_inner();
+                CamFromWorld { r, t: Vector3::new(-0.033 * k as f64, 0.002 * k as f64, 0.004 * (k % 2) as f64) }
+            })
+            .collect();
+        let points: Vec<Vector3<f64>> = (0..300)
+            .map(|i| Vector3::new(-0.3 + 0.004 * i as f64, -0.6 + 0.0041 * ((i * 37) % 300) as f64, 0.01 * ((i % 5) as f64 - 2.0)))
+            .collect();
+        let mut obs = Vec::new();
+        for (p, pt) in points.iter().enumerate() {
+            for (k, m) in motions.iter().enumerate() {
+                for (c, t) in mounts.iter().enumerate() {
+                    if (p + 2 * k + c) % 4 == 0 {
+                        continue; // this view does not see the point
+                    }
+                    let y = view_pose(t, m).apply(pt);
+                    let noise = Vector2::new(0.002 * ((p * 7 + c) % 5) as f64 - 0.004, 0.0015 * ((p * 3 + k) % 7) as f64 - 0.0045);
+                    obs.push(RigObservation { camera: c, timestep: k, point: p, x: Vector2::new(y.x / y.z, y.y / y.z) + noise });
+                }
+            }
+        }
+        let layout = Layout { nc, np: 6 * (nc - 1 + nk - 1) };
+        let np = layout.np;
+        let mut by_point: Vec<Vec<usize>> = vec![Vec::new(); points.len()];
+        for (i, o) in obs.iter().enumerate() {
+            by_point[o.point].push(i);
+        }
+        let k = 3e-3;
+        let lambda = 1e-3;
+        let mut eq = NormalEquations::new(np, points.len());
+        eq.build(&mounts, &motions, &points, &obs, &by_point, k, &layout);
+        let (dp, v_inv) = eq.solve(lambda).unwrap();
+        let (_, _, new_points) = eq.stepped(&mounts, &motions, &points, &dp, &v_inv, &layout);
+
+        // The full system, parameters [free poses | points], from central differences.
+        let n = np + 3 * points.len();
+        let residual = |mounts: &[CamFromWorld], motions: &[CamFromWorld], points: &[Vector3<f64>], o: &RigObservation| {
+            let y = view_pose(&mounts[o.camera], &motions[o.timestep]).apply(&points[o.point]);
+            Vector2::new(y.x / y.z, y.y / y.z) - o.x
+        };
+        let h = 1e-6;
+        let mut jtj = DMatrix::<f64>::zeros(n, n);
+        let mut jtr = DVector::<f64>::zeros(n);
+        let mut huber_weighted = 0;
+        for o in &obs {
+            let r = residual(&mounts, &motions, &points, o);
+            let w = if r.norm() <= k { 1.0 } else { k / r.norm() };
+            huber_weighted += usize::from(w < 1.0);
+            let mut jac = DMatrix::<f64>::zeros(2, n);
+            let mut column = |col: usize,
+                              plus: (Vec<CamFromWorld>, Vec<CamFromWorld>, Vec<Vector3<f64>>),
+                              minus: (Vec<CamFromWorld>, Vec<CamFromWorld>, Vec<Vector3<f64>>)| {
+                let d = (residual(&plus.0, &plus.1, &plus.2, o) - residual(&minus.0, &minus.1, &minus.2, o)) / (2.0 * h);
+                jac[(0, col)] = d.x;
+                jac[(1, col)] = d.y;
+            };
+            for d in 0..6 {
+                let mut step = [0.0; 6];
+                if let Some(col) = layout.mount_col(o.camera) {
+                    step[d] = h;
+                    let mut plus = mounts.clone();
+                    plus[o.camera] = apply_step(&mounts[o.camera], &step);
+                    step[d] = -h;
+                    let mut minus = mounts.clone();
+                    minus[o.camera] = apply_step(&mounts[o.camera], &step);
+                    column(col + d, (plus, motions.clone(), points.clone()), (minus, motions.clone(), points.clone()));
+                }
+                if let Some(col) = layout.motion_col(o.timestep) {
+                    step[d] = h;
+                    let mut plus = motions.clone();
+                    plus[o.timestep] = apply_step(&motions[o.timestep], &step);
+                    step[d] = -h;
+                    let mut minus = motions.clone();
+                    minus[o.timestep] = apply_step(&motions[o.timestep], &step);
+                    column(col + d, (mounts.clone(), plus, points.clone()), (mounts.clone(), minus, points.clone()));
+                }
+            }
+            for d in 0..3 {
+                let (mut plus, mut minus) = (points.clone(), points.clone());
+                plus[o.point][d] += h;
+                minus[o.point][d] -= h;
+                column(np + 3 * o.point + d, (mounts.clone(), motions.clone(), plus), (mounts.clone(), motions.clone(), minus));
+            }
+            jtj += w * jac.transpose() * &jac;
+            jtr += w * jac.transpose() * r;
+        }
+        assert!(huber_weighted > 50 && huber_weighted < obs.len() - 50, "{huber_weighted} of {} past the knee", obs.len());
+        // The same damping: the pose diagonal by lambda (H_dd + 1e-9), the points' by
+        // lambda V_dd + 1e-12.
+        let mut damped = jtj.clone();
+        for d in 0..n {
+            damped[(d, d)] += if d < np { lambda * (jtj[(d, d)] + 1e-9) } else { lambda * jtj[(d, d)] + 1e-12 };
+        }
+        let full = damped.cholesky().unwrap().solve(&(-jtr));
+        let scale = full.amax();
+        assert!(scale > 1e-4, "a step worth comparing: {scale}");
+        for d in 0..np {
+            assert!((dp[d] - full[d]).abs() < 1e-5 * scale, "pose parameter {d}: {} vs {}", dp[d], full[d]);
+        }
+        for (j, (p, q)) in points.iter().zip(&new_points).enumerate() {
+            let want = Vector3::new(full[np + 3 * j], full[np + 3 * j + 1], full[np + 3 * j + 2]);
+            assert!(((q - p) - want).amax() < 1e-5 * scale, "point {j}: {} vs {want}", q - p);
         }
     }
 }
