@@ -20,7 +20,17 @@
 //! 688 tracks); 2048x1536 calibrate 1.18–1.32 s (calibrate_from_matches 16–17 ms); six
 //! timesteps at 1024x768 3.1 s (about 1.5 s of it CLAHE + AKAZE of the 18 images, 0.3 s
 //! the photometric refinement, the rest the two rig adjustments of ~6200 tracks).
-//! CLAHE + AKAZE is the cost (AKAZE alone ~54 ms per 1024x768 image, see bench_akaze); the
+//!
+//! After the AKAZE, refinement and rig-adjustment speed-ups (docs/performance.md), on a
+//! busier day, the old and the new binary run back to back twice: calibrate 1024x768
+//! 573/479 ms -> 398/395 ms, 2048x1536 1.48/1.78 s -> 1.35/1.38 s, six timesteps
+//! 5.73/6.24 s -> 3.85/3.65 s. Of a new six-timestep update (one run, 4.3 s): CLAHE +
+//! AKAZE 2.2 s, matching and tracks 0.3 s, photometric refinement 1.15 s, the six rig
+//! adjustments 0.64 s (2.17 s before).
+//! CLAHE + AKAZE is the cost: with the calibration's settings (threshold 0.0002, 2000
+//! keypoints) one 1024x768 image takes ~200 ms of one core (scale space ~120 ms, extrema
+//! ~18 ms, orientation and description ~65 ms; bench_akaze's default 200 keypoints cost
+//! less to describe). The
 //! geometry of one timestep, what the thesis's 0.053 s measured, is within the 50 ms goal,
 //! the whole update is not.
 #![allow(clippy::unwrap_used, clippy::expect_used, missing_docs)]
