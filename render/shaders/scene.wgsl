@@ -174,10 +174,9 @@ fn soil_albedo(w: vec3<f32>) -> vec3<f32> {
     let layer_w = frame.macro_map.w;
     let layer = clamp(floor(t.x / layer_w), 0.0, frame.grain.w);
     let uv = vec2<f32>((t.x - layer * layer_w) / layer_w, t.y / frame.grain.z);
+    // Macro albedo times grain, baked at the grain's 1 mm texels (one fetch, not two).
     let q = textureSampleLevel(macro_tex, lin_clamp, uv, i32(layer), 0.0).rgb;
-    let m = q * q; // stored as sqrt(linear albedo)
-    let g = textureSampleLevel(grain_tex, lin_repeat, w.xy * frame.grain.x / 512.0, 0.0).r * 2.0;
-    return m * mix(1.0, g, frame.grain.y);
+    return q * q; // stored as sqrt(linear albedo)
 }
 
 @fragment

@@ -110,6 +110,7 @@ impl Renderer {
         });
         let a = &bed.albedo;
         let albedo = AlbedoGpu::upload(device, &self.gpu.queue, a);
+        let baked = &albedo.baked;
         self.scene = Some(SceneGpu {
             soil_vb,
             soil_ib,
@@ -121,9 +122,9 @@ impl Renderer {
             textures_bind: self.bind_layout.clone(),
             macro_view: albedo.macro_view,
             grain_view: albedo.grain_view,
-            macro_origin: a.origin_m.to_array(),
-            macro_inv_texel: 1.0 / a.texel_m,
-            macro_height: to_u32(a.height),
+            macro_origin: baked.origin_m,
+            macro_inv_texel: BAKED_PER_M,
+            macro_height: to_u32(baked.height),
             layer_texels: to_u32(albedo.layer_w),
             macro_layers: to_u32(albedo.layers),
             enclosure: bed.enclosure.clone(),
@@ -224,24 +225,27 @@ fn wall_mesh(e: &scenes::Enclosure) -> Vec<Vertex> {
     v
 }
 
-/// The macro albedo array and grain texture on the GPU, with the array's layout.
+/// The soil albedo array (macro albedo times grain, see [`BakedAlbedo`]) and the grain
+/// texture on the GPU, with the array's layout.
 struct AlbedoGpu {
     macro_view: wgpu::TextureView,
     grain_view: wgpu::TextureView,
     /// Layer width, texels.
     layer_w: usize,
     layers: usize,
+    baked: BakedAlbedo,
 }
 
 impl AlbedoGpu {
     fn upload(device: &wgpu::Device, queue: &wgpu::Queue, a: &AlbedoTexture) -> Self {
         use wgpu::util::DeviceExt;
-        let (layer_w, layers, data) = macro_layers(a);
+        let mut baked = BakedAlbedo::new(a);
+        let (layer_w, layers, data) = (baked.layer_w, baked.layers, std::mem::take(&mut baked.texels));
         let macro_tex = device.create_texture_with_data(
             queue,
             &wgpu::TextureDescriptor {
-                label: Some("macro albedo"),
-                size: wgpu::Extent3d { width: to_u32(layer_w), height: to_u32(a.height), depth_or_array_layers: to_u32(layers) },
+                label: Some("soil albedo"),
+                size: wgpu::Extent3d { width: to_u32(layer_w), height: to_u32(baked.height), depth_or_array_layers: to_u32(layers) },
                 mip_level_count: 1,
                 sample_count: 1,
                 dimension: wgpu::TextureDimension::D2,
@@ -270,27 +274,79 @@ impl AlbedoGpu {
         let macro_view = macro_tex
             .create_view(&wgpu::TextureViewDescriptor { dimension: Some(wgpu::TextureViewDimension::D2Array), ..Default::default() });
         let grain_view = grain_tex.create_view(&Default::default());
-        Self { macro_view, grain_view, layer_w, layers }
+        Self { macro_view, grain_view, layer_w, layers, baked }
     }
 }
 
-/// Macro albedo as [`LAYER_TEXELS`]-wide strips along x, sqrt-encoded:
-/// (layer width, layer count, texels layer-major).
-fn macro_layers(a: &AlbedoTexture) -> (usize, usize, Vec<u8>) {
-    let layer_w = a.width.min(LAYER_TEXELS);
-    let layers = a.width.div_ceil(layer_w);
-    let mut data = vec![0u8; layer_w * a.height * layers * 4];
-    for l in 0..layers {
-        for j in 0..a.height {
-            for i in 0..layer_w {
-                let src_i = (l * layer_w + i).min(a.width - 1);
-                let s = (j * a.width + src_i) * 4;
-                let d = ((l * a.height + j) * layer_w + i) * 4;
-                for c in 0..4 {
-                    data[d + c] = SQRT_FROM_SRGB[usize::from(a.macro_srgba8[s + c])];
+/// Texel of the baked soil albedo: the grain's, metres (grain texel k is centred on
+/// world (k + 0.5) mm, so baked texels on a whole-millimetre origin coincide with them).
+const BAKED_TEXEL_M: f32 = 0.001;
+/// Baked texels a metre.
+const BAKED_PER_M: f32 = 1000.0;
+/// How strongly the grain modulates the macro albedo: albedo = macro · mix(1, grain, strength).
+pub(super) const GRAIN_STRENGTH: f32 = 0.6;
+
+/// Macro albedo times grain, baked once per bed at the grain's 1 mm texels and stored as
+/// sqrt(linear albedo) in RGBA8: one filtered fetch per soil fragment instead of two
+/// (each fetch is ~10 % of a camera pass on llvmpipe). Texel values are what the
+/// two-texture shader computed at the texel centres: the macro map filtered bilinearly
+/// in its sqrt encoding and squared, times mix(1, grain, strength). Stored directly as
+/// [`LAYER_TEXELS`]-wide strips along x (the last strip padded with its edge texels).
+struct BakedAlbedo {
+    /// World position of texel (0, 0)'s corner, metres (whole millimetres).
+    origin_m: [f32; 2],
+    height: usize,
+    /// Strip width, texels.
+    layer_w: usize,
+    layers: usize,
+    /// sqrt-encoded RGBA8, layer-major, then row-major.
+    texels: Vec<u8>,
+}
+
+impl BakedAlbedo {
+    fn new(a: &AlbedoTexture) -> Self {
+        use rayon::prelude::*;
+        let mm = |m: f32| (m / BAKED_TEXEL_M).floor() as i64;
+        let (x0, y0) = (mm(a.origin_m.x), mm(a.origin_m.y));
+        let x1 = ((a.origin_m.x + a.width as f32 * a.texel_m) / BAKED_TEXEL_M).ceil() as i64;
+        let y1 = ((a.origin_m.y + a.height as f32 * a.texel_m) / BAKED_TEXEL_M).ceil() as i64;
+        let (width, height) = (usize::try_from(x1 - x0).unwrap_or(1).max(1), usize::try_from(y1 - y0).unwrap_or(1).max(1));
+        let layer_w = width.min(LAYER_TEXELS);
+        let layers = width.div_ceil(layer_w);
+        let g = a.grain_size as i64;
+        // Bilinear taps of the macro map (clamped at its edges) along one axis for the
+        // baked texel centred on world millimetre k + 0.5: (index0, index1, weight of 1).
+        let taps = |k: i64, origin: f32, n: usize| {
+            let u = ((k as f32 + 0.5) * BAKED_TEXEL_M - origin) / a.texel_m - 0.5;
+            let f = u.floor();
+            let last = n.saturating_sub(1) as f32;
+            let (i0, i1) = (f.clamp(0.0, last) as usize, (f + 1.0).clamp(0.0, last) as usize);
+            (i0, i1, u - f)
+        };
+        let xt: Vec<(usize, usize, f32)> = (0..width).map(|i| taps(x0 + i as i64, a.origin_m.x, a.width)).collect();
+        let sq = |i: usize, j: usize, c: usize| f32::from(SQRT_FROM_SRGB[usize::from(a.macro_srgba8[(j * a.width + i) * 4 + c])]) / 255.0;
+        let mut texels = vec![0u8; layer_w * height * layers * 4];
+        texels.par_chunks_mut(layer_w * 4).enumerate().for_each(|(r, row)| {
+            let (l, jj) = (r / height, r % height);
+            let ky = y0 + jj as i64;
+            let (j0, j1, fy) = taps(ky, a.origin_m.y, a.height);
+            let gj = usize::try_from(ky.rem_euclid(g)).unwrap_or(0);
+            for (i, px) in row.chunks_exact_mut(4).enumerate() {
+                let ii = (l * layer_w + i).min(width - 1);
+                let kx = x0 + ii as i64;
+                let (i0, i1, fx) = xt[ii];
+                let gi = usize::try_from(kx.rem_euclid(g)).unwrap_or(0);
+                let grain = f32::from(a.grain_r8[gj * a.grain_size + gi]) / 255.0 * 2.0;
+                let k = 1.0 + GRAIN_STRENGTH * (grain - 1.0);
+                for (c, out) in px.iter_mut().enumerate().take(3) {
+                    let top = sq(i0, j0, c) + (sq(i1, j0, c) - sq(i0, j0, c)) * fx;
+                    let bottom = sq(i0, j1, c) + (sq(i1, j1, c) - sq(i0, j1, c)) * fx;
+                    let q = top + (bottom - top) * fy;
+                    *out = ((q * q * k).clamp(0.0, 1.0).sqrt() * 255.0 + 0.5) as u8;
                 }
+                px[3] = 255;
             }
-        }
+        });
+        Self { origin_m: [x0 as f32 * BAKED_TEXEL_M, y0 as f32 * BAKED_TEXEL_M], height, layer_w, layers, texels }
     }
-    (layer_w, layers, data)
 }
