@@ -21,7 +21,7 @@ struct Frame {
     intrinsics: vec4<f32>,   // fx, fy, cx, cy (framebuffer convention)
     image: vec4<f32>,        // width, height, frame seed (as f32 bits), walls visible
     macro_map: vec4<f32>,    // origin x, origin y, 1/texel (1/m), layer width (texels)
-    grain: vec4<f32>,        // 1/texel (1/m), grain strength, macro height (texels), unused
+    grain: vec4<f32>,        // unused, unused, albedo height (texels), last albedo layer
     lights: array<Light, 4>,
     shadow_region: vec4<f32>,  // ground shadow map: world x0, y0, 1/width (1/m), 1/height (1/m)
     shadow_misc: vec4<f32>,    // x: 1 when channel 0 holds the sun's shadow (cover off)
@@ -35,9 +35,7 @@ struct ShadowPass {
 
 @group(0) @binding(0) var<uniform> frame: Frame;
 @group(0) @binding(1) var macro_tex: texture_2d_array<f32>;
-@group(0) @binding(2) var grain_tex: texture_2d<f32>;
 @group(0) @binding(3) var lin_clamp: sampler;
-@group(0) @binding(4) var lin_repeat: sampler;
 @group(0) @binding(5) var shadow_tex: texture_2d<f32>;
 @group(0) @binding(7) var<uniform> shadow_pass: ShadowPass;
 

@@ -5,7 +5,7 @@ use bytemuck::Zeroable;
 use glam::{Affine3A, Mat4, Vec3, Vec4};
 
 use super::Renderer;
-use super::bed_upload::{GRAIN_STRENGTH, SceneGpu};
+use super::bed_upload::SceneGpu;
 use super::gpu_types::{FrameGpu, LightGpu, mat};
 use super::shadows::ShadowSetup;
 use crate::camera::Intrinsics;
@@ -80,7 +80,7 @@ impl Renderer {
             intrinsics: [fx, fy, cx, cy],
             image: [w, h, f32::from_bits(noise_seed), if enclosure_on { 1.0 } else { 0.0 }],
             macro_map: [scene.macro_origin[0], scene.macro_origin[1], scene.macro_inv_texel, scene.layer_texels as f32],
-            grain: [1000.0, GRAIN_STRENGTH, scene.macro_height as f32, scene.macro_layers.saturating_sub(1) as f32],
+            grain: [0.0, 0.0, scene.macro_height as f32, scene.macro_layers.saturating_sub(1) as f32],
             lights,
             shadow_region: shadow.passes[0].region,
             shadow_misc: [if shadow.sun { 1.0 } else { 0.0 }, 0.0, 0.0, 0.0],
