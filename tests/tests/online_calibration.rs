@@ -88,7 +88,7 @@ fn render(sc: &scenarios::Scenario, times_s: &[f64]) -> (Calibration, Vec<Shot>)
     let rig_from_cameras: Vec<Affine3A> = mounts.iter().map(scenes::CameraMount::rig_from_camera).collect();
     let names: Vec<String> = mounts.iter().map(|c| c.name.clone()).collect();
     let mut renderer = render::Renderer::new(&sc.cameras, mounts.len()).unwrap();
-    renderer.load_bed(&bed).unwrap();
+    renderer.load_bed(&bed);
     let shots = times_s
         .iter()
         .enumerate()
