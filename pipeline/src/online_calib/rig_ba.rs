@@ -592,24 +592,24 @@ mod tests {
                 jac[(0, col)] = d.x;
                 jac[(1, col)] = d.y;
             };
+            // Pose `i` of `poses` moved by ±h along increment component d.
+            let moved = |poses: &[CamFromWorld], i: usize, d: usize| {
+                let shifted = |sign: f64| {
+                    let mut step = [0.0; 6];
+                    step[d] = sign * h;
+                    let mut out = poses.to_vec();
+                    out[i] = apply_step(&poses[i], &step);
+                    out
+                };
+                (shifted(1.0), shifted(-1.0))
+            };
             for d in 0..6 {
-                let mut step = [0.0; 6];
                 if let Some(col) = layout.mount_col(o.camera) {
-                    step[d] = h;
-                    let mut plus = mounts.clone();
-                    plus[o.camera] = apply_step(&mounts[o.camera], &step);
-                    step[d] = -h;
-                    let mut minus = mounts.clone();
-                    minus[o.camera] = apply_step(&mounts[o.camera], &step);
+                    let (plus, minus) = moved(&mounts, o.camera, d);
                     column(col + d, (plus, motions.clone(), points.clone()), (minus, motions.clone(), points.clone()));
                 }
                 if let Some(col) = layout.motion_col(o.timestep) {
-                    step[d] = h;
-                    let mut plus = motions.clone();
-                    plus[o.timestep] = apply_step(&motions[o.timestep], &step);
-                    step[d] = -h;
-                    let mut minus = motions.clone();
-                    minus[o.timestep] = apply_step(&motions[o.timestep], &step);
+                    let (plus, minus) = moved(&motions, o.timestep, d);
                     column(col + d, (mounts.clone(), plus, points.clone()), (mounts.clone(), minus, points.clone()));
                 }
             }
