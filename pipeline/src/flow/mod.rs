@@ -90,28 +90,27 @@ impl FlowState {
         initial_m: [f64; 2],
         cfg: &FlowConfig,
     ) -> Result<GroundMotion, FlowError> {
-        let (w, h) = checked_size(prev, next, grid)?;
-        let (wb, hb, base) = self.next.level(0).unwrap_or((0, 0, &[]));
-        if (wb, hb) == (w, h) && self.next.max_level() == Some(cfg.pyramid_levels) && base == prev {
-            std::mem::swap(&mut self.prev, &mut self.next);
-            self.next.build(next, w, h, cfg.pyramid_levels)?;
-            motion_from_pyramids(&self.prev, &self.next, grid, initial_m, cfg)
-        } else {
-            self.ground_motion_fresh(prev, next, grid, initial_m, cfg)
-        }
+        self.motion(prev, next, grid, initial_m, cfg, true)
     }
 
-    /// [`ground_motion`] with both pyramids built afresh (only the buffers are reused).
-    fn ground_motion_fresh(
+    /// [`Self::ground_motion`]; with `reuse` false both pyramids are built afresh (only
+    /// the buffers are reused).
+    fn motion(
         &mut self,
         prev: &[u8],
         next: &[u8],
         grid: &GroundGrid,
         initial_m: [f64; 2],
         cfg: &FlowConfig,
+        reuse: bool,
     ) -> Result<GroundMotion, FlowError> {
         let (w, h) = checked_size(prev, next, grid)?;
-        self.prev.build(prev, w, h, cfg.pyramid_levels)?;
+        let (wb, hb, base) = self.next.level(0).unwrap_or((0, 0, &[]));
+        if reuse && (wb, hb) == (w, h) && self.next.max_level() == Some(cfg.pyramid_levels) && base == prev {
+            std::mem::swap(&mut self.prev, &mut self.next);
+        } else {
+            self.prev.build(prev, w, h, cfg.pyramid_levels)?;
+        }
         self.next.build(next, w, h, cfg.pyramid_levels)?;
         motion_from_pyramids(&self.prev, &self.next, grid, initial_m, cfg)
     }
@@ -141,8 +140,8 @@ pub fn ground_motion(
     // Stateless: never a pyramid of an earlier call, only its buffers (a nested call on
     // the same thread gets buffers of its own).
     WORKSPACE.with(|ws| match ws.try_borrow_mut() {
-        Ok(mut ws) => ws.ground_motion_fresh(prev, next, grid, initial_m, cfg),
-        Err(_) => FlowState::new().ground_motion_fresh(prev, next, grid, initial_m, cfg),
+        Ok(mut ws) => ws.motion(prev, next, grid, initial_m, cfg, false),
+        Err(_) => FlowState::new().motion(prev, next, grid, initial_m, cfg, false),
     })
 }
 
