@@ -40,15 +40,7 @@ fn bilinear(img: &GrayImage, x: f64, y: f64) -> Option<f64> {
     if !(x >= 0.0 && y >= 0.0 && x < w - 1.0 && y < h - 1.0) {
         return None;
     }
-    let stride = img.width() as usize;
-    let (i, j) = (x as usize, y as usize);
-    let (fx, fy) = (x - i as f64, y - j as f64);
-    // In the image: the test above keeps (i + 1, j + 1) inside.
-    let raw = img.as_raw();
-    let top = &raw[j * stride + i..j * stride + i + 2];
-    let bottom = &raw[(j + 1) * stride + i..(j + 1) * stride + i + 2];
-    let p = |v: u8| f64::from(v);
-    Some((p(top[0]) * (1.0 - fx) + p(top[1]) * fx) * (1.0 - fy) + (p(bottom[0]) * (1.0 - fx) + p(bottom[1]) * fx) * fy)
+    Some(Raster::new(img).at(x, y))
 }
 
 /// Pixel of undistorted normalised coordinates in `cam`.
