@@ -21,7 +21,7 @@ struct Frame {
     intrinsics: vec4<f32>,   // fx, fy, cx, cy (framebuffer convention)
     image: vec4<f32>,        // width, height, frame seed (as f32 bits), walls visible
     macro_map: vec4<f32>,    // origin x, origin y, 1/texel (1/m), layer width (texels)
-    grain: vec4<f32>,        // 1/texel (1/m), grain strength, macro height (texels), unused
+    grain: vec4<f32>,        // unused, unused, albedo height (texels), last albedo layer
     lights: array<Light, 4>,
     shadow_region: vec4<f32>,  // ground shadow map: world x0, y0, 1/width (1/m), 1/height (1/m)
     shadow_misc: vec4<f32>,    // x: 1 when channel 0 holds the sun's shadow (cover off)
@@ -35,9 +35,7 @@ struct ShadowPass {
 
 @group(0) @binding(0) var<uniform> frame: Frame;
 @group(0) @binding(1) var macro_tex: texture_2d_array<f32>;
-@group(0) @binding(2) var grain_tex: texture_2d<f32>;
 @group(0) @binding(3) var lin_clamp: sampler;
-@group(0) @binding(4) var lin_repeat: sampler;
 @group(0) @binding(5) var shadow_tex: texture_2d<f32>;
 @group(0) @binding(7) var<uniform> shadow_pass: ShadowPass;
 
@@ -174,10 +172,9 @@ fn soil_albedo(w: vec3<f32>) -> vec3<f32> {
     let layer_w = frame.macro_map.w;
     let layer = clamp(floor(t.x / layer_w), 0.0, frame.grain.w);
     let uv = vec2<f32>((t.x - layer * layer_w) / layer_w, t.y / frame.grain.z);
+    // Macro albedo times grain, baked at the grain's 1 mm texels (one fetch, not two).
     let q = textureSampleLevel(macro_tex, lin_clamp, uv, i32(layer), 0.0).rgb;
-    let m = q * q; // stored as sqrt(linear albedo)
-    let g = textureSampleLevel(grain_tex, lin_repeat, w.xy * frame.grain.x / 512.0, 0.0).r * 2.0;
-    return m * mix(1.0, g, frame.grain.y);
+    return q * q; // stored as sqrt(linear albedo)
 }
 
 @fragment

@@ -15,7 +15,7 @@ fn mean_brightness(lighting: &LightingParams) -> f64 {
     let poses: Vec<Affine3A> = mounts.iter().map(scenes::CameraMount::rig_from_camera).collect();
     let names: Vec<String> = mounts.iter().map(|c| c.name.clone()).collect();
     let mut r = Renderer::new(&p, 3).unwrap();
-    r.load_bed(&bed);
+    r.load_bed(&bed).unwrap();
     let imgs = r.render(Affine3A::from_translation(Vec3::new(1.0, 0.0, 0.0)), &poses, &names, lighting, Outputs::RGB, 1).unwrap();
     let sum: u64 = imgs.iter().flat_map(|i| i.rgb.iter()).map(|&c| u64::from(c)).sum();
     sum as f64 / imgs.iter().map(|i| i.rgb.len()).sum::<usize>() as f64
@@ -42,7 +42,7 @@ fn distorted_images_put_ids_where_the_model_projects() {
     let poses: Vec<Affine3A> = mounts.iter().map(scenes::CameraMount::rig_from_camera).collect();
     let names: Vec<String> = mounts.iter().map(|c| c.name.clone()).collect();
     let mut r = Renderer::new(&p, 3).unwrap();
-    r.load_bed(&bed);
+    r.load_bed(&bed).unwrap();
     let (mut checked, mut hits) = (0, 0);
     for rig_x in [0.5f32, 2.0, 3.5] {
         let imgs = r

@@ -15,7 +15,7 @@ fn pass_times_lie_within_the_frame_and_name_every_camera() {
     let poses: Vec<Affine3A> = mounts.iter().map(scenes::CameraMount::rig_from_camera).collect();
     let names: Vec<String> = mounts.iter().map(|c| c.name.clone()).collect();
     let mut r = Renderer::new(&p, 3).unwrap();
-    r.load_bed(&bed);
+    r.load_bed(&bed).unwrap();
     for (k, outputs) in [Outputs::RGB, Outputs::ALL, Outputs::RGB].into_iter().enumerate() {
         let t0 = std::time::Instant::now();
         let world_from_rig = Affine3A::from_translation(Vec3::new(0.8 + 0.1 * k as f32, 0.0, 0.0));

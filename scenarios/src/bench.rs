@@ -66,7 +66,7 @@ pub fn render_bench(base: &Scenario, resolutions: &[(u32, u32)], frames: usize) 
         let cams = render::CameraParams { width, height, ..base.cameras.clone() };
         let mut r = Renderer::new(&cams, mounts.len())?;
         adapter = r.adapter_name().to_owned();
-        r.load_bed(&bed);
+        r.load_bed(&bed)?;
         for (outputs, label) in [(Outputs::RGB, "rgb"), (Outputs::ALL, "rgb+depth+id")] {
             let mut ms = Vec::with_capacity(frames);
             let mut cpu0 = None;

@@ -49,7 +49,7 @@ pub fn run(opts: &RenderPass<'_>) -> Result<RenderSummary> {
     let n_frames = opts.frames.unwrap_or_else(|| sc.frame_count());
     let mounts = &bed.enclosure.rig.cameras;
     let mut renderer = Renderer::new(&sc.cameras, mounts.len())?;
-    renderer.load_bed(&bed);
+    renderer.load_bed(&bed)?;
     let frames_dir = opts.out.join("frames");
     std::fs::create_dir_all(&frames_dir).with_context(|| format!("cannot create {}", frames_dir.display()))?;
     std::fs::write(opts.out.join("calibration.toml"), calibration_toml(sc, &bed)?)

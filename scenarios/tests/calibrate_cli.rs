@@ -41,6 +41,20 @@ fn render(dir: &Path) {
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
 }
 
+/// The calibration's errors against the truth are well below the prior's. The bars come
+/// from the pooled check `cargo test -p e2e-tests --test online_calibration --
+/// --ignored --nocapture` (two-timestep calibrations of 40 windows of the default
+/// scenario's rough beds, the kind of frames this test calibrates): the relative
+/// rotation and translation end at most 0.12x the prior's; the ground normal at up to
+/// 0.50x (mean 0.17 deg from priors of 0.78-1.0 deg), since on a rough bed the best plane
+/// through the soil in view is not the bed's z = 0. One window is a single draw from
+/// that spread, so the normal's bar is 0.75x.
+fn closer_than_the_prior(before: &online_calib::PoseErrors, after: &online_calib::PoseErrors) {
+    assert!(after.relative_rotation_deg < 0.5 * before.relative_rotation_deg, "{before:?} -> {after:?}");
+    assert!(after.relative_translation_m < 0.5 * before.relative_translation_m, "{before:?} -> {after:?}");
+    assert!(after.normal_deg < 0.75 * before.normal_deg, "{before:?} -> {after:?}");
+}
+
 #[test]
 fn calibrate_writes_a_calibration_closer_to_the_truth_and_the_report() {
     let dir = scratch("ok");
@@ -72,9 +86,7 @@ fn calibrate_writes_a_calibration_closer_to_the_truth_and_the_report() {
 
     let est = Calibration::from_file(&out.join("calibration.toml")).unwrap();
     let (before, after) = (online_calib::pose_errors(&prior, &truth), online_calib::pose_errors(&est, &truth));
-    assert!(after.relative_rotation_deg < 0.5 * before.relative_rotation_deg, "{before:?} -> {after:?}");
-    assert!(after.relative_translation_m < 0.5 * before.relative_translation_m, "{before:?} -> {after:?}");
-    assert!(after.normal_deg < 0.5 * before.normal_deg, "{before:?} -> {after:?}");
+    closer_than_the_prior(&before, &after);
 
     let report: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
     for key in ["views", "tracks", "residuals", "rmse_initial_px", "rmse_final_px", "time_s", "features_per_image", "matches_per_pair"] {
@@ -115,10 +127,7 @@ fn calibrate_writes_a_calibration_closer_to_the_truth_and_the_report() {
     assert_eq!(report["frames"], serde_json::json!([0, 1]));
     assert_eq!(report["features_per_image"].as_array().unwrap().len(), 6);
     let est = Calibration::from_file(&out2.join("calibration.toml")).unwrap();
-    let after = online_calib::pose_errors(&est, &truth);
-    assert!(after.relative_rotation_deg < 0.5 * before.relative_rotation_deg, "{before:?} -> {after:?}");
-    assert!(after.relative_translation_m < 0.5 * before.relative_translation_m, "{before:?} -> {after:?}");
-    assert!(after.normal_deg < 0.5 * before.normal_deg, "{before:?} -> {after:?}");
+    closer_than_the_prior(&before, &online_calib::pose_errors(&est, &truth));
     // More timesteps than consecutive frames: an error naming the flag, nothing written.
     let out3 = dir.join("out3");
     let o = two("3", &out3);

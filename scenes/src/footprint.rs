@@ -17,9 +17,10 @@ pub const MAX_BED_BYTES: f64 = 4.0 * 1024.0 * 1024.0 * 1024.0;
 /// Bytes per heightfield cell: the height (4), a mesh vertex of position and normal
 /// (24) and two triangles' indices (24), on the CPU and again on the GPU.
 const CELL_BYTES: f64 = 2.0 * (4.0 + 24.0 + 24.0);
-/// Bytes per macro albedo texel: linear RGB while drawing (12), sRGB (4), the
-/// sqrt-encoded upload (4) and the texture (4).
-const TEXEL_BYTES: f64 = 24.0;
+/// Bytes per macro albedo texel: linear RGB while drawing (12), sRGB (4), and the
+/// renderer's soil albedo, the macro map times the grain baked at the grain's 1 mm
+/// texels (four per 2 mm macro texel, RGBA8): the baked upload (16) and the texture (16).
+const TEXEL_BYTES: f64 = 48.0;
 /// Bytes per weed: the weed and its up to 8 leaves (~200), and 8 leaf instances of
 /// 64 bytes on the GPU.
 const WEED_BYTES: f64 = 720.0;

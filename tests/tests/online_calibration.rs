@@ -88,7 +88,7 @@ fn render(sc: &scenarios::Scenario, times_s: &[f64]) -> (Calibration, Vec<Shot>)
     let rig_from_cameras: Vec<Affine3A> = mounts.iter().map(scenes::CameraMount::rig_from_camera).collect();
     let names: Vec<String> = mounts.iter().map(|c| c.name.clone()).collect();
     let mut renderer = render::Renderer::new(&sc.cameras, mounts.len()).unwrap();
-    renderer.load_bed(&bed);
+    renderer.load_bed(&bed).unwrap();
     let shots = times_s
         .iter()
         .enumerate()
@@ -361,4 +361,60 @@ fn online_calibration_in_the_closed_loop_replaces_the_pipelines_calibration() {
     assert!(after.relative_rotation_deg < 0.5 * before.relative_rotation_deg, "{before:?} -> {after:?}");
     assert!(after.relative_translation_m < 0.5 * before.relative_translation_m, "{before:?} -> {after:?}");
     assert!(after.normal_deg < 0.5 * before.normal_deg, "{before:?} -> {after:?}");
+}
+
+/// The pooled check behind `scenarios/tests/calibrate_cli`'s bars, run by hand (`cargo
+/// test -p e2e-tests --test online_calibration -- --ignored --nocapture`, ~2 min): 40
+/// two-timestep windows of the default scenario as rendered (rough, crowned beds 1-20,
+/// frames at 0 s and 1.2 s), priors 1 deg / 10 mm off. Every window's relative
+/// rotation and translation end below half the prior's, its ground normal below 0.75x
+/// (on a rough bed the best plane through the soil in view is not z = 0, so the normal
+/// keeps a floor); it prints the pooled means, the figures to compare before and after
+/// a change to the renderer or the calibration.
+#[test]
+#[ignore = "pooled measurement, ~2 min; run by hand"]
+fn two_timestep_calibration_pooled_over_rough_beds() {
+    let mut sums = [0.0; 4];
+    let mut worst = [0.0f64; 3];
+    let mut windows = 0;
+    for seed in 1..=20u64 {
+        let mut sc = scenarios::Scenario::load(&root().join("scenarios/default.toml")).unwrap();
+        sc.run.seed = seed;
+        let dt = 1.0 / f64::from(sc.run.camera_rate_hz);
+        for t0 in [0.0, 1.2] {
+            let (nominal, shots) = render(&sc, &[t0, t0 + dt]);
+            let cfg = OnlineCalibConfig { baseline_m: Some(baseline_m(&nominal)), ..OnlineCalibConfig::default() };
+            let last = shots.last().unwrap();
+            let prior = online_calib::perturb(&last.truth, PRIOR_ANGLE_RAD, PRIOR_SHIFT_M, 3 + seed).unwrap();
+            let before = online_calib::pose_errors(&prior, &last.truth);
+            let frames: Vec<[&GrayImage; 3]> = shots.iter().map(|s| [&s.images[0], &s.images[1], &s.images[2]]).collect();
+            let (est, report) = online_calib::calibrate_sequence(&frames, &prior, &cfg).unwrap();
+            let e = online_calib::pose_errors(&est, &last.truth);
+            print(&format!("bed {seed} from t = {t0:.1} s"), &before, &e, &report);
+            let ratios = [
+                e.relative_rotation_deg / before.relative_rotation_deg,
+                e.relative_translation_m / before.relative_translation_m,
+                e.normal_deg / before.normal_deg,
+            ];
+            for (w, r) in worst.iter_mut().zip(ratios) {
+                *w = w.max(r);
+            }
+            for (s, v) in sums.iter_mut().zip([e.relative_rotation_deg, e.relative_translation_m * 1e3, e.height_m * 1e3, e.normal_deg]) {
+                *s += v;
+            }
+            windows += 1;
+        }
+    }
+    let n = f64::from(windows);
+    println!(
+        "{windows} windows: mean rotation {:.4} deg, translation {:.3} mm, height {:.3} mm, normal {:.4} deg; worst after/prior: rotation {:.3}, translation {:.3}, normal {:.3}",
+        sums[0] / n,
+        sums[1] / n,
+        sums[2] / n,
+        sums[3] / n,
+        worst[0],
+        worst[1],
+        worst[2]
+    );
+    assert!(worst[0] < 0.5 && worst[1] < 0.5 && worst[2] < 0.75, "{worst:?}");
 }

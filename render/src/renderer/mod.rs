@@ -81,7 +81,7 @@ pub struct Renderer {
     params: CameraParams,
     pipelines: Pipelines,
     bind_layout: wgpu::BindGroupLayout,
-    samplers: (wgpu::Sampler, wgpu::Sampler),
+    albedo_sampler: wgpu::Sampler,
     targets: Vec<Targets>,
     spear_tpl: (wgpu::Buffer, wgpu::Buffer, u32),
     leaf_tpl: (wgpu::Buffer, wgpu::Buffer, u32),
@@ -134,7 +134,7 @@ impl Renderer {
         let bind_layout = pipelines::frame_bind_layout(device);
         let pipelines = Pipelines::new(device, &shader, &bind_layout);
         let shadows = Shadows::new(device, &shader);
-        let samplers = pipelines::samplers(device);
+        let albedo_sampler = pipelines::albedo_sampler(device);
         let padded_row = align256(params.width * 4);
         let targets = (0..camera_count).map(|_| Targets::new(device, params, padded_row)).collect();
         let spear_tpl = upload_template(device, &spear_template());
@@ -149,7 +149,7 @@ impl Renderer {
             params: params.clone(),
             pipelines,
             bind_layout,
-            samplers,
+            albedo_sampler,
             targets,
             spear_tpl,
             leaf_tpl,

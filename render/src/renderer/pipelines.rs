@@ -54,8 +54,8 @@ fn leaf_instance_layout() -> wgpu::VertexBufferLayout<'static> {
     }
 }
 
-/// The frame bind group's layout: uniform, macro albedo, grain, two samplers and the
-/// ground shadow map.
+/// The frame bind group's layout: uniform, soil albedo, its sampler and the ground
+/// shadow map.
 pub(super) fn frame_bind_layout(device: &wgpu::Device) -> wgpu::BindGroupLayout {
     let texture = |binding, view_dimension| wgpu::BindGroupLayoutEntry {
         binding,
@@ -83,9 +83,7 @@ pub(super) fn frame_bind_layout(device: &wgpu::Device) -> wgpu::BindGroupLayout 
                 count: None,
             },
             texture(1, wgpu::TextureViewDimension::D2Array), // macro albedo
-            texture(2, wgpu::TextureViewDimension::D2),      // grain
             sampler(3),
-            sampler(4),
             texture(5, wgpu::TextureViewDimension::D2), // ground shadow map
         ],
     })
@@ -159,17 +157,14 @@ impl PipelineBuilder<'_> {
     }
 }
 
-/// The albedo samplers: (clamped for the macro map, repeating for the grain).
-pub(super) fn samplers(device: &wgpu::Device) -> (wgpu::Sampler, wgpu::Sampler) {
-    let sampler = |mode| {
-        device.create_sampler(&wgpu::SamplerDescriptor {
-            address_mode_u: mode,
-            address_mode_v: mode,
-            address_mode_w: mode,
-            mag_filter: wgpu::FilterMode::Linear,
-            min_filter: wgpu::FilterMode::Linear,
-            ..Default::default()
-        })
-    };
-    (sampler(wgpu::AddressMode::ClampToEdge), sampler(wgpu::AddressMode::Repeat))
+/// The soil albedo's sampler: bilinear, clamped at the edges.
+pub(super) fn albedo_sampler(device: &wgpu::Device) -> wgpu::Sampler {
+    device.create_sampler(&wgpu::SamplerDescriptor {
+        address_mode_u: wgpu::AddressMode::ClampToEdge,
+        address_mode_v: wgpu::AddressMode::ClampToEdge,
+        address_mode_w: wgpu::AddressMode::ClampToEdge,
+        mag_filter: wgpu::FilterMode::Linear,
+        min_filter: wgpu::FilterMode::Linear,
+        ..Default::default()
+    })
 }

@@ -76,13 +76,13 @@ impl Targets {
     }
 }
 
-/// The frame bind group of one camera: its uniform, the bed's textures, the samplers
+/// The frame bind group of one camera: its uniform, the bed's albedo, its sampler
 /// and the ground shadow map.
 pub(super) fn make_bind_group(
     device: &wgpu::Device,
     scene: &SceneGpu,
     uniform: &wgpu::Buffer,
-    samplers: &(wgpu::Sampler, wgpu::Sampler),
+    sampler: &wgpu::Sampler,
     shadows: &Shadows,
 ) -> wgpu::BindGroup {
     device.create_bind_group(&wgpu::BindGroupDescriptor {
@@ -91,9 +91,7 @@ pub(super) fn make_bind_group(
         entries: &[
             wgpu::BindGroupEntry { binding: 0, resource: uniform.as_entire_binding() },
             wgpu::BindGroupEntry { binding: 1, resource: wgpu::BindingResource::TextureView(&scene.macro_view) },
-            wgpu::BindGroupEntry { binding: 2, resource: wgpu::BindingResource::TextureView(&scene.grain_view) },
-            wgpu::BindGroupEntry { binding: 3, resource: wgpu::BindingResource::Sampler(&samplers.0) },
-            wgpu::BindGroupEntry { binding: 4, resource: wgpu::BindingResource::Sampler(&samplers.1) },
+            wgpu::BindGroupEntry { binding: 3, resource: wgpu::BindingResource::Sampler(sampler) },
             wgpu::BindGroupEntry { binding: 5, resource: wgpu::BindingResource::TextureView(&shadows.view) },
         ],
     })

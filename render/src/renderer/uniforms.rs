@@ -80,7 +80,7 @@ impl Renderer {
             intrinsics: [fx, fy, cx, cy],
             image: [w, h, f32::from_bits(noise_seed), if enclosure_on { 1.0 } else { 0.0 }],
             macro_map: [scene.macro_origin[0], scene.macro_origin[1], scene.macro_inv_texel, scene.layer_texels as f32],
-            grain: [1000.0, 0.6, scene.macro_height as f32, scene.macro_layers.saturating_sub(1) as f32],
+            grain: [0.0, 0.0, scene.macro_height as f32, scene.macro_layers.saturating_sub(1) as f32],
             lights,
             shadow_region: shadow.passes[0].region,
             shadow_misc: [if shadow.sun { 1.0 } else { 0.0 }, 0.0, 0.0, 0.0],

@@ -24,7 +24,7 @@ pub fn render_default_frame(params: &CameraParams, rig_x_m: f32, outputs: Output
     let rig_from_cameras: Vec<Affine3A> = mounts.iter().map(scenes::CameraMount::rig_from_camera).collect();
     let names: Vec<String> = mounts.iter().map(|c| c.name.clone()).collect();
     let mut r = Renderer::new(params, mounts.len()).unwrap();
-    r.load_bed(&bed);
+    r.load_bed(&bed).unwrap();
     let world_from_rig = Affine3A::from_translation(glam::Vec3::new(rig_x_m, 0.0, 0.0));
     let images = r.render(world_from_rig, &rig_from_cameras, &names, &LightingParams::default(), outputs, frame_seed).unwrap();
     Rendered { bed, images, world_from_rig }

@@ -178,7 +178,7 @@ impl<'b> PipelineTargets<'b> {
         use anyhow::Context;
         let mounts = &bed.enclosure.rig.cameras;
         let mut renderer = Renderer::new(&scenario.cameras, mounts.len()).context("creating the renderer")?;
-        renderer.load_bed(bed);
+        renderer.load_bed(bed).context("uploading the bed")?;
         let calibration = true_calibration(scenario, bed).context("building the true calibration of the rendered cameras")?;
         let config: PipelineConfig = scenario.pipeline.clone();
         let cut_height_m = config.decision.cut_height_m;

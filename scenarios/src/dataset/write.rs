@@ -96,7 +96,7 @@ fn render_sample(
     seed: u64,
 ) -> Result<(Affine3A, Vec<CameraImage>)> {
     renderer.set_camera_params(&sc.cameras)?;
-    renderer.load_bed(bed);
+    renderer.load_bed(bed)?;
     let mounts = &bed.enclosure.rig.cameras;
     let rig_from_cameras: Vec<Affine3A> = mounts
         .iter()
