@@ -45,6 +45,7 @@ pub mod dataset;
 pub mod gate;
 pub mod io;
 pub mod losses;
+pub mod perception_failures;
 pub mod perception_score;
 pub mod progress;
 pub mod render_pass;

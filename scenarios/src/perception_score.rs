@@ -55,6 +55,10 @@ pub struct PerceptionReport {
     pub frames: u64,
     /// Frames whose pipeline step failed.
     pub frames_failed: usize,
+    /// Where the pipeline lost each missed harvestable spear and what each false target
+    /// was (`crate::perception_failures`); absent for the oracle.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub failures: Option<crate::perception_failures::PerceptionFailures>,
 }
 
 /// Nearest-rank percentile `q` in [0, 1] of `values` (0 when empty).
@@ -143,6 +147,7 @@ pub fn score(
         valid_tracks: tracks.len(),
         frames: 0,
         frames_failed: 0,
+        failures: None,
     };
     (report, of_spear)
 }

@@ -102,6 +102,36 @@ fn pipeline_run(seed: u64, pooled: &mut Pooled) {
     assert!(r.perception.matched <= found && r.perception.matched <= true_targets, "seed {seed}: {:?}", r.perception);
     assert!(found - r.perception.matched <= 1, "seed {seed}: brute force {found}, report {}", r.perception.matched);
 
+    // The failure analysis accounts for every miss and every false target, and agrees
+    // with brute-force distances on the regenerated bed.
+    let f = r.perception.failures.as_ref().expect("perception.failures of a pipeline run");
+    assert_eq!(f.missed_by_stage.values().sum::<usize>(), r.perception.harvestable - r.perception.matched, "seed {seed}: {f:?}");
+    assert_eq!(f.false_by_kind.values().sum::<usize>(), r.perception.targets - r.perception.matched, "seed {seed}: {f:?}");
+    let dist = |s: &scenes::Spear, t: &[f64; 2]| (f64::from(s.base_m.x) - t[0]).hypot(f64::from(s.base_m.y) - t[1]);
+    for m in &f.missed {
+        let s = &bed.spears[m.spear];
+        assert!(s.harvestable, "seed {seed}: {m:?}");
+        if m.lost_at == "matching" {
+            assert!(targets.iter().any(|t| dist(s, t) < 0.015), "seed {seed}: {m:?} has no target within 15 mm");
+        }
+        // A spear well inside the bed passes under the ground grid (the rig starts 1 m
+        // before the bed and drives past its end).
+        if f64::from(s.base_m.y).abs() < 0.2 && s.base_m.x < sc.bed.length_m - 0.3 {
+            assert_ne!(m.lost_at, "never_in_view", "seed {seed}: {m:?}");
+        }
+    }
+    for ft in &f.false_targets {
+        let t = &targets[ft.target];
+        let nearest = bed.spears.iter().map(|s| dist(s, t)).fold(f64::INFINITY, f64::min);
+        match ft.kind {
+            "phantom" => assert!(nearest >= 0.04, "seed {seed}: {ft:?}"),
+            "offset" => assert!((0.015..0.04).contains(&nearest), "seed {seed}: {ft:?}"),
+            "unharvestable" => assert!(bed.spears.iter().any(|s| !s.harvestable && dist(s, t) < 0.015), "seed {seed}: {ft:?}"),
+            "duplicate" => assert!(harvestable.iter().any(|s| dist(s, t) < 0.015), "seed {seed}: {ft:?}"),
+            k => panic!("seed {seed}: unknown kind {k}"),
+        }
+    }
+
     // Same bed, ground-truth targets.
     let (o, _) = simulate(&sc, Perception::Oracle, false).expect("oracle");
     assert_eq!(o.fates.len(), r.fates.len());

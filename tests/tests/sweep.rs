@@ -344,10 +344,15 @@ fn every_shipped_sweep_expands_and_validates() {
         }
     }
     names.sort();
-    assert_eq!(names, ["ci", "faults", "lighting", "speed", "thresholds"]);
+    assert_eq!(names, ["ci", "failures", "faults", "lighting", "speed", "thresholds"]);
     let ci = Sweep::load(&dir.join("ci.toml")).unwrap();
     assert!(ci.perception().is_ok() && !ci.file.gate.is_empty());
     let speed = Sweep::load(&dir.join("speed.toml")).unwrap();
     let speeds: Vec<f32> = speed.runs.iter().map(|r| r.scenario.tractor.speed_m_per_s).collect();
     assert_eq!(speeds, [0.5, 0.5, 1.0, 1.0, 1.5, 1.5, 2.0, 2.0, 2.5, 2.5]);
+    // docs/perception.md's runs: seeds 2-9 (never seed 1, the defaults' bed) at 1 and 2 m/s.
+    let failures = Sweep::load(&dir.join("failures.toml")).unwrap();
+    let runs: Vec<(f32, u64)> = failures.runs.iter().map(|r| (r.scenario.tractor.speed_m_per_s, r.seed)).collect();
+    let expected: Vec<(f32, u64)> = [1.0, 2.0].into_iter().flat_map(|v| (2..=9).map(move |s| (v, s))).collect();
+    assert_eq!(runs, expected);
 }

@@ -102,6 +102,17 @@ pub fn simulate_recorded(scenario: &Scenario, perception: Perception, progress: 
     perception_report.frames = perceived.log.frames;
     perception_report.frames_failed = perceived.log.failures.len();
     let window = &scenario.pipeline.decision;
+    if matches!(perception, Perception::Pipeline) {
+        let grid = pipeline::ground::GroundGrid::new(&scenario.pipeline.ground).context("scenario [pipeline.ground]")?;
+        perception_report.failures = Some(crate::perception_failures::analyse(
+            &bed,
+            &perceived.log.trace,
+            &perceived.targets,
+            &matched,
+            (window.min_height_m, window.max_height_m),
+            &grid,
+        ));
+    }
     let breakdown = crate::losses::breakdown(&bed, &perceived.outcome, &perceived.tracks, (window.min_height_m, window.max_height_m));
     let fates = spear_fates(&bed, &perceived, &matched, &breakdown.per_spear);
     let mut report = build_report(scenario, perception, (perceived.outcome.sim_s, wall_s), perception_report, fates, breakdown, &perceived);

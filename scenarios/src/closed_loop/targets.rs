@@ -103,6 +103,9 @@ pub struct PerceptionLog {
     pub cost: FrameCost,
     /// The cameras' names, in render order.
     pub camera_names: Vec<String>,
+    /// Each step checked against the ground truth, per harvestable spear (the failure
+    /// analysis, `crate::perception_failures`).
+    pub trace: crate::perception_failures::StageTrace,
 }
 
 /// Wall time the closed loop's frames spent in each part, s (sums over the run).
@@ -420,6 +423,9 @@ impl PipelineTargets<'_> {
         };
         self.log.step_ms.push(step.timings.total_ms);
         self.log.stages.push(step.timings);
+        let rig_x0_m = self.to_world(t, 0.0, 0.0)[0];
+        let threshold = self.pipeline.config().hypotheses.probability_threshold;
+        self.log.trace.observe(self.bed, self.pipeline.grid(), &step, rig_x0_m, threshold);
         let latency = self.fixed_latency_s.unwrap_or(step.timings.total_ms * 1e-3);
         for tg in &step.new_targets {
             let xy = self.to_world(t, tg.x_m, tg.y_m);

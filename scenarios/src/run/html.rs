@@ -129,6 +129,19 @@ fn perception(s: &mut String, r: &Report) {
     s.push_str(&row("false tracks", format!("{} of {} valid tracks", p.false_tracks, p.valid_tracks)));
     s.push_str(&row("latency median / p99", format!("{:.1} / {:.1} ms", p.latency_ms_median, p.latency_ms_p99)));
     s.push_str(&row("frames (failed)", format!("{} ({})", p.frames, p.frames_failed)));
+    if let Some(f) = &p.failures {
+        // Where the missed spears were lost and what the false targets were (only the
+        // non-zero counts, in pipeline order).
+        let lost: Vec<String> = crate::perception_failures::STAGES
+            .iter()
+            .filter_map(|st| f.missed_by_stage.get(st).filter(|&&n| n > 0).map(|n| format!("{} {n}", st.replace('_', " "))))
+            .collect();
+        let lost = if lost.is_empty() { "–".to_owned() } else { lost.join(", ") };
+        s.push_str(&row("missed spears lost at", esc(&lost)));
+        let kinds: Vec<String> = f.false_by_kind.iter().filter(|(_, n)| **n > 0).map(|(k, n)| format!("{k} {n}")).collect();
+        let kinds = if kinds.is_empty() { "–".to_owned() } else { kinds.join(", ") };
+        s.push_str(&row("false targets", esc(&kinds)));
+    }
     let c = &r.calibration;
     s.push_str(&row("calibration", esc(&c.source)));
     if let (Some(a), Some(b)) = (&c.error_initial, &c.error_final) {

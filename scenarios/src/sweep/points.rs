@@ -96,6 +96,25 @@ pub struct PooledPerception {
     pub false_tracks: usize,
     /// The largest of the runs' 99th-percentile latencies, ms.
     pub latency_ms_p99: f64,
+    /// Missed harvestable spears per stage that lost them, summed over the runs'
+    /// `perception.failures` (empty for the oracle; `crate::perception_failures`).
+    #[serde(default)]
+    pub missed_by_stage: BTreeMap<String, usize>,
+    /// Missed harvestable spears per situation, summed.
+    #[serde(default)]
+    pub missed_by_situation: BTreeMap<String, usize>,
+    /// False targets per kind, summed.
+    #[serde(default)]
+    pub false_by_kind: BTreeMap<String, usize>,
+}
+
+/// Adds the counts of the object at `path` of `report` into `into`.
+fn add_counts(report: &Value, path: &str, into: &mut BTreeMap<String, usize>) {
+    if let Some(o) = crate::gate::lookup(report, path).and_then(Value::as_object) {
+        for (k, v) in o {
+            *into.entry(k.clone()).or_default() += v.as_u64().map_or(0, |n| n as usize);
+        }
+    }
 }
 
 fn count(v: &Value, path: &str) -> usize {
@@ -168,7 +187,11 @@ pub fn pool_point(key: String, params: serde_json::Map<String, Value>, runs_fail
     let mut losses = Losses::default();
     let (mut loc, mut height) = (Vec::new(), Vec::new());
     let mut spears = 0;
+    let (mut by_stage, mut by_situation, mut by_kind) = (BTreeMap::new(), BTreeMap::new(), BTreeMap::new());
     for r in reports {
+        add_counts(r, "perception.failures.missed_by_stage", &mut by_stage);
+        add_counts(r, "perception.failures.missed_by_situation", &mut by_situation);
+        add_counts(r, "perception.failures.false_by_kind", &mut by_kind);
         spears += count(r, "spears.total");
         s.harvestable += count(r, "spears.harvestable");
         s.harvested += count(r, "harvest.harvested");
@@ -217,6 +240,9 @@ pub fn pool_point(key: String, params: serde_json::Map<String, Value>, runs_fail
         height_rmse_mm: pooled_rmse(height),
         false_tracks: s.false_tracks,
         latency_ms_p99: s.p99,
+        missed_by_stage: by_stage,
+        missed_by_situation: by_situation,
+        false_by_kind: by_kind,
     };
     let economic_bar_cleared = harvest.success_rate > sim::outcome::BAR_SUCCESS
         && harvest.collateral_damage_rate <= sim::outcome::BAR_COLLATERAL
@@ -307,5 +333,38 @@ fn flatten_json(prefix: &str, v: &Value, out: &mut Vec<(String, String)>) {
         Value::Null => out.push((prefix.to_owned(), String::new())),
         Value::String(s) => out.push((prefix.to_owned(), s.clone())),
         v => out.push((prefix.to_owned(), v.to_string())),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn failure_counts_are_summed_over_a_points_runs() {
+        let run = |tracking: u64, decision: u64, unharvestable: u64| {
+            serde_json::json!({
+                "spears": {"total": 20, "harvestable": 10},
+                "perception": {"harvestable": 10, "matched": 10 - tracking - decision, "targets": 10 - tracking - decision + unharvestable,
+                    "failures": {
+                        "missed_by_stage": {"tracking": tracking, "decision": decision, "blobs": 0},
+                        "missed_by_situation": {"cluster": tracking},
+                        "false_by_kind": {"unharvestable": unharvestable, "phantom": 0}}}
+            })
+        };
+        let (a, b) = (run(2, 1, 1), run(3, 0, 2));
+        let p = pool_point("k".into(), serde_json::Map::new(), 0, &[&a, &b]);
+        let q = &p.perception;
+        assert_eq!((q.harvestable, q.matched, q.targets), (20, 14, 17));
+        assert_eq!(q.missed_by_stage.get("tracking"), Some(&5));
+        assert_eq!(q.missed_by_stage.get("decision"), Some(&1));
+        assert_eq!(q.missed_by_stage.get("blobs"), Some(&0));
+        // The stage counts add up to the pooled misses, the kinds to the false targets.
+        assert_eq!(q.missed_by_stage.values().sum::<usize>(), q.harvestable - q.matched);
+        assert_eq!(q.false_by_kind.values().sum::<usize>(), q.targets - q.matched);
+        assert_eq!(q.missed_by_situation.get("cluster"), Some(&5));
+        // An oracle point (no failures block) has none.
+        let o = serde_json::json!({"perception": {"harvestable": 10, "matched": 10, "targets": 10}});
+        assert!(pool_point("o".into(), serde_json::Map::new(), 0, &[&o]).perception.missed_by_stage.is_empty());
     }
 }
