@@ -28,15 +28,30 @@ pub fn refine_base(blobs: [&Blob; 3], vertices: [Vector2<f64>; 3], cfg: &Hypothe
     let mut lines: [(Vector2<f64>, Vector2<f64>); 3] = [0, 1, 2].map(|i| (blobs[i].centroid_m, blobs[i].direction));
     let mut v = vertices;
     let hw = cfg.base_refine_halfwidth_m.max(0.0);
+    // extract_blobs lists a blob's pixels in raster order of the ground grid, so x never
+    // increases along them; for such a list only the run whose x a corridor can reach is
+    // tested below (any other list is tested whole).
+    let raster_order = blobs.map(|b| b.pixels_m.windows(2).all(|w| w[0].x >= w[1].x));
     for _ in 0..cfg.base_refine_iterations {
         let mu = (v[0] + v[1] + v[2]) / 3.0;
-        for (line, b) in lines.iter_mut().zip(blobs) {
+        for ((line, b), sorted) in lines.iter_mut().zip(blobs).zip(raster_order) {
             let d = line.1;
             // The corridor runs through the current mean, not along the line: the mean
             // is the three views' consensus, a merged toe's line can be 10 mm aside.
             let p = mu;
-            let near: Vec<Vector2<f64>> = b
-                .pixels_m
+            // The corridor's x range (d is a unit vector): s d.x + t n.x for s in
+            // [-back, length] and |t| <= hw, with a micrometre to spare, so that the
+            // pixels passing the test are the same, in the same order.
+            let (a, z) = (-cfg.base_refine_back_m * d.x, cfg.base_refine_length_m * d.x);
+            let x_hi = mu.x + a.max(z) + hw * d.y.abs() + 1e-6;
+            let x_lo = mu.x + a.min(z) - hw * d.y.abs() - 1e-6;
+            let (from, to) = if sorted {
+                let from = b.pixels_m.partition_point(|q| q.x > x_hi);
+                (from, from + b.pixels_m[from..].partition_point(|q| q.x >= x_lo))
+            } else {
+                (0, b.pixels_m.len())
+            };
+            let near: Vec<Vector2<f64>> = b.pixels_m[from..to]
                 .iter()
                 .filter(|q| {
                     let s = (*q - mu).dot(&d);
