@@ -42,7 +42,7 @@ use pipeline::StepOutput;
 use pipeline::ground::GroundGrid;
 use serde::Serialize;
 
-use crate::perception_score::{Estimate, MATCH_RADIUS_M};
+use crate::perception_score::{Estimate, MATCH_RADIUS_M, dist};
 
 /// Radius around a spear's base in which a probability or mask pixel counts as on, m.
 pub const BASE_PROBE_RADIUS_M: f64 = 0.004;
@@ -64,6 +64,12 @@ pub const OFFSET_RADIUS_M: f64 = 0.04;
 /// The stages in the order a spear passes them (index = the level reached).
 pub const STAGES: [&str; 9] =
     ["never_in_view", "probability", "closing", "blobs", "hypotheses", "tracking", "track_validation", "decision", "matching"];
+
+/// The situations a missed spear can be in (module docs).
+pub const SITUATIONS: [&str; 6] = ["cluster", "window_edge", "tilted", "purple", "thin", "grid_border"];
+
+/// The kinds of false target (module docs).
+pub const FALSE_KINDS: [&str; 4] = ["unharvestable", "duplicate", "offset", "phantom"];
 
 /// What one step showed of one spear.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize)]
@@ -125,7 +131,7 @@ pub struct StageTrace {
 }
 
 fn near(a: [f64; 2], b: [f64; 2], r: f64) -> bool {
-    (a[0] - b[0]).hypot(a[1] - b[1]) < r
+    dist(a, b) < r
 }
 
 /// Cameras (of `images`) with a pixel at least `on` within `radius_m` of `p` (rig ground
@@ -154,10 +160,10 @@ impl StageTrace {
     /// hypotheses' probability threshold in [0, 1].
     pub fn observe(&mut self, bed: &scenes::Bed, grid: &GroundGrid, step: &StepOutput, rig_x0_m: f64, threshold: f64) {
         let on = (threshold * 255.0).ceil().clamp(1.0, 255.0) as u8;
-        let (w, h) = (f64::from(grid.width_px) * grid.m_per_px, f64::from(grid.height_px) * grid.m_per_px);
         for (i, s) in bed.spears.iter().enumerate().filter(|(_, s)| s.harvestable) {
             let p = [f64::from(s.base_m.x) - rig_x0_m, f64::from(s.base_m.y)];
-            let in_view = p[0] <= grid.x_max_m && p[0] >= grid.x_max_m - h && p[1] <= grid.y_max_m && p[1] >= grid.y_max_m - w;
+            let (col, row) = grid.pixel_from_ground(&nalgebra::Vector2::new(p[0], p[1]));
+            let in_view = (0.0..=f64::from(grid.width_px)).contains(&col) && (0.0..=f64::from(grid.height_px)).contains(&row);
             let trace = self.spears.entry(i).or_default();
             if !in_view {
                 continue;
@@ -287,31 +293,29 @@ pub fn analyse(
     let used: Vec<usize> = matched.iter().flatten().copied().collect();
     let mut false_targets = Vec::new();
     for (j, e) in targets.iter().enumerate().filter(|(j, _)| !used.contains(j)) {
-        let nearest =
-            (0..bed.spears.len()).map(|i| (i, (e.xy_m[0] - base(i)[0]).hypot(e.xy_m[1] - base(i)[1]))).min_by(|a, b| a.1.total_cmp(&b.1));
-        let within = |i: usize| near(e.xy_m, base(i), MATCH_RADIUS_M);
-        let kind = if (0..bed.spears.len()).any(|i| within(i) && !bed.spears[i].harvestable) {
+        let d: Vec<f64> = (0..bed.spears.len()).map(|i| dist(e.xy_m, base(i))).collect();
+        let nearest = d.iter().copied().min_by(f64::total_cmp);
+        let within = |harvestable: bool| d.iter().zip(&bed.spears).any(|(&d, s)| d < MATCH_RADIUS_M && s.harvestable == harvestable);
+        let kind = if within(false) {
             "unharvestable"
-        } else if (0..bed.spears.len()).any(|i| within(i) && bed.spears[i].harvestable) {
+        } else if within(true) {
             "duplicate"
-        } else if nearest.is_some_and(|(_, d)| d < OFFSET_RADIUS_M) {
+        } else if nearest.is_some_and(|d| d < OFFSET_RADIUS_M) {
             "offset"
         } else {
             "phantom"
         };
-        false_targets.push(FalseTarget { target: j, kind, nearest_spear_m: nearest.map(|n| n.1) });
+        false_targets.push(FalseTarget { target: j, kind, nearest_spear_m: nearest });
     }
     let mut missed_by_stage: BTreeMap<&'static str, usize> = STAGES.iter().map(|&s| (s, 0)).collect();
-    let mut missed_by_situation: BTreeMap<&'static str, usize> =
-        ["cluster", "window_edge", "tilted", "purple", "thin", "grid_border"].into_iter().map(|s| (s, 0)).collect();
+    let mut missed_by_situation: BTreeMap<&'static str, usize> = SITUATIONS.into_iter().map(|s| (s, 0)).collect();
     for m in &missed {
         *missed_by_stage.entry(m.lost_at).or_default() += 1;
         for s in &m.situations {
             *missed_by_situation.entry(s).or_default() += 1;
         }
     }
-    let mut false_by_kind: BTreeMap<&'static str, usize> =
-        ["unharvestable", "duplicate", "offset", "phantom"].into_iter().map(|s| (s, 0)).collect();
+    let mut false_by_kind: BTreeMap<&'static str, usize> = FALSE_KINDS.into_iter().map(|s| (s, 0)).collect();
     for f in &false_targets {
         *false_by_kind.entry(f.kind).or_default() += 1;
     }

@@ -73,7 +73,8 @@ pub fn percentile(values: &[f64], q: f64) -> f64 {
     v[rank.min(v.len()) - 1]
 }
 
-fn dist(a: [f64; 2], b: [f64; 2]) -> f64 {
+/// Ground-plane distance between two points, m.
+pub(crate) fn dist(a: [f64; 2], b: [f64; 2]) -> f64 {
     (a[0] - b[0]).hypot(a[1] - b[1])
 }
 
