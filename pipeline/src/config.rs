@@ -181,6 +181,28 @@ pub struct HypothesisConfig {
     /// Fewest pixels a toe's near-base part needs for its refit (else its whole-toe
     /// line is kept).
     pub base_refine_min_px: usize,
+    /// Hysteresis on the toe's far end (`hypotheses::toe_end_extension`): beyond the
+    /// blob's far end, the toe goes on along its line while the probability ground image
+    /// is at least this in [0, 1] within `toe_end_halfwidth_m` of the line (gaps up to
+    /// `toe_end_max_gap_m` bridged, at most `toe_end_max_m`). A purple-tinted head
+    /// scores 0.15–0.27 where a green stem scores above 0.3, so without it the toe
+    /// ends below the head and the height comes out 20–50 mm short. At or above
+    /// `probability_threshold` (e.g. 1), off: the thesis's toe is the thresholded blob.
+    pub toe_end_threshold: f64,
+    /// Half width (m) of the corridor about the toe's line that the hysteresis samples.
+    pub toe_end_halfwidth_m: f64,
+    /// Longest run (m) below `toe_end_threshold` that the hysteresis bridges.
+    pub toe_end_max_gap_m: f64,
+    /// Longest extension (m) of a toe by the hysteresis.
+    pub toe_end_max_m: f64,
+    /// Accept a triple with fewer than `min_height_toes` toes that give a height (the
+    /// others cut by the grid border, or shared with a neighbour's hypothesis) for its
+    /// position alone, when it passes the other tests (orientation, score, on a blob,
+    /// covariance; the toe-length and height tests need toes): in a crown, a spear's
+    /// toes merge with its neighbours' in most views, and without its position-only
+    /// detections its track never gathers `min_track_length` associations. The track's
+    /// height comes from its other detections; a track without any is not decided.
+    pub accept_position_only: bool,
 }
 
 impl Default for HypothesisConfig {
@@ -214,6 +236,11 @@ impl Default for HypothesisConfig {
             max_unrefined_triangle_side_m: 0.04,
             base_refine_iterations: 4,
             base_refine_min_px: 60,
+            toe_end_threshold: 1.0,
+            toe_end_halfwidth_m: 0.003,
+            toe_end_max_gap_m: 0.003,
+            toe_end_max_m: 0.15,
+            accept_position_only: false,
         }
     }
 }
@@ -300,11 +327,30 @@ pub struct DecisionConfig {
     /// Decide when a valid track leaves the region of interest (using every detection
     /// of the pass) instead of as soon as it is valid.
     pub decide_on_exit: bool,
+    /// The height's uncertainty against the window's edges: a valid track in view is
+    /// decided only once its height l ± k σ_l (σ_l from the track's covariance) lies
+    /// wholly inside the window; a track whose interval straddles an edge waits for more
+    /// detections and is decided on its point estimate when it leaves the region of
+    /// interest. 0: decided at validity on the point estimate (thesis Algorithm 2).
+    /// Larger k trades later decisions (less time for the robot) for fewer wrong ones at
+    /// the edges.
+    pub edge_sigma_k: f64,
+    /// Largest tilt from the vertical (rad) of a target: a track whose mean lean (the
+    /// associated hypotheses' triangulated tips) over its height says more is not
+    /// harvested (a leaning spear is not cut straight). π/2 or more: off.
+    pub max_tilt_rad: f64,
 }
 
 impl Default for DecisionConfig {
     fn default() -> Self {
-        Self { min_height_m: 0.20, max_height_m: 0.25, cut_height_m: 0.02, decide_on_exit: false }
+        Self {
+            min_height_m: 0.20,
+            max_height_m: 0.25,
+            cut_height_m: 0.02,
+            decide_on_exit: false,
+            edge_sigma_k: 0.0,
+            max_tilt_rad: std::f64::consts::FRAC_PI_2,
+        }
     }
 }
 
@@ -363,7 +409,7 @@ impl PipelineConfig {
         use Bound::{AboveTo, Closed};
         let (p, g, h, f, t, d) = (&self.probability, &self.ground, &self.hypotheses, &self.flow, &self.tracking, &self.decision);
         let n = |v: usize| v as f64;
-        let checks: [(&str, f64, Bound); 46] = [
+        let checks: [(&str, f64, Bound); 50] = [
             ("probability.gamma", p.gamma, AboveTo(0.0, 10.0)),
             ("probability.principal_axis", n(p.principal_axis), Closed(0.0, 2.0)),
             ("probability.pca_sample_stride_px", n(p.pca_sample_stride_px), Closed(1.0, 256.0)),
@@ -397,6 +443,10 @@ impl PipelineConfig {
             ("hypotheses.max_unrefined_triangle_side_m", h.max_unrefined_triangle_side_m, AboveTo(0.0, 1.0)),
             ("hypotheses.base_refine_iterations", n(h.base_refine_iterations), Closed(0.0, 100.0)),
             ("hypotheses.base_refine_min_px", n(h.base_refine_min_px), Closed(0.0, 1e6)),
+            ("hypotheses.toe_end_threshold", h.toe_end_threshold, Closed(0.0, 1.0)),
+            ("hypotheses.toe_end_halfwidth_m", h.toe_end_halfwidth_m, Closed(0.0, 0.05)),
+            ("hypotheses.toe_end_max_gap_m", h.toe_end_max_gap_m, Closed(0.0, 0.05)),
+            ("hypotheses.toe_end_max_m", h.toe_end_max_m, Closed(0.0, 1.0)),
             ("flow.m_per_px", f.m_per_px, Closed(5e-4, 0.02)),
             ("flow.grid_cols", n(f.grid_cols), Closed(1.0, 100.0)),
             ("flow.grid_rows", n(f.grid_rows), Closed(1.0, 100.0)),
@@ -419,6 +469,8 @@ impl PipelineConfig {
         for (key, value, bound) in [
             ("decision.max_height_m", d.max_height_m, AboveTo(d.min_height_m, 1.0)),
             ("decision.cut_height_m", d.cut_height_m, AboveTo(0.0, 0.2)),
+            ("decision.edge_sigma_k", d.edge_sigma_k, Closed(0.0, 10.0)),
+            ("decision.max_tilt_rad", d.max_tilt_rad, AboveTo(0.0, 4.0)),
         ] {
             if !bound.holds(value) {
                 return Err(ConfigError { key: key.into(), value: value.to_string(), reason: bound.describe() });

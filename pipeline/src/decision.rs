@@ -4,7 +4,11 @@
 //! harvest window (default 0.20 m < l < 0.25 m) becomes a harvest target, once per
 //! track; the cut point is 2 cm above the ground plane at the track's (x, y). With
 //! `decide_on_exit` the decision waits until the track leaves the region of interest,
-//! so that it uses every detection of the pass.
+//! so that it uses every detection of the pass. With `edge_sigma_k` > 0 a track whose
+//! height interval l ± k σ_l straddles a window edge waits while in view (the estimate
+//! improves with each detection) and is decided on its point estimate when it leaves;
+//! with `max_tilt_rad` below π/2, a track leaning more (its hypotheses' triangulated
+//! tips) is not a target.
 
 use crate::config::DecisionConfig;
 use crate::tracking::Tracker;
@@ -35,11 +39,18 @@ pub fn in_harvest_window(height_m: f64, cfg: &DecisionConfig) -> bool {
     height_m > cfg.min_height_m && height_m < cfg.max_height_m
 }
 
+/// Whether `height_m` lies inside the window by at least `margin_m` on both sides.
+#[must_use]
+pub fn in_harvest_window_by(height_m: f64, margin_m: f64, cfg: &DecisionConfig) -> bool {
+    height_m - margin_m > cfg.min_height_m && height_m + margin_m < cfg.max_height_m
+}
+
 /// Marks new harvest targets among the tracker's tracks (each track at most once).
 pub fn decide(tracker: &mut Tracker, frame: u64, t_s: f64, cfg: &DecisionConfig) -> Vec<HarvestTarget> {
     let mut out = Vec::new();
     for t in &mut tracker.tracks {
-        if !t.valid || t.targeted {
+        // A track of position-only detections has no height to decide on.
+        if !t.valid || t.targeted || t.height_updates == 0 {
             continue;
         }
         if cfg.decide_on_exit && t.in_view {
@@ -47,6 +58,13 @@ pub fn decide(tracker: &mut Tracker, frame: u64, t_s: f64, cfg: &DecisionConfig)
         }
         let h = t.height_m();
         if !in_harvest_window(h, cfg) {
+            continue;
+        }
+        let margin = cfg.edge_sigma_k * t.height_sigma_m();
+        if t.in_view && !in_harvest_window_by(h, margin, cfg) {
+            continue;
+        }
+        if cfg.max_tilt_rad < std::f64::consts::FRAC_PI_2 && t.tilt_rad().is_some_and(|a| a > cfg.max_tilt_rad) {
             continue;
         }
         let p = t.position_m();

@@ -77,12 +77,17 @@ pub fn predict(est: &StateAndCovariance<f64, U3>, motion: &GroundMotion, height_
     p
 }
 
-/// The measurement covariance R = blockdiag(Sigma_h, Sigma_l) of a hypothesis.
+/// The height variance (m^2) a position-only hypothesis is given: its height carries no
+/// information (the update's gain on the height is ~1e-9).
+pub const UNMEASURED_HEIGHT_VARIANCE_M2: f64 = 1.0e4;
+
+/// The measurement covariance R = blockdiag(Sigma_h, Sigma_l) of a hypothesis
+/// ([`UNMEASURED_HEIGHT_VARIANCE_M2`] for Sigma_l of a position-only one).
 #[must_use]
 pub fn measurement_covariance(h: &Hypothesis) -> Matrix3<f64> {
     let mut r = Matrix3::zeros();
     r.fixed_view_mut::<2, 2>(0, 0).copy_from(&h.covariance_m2);
-    r[(2, 2)] = h.height_variance_m2;
+    r[(2, 2)] = if h.height_measured { h.height_variance_m2 } else { UNMEASURED_HEIGHT_VARIANCE_M2 };
     r
 }
 
@@ -116,6 +121,24 @@ pub struct Track {
     pub targeted: bool,
     /// Whether the predicted position is inside the region of interest.
     pub in_view: bool,
+    /// Associated detections that measured the height (all but position-only ones).
+    pub height_updates: u32,
+    /// Sum of the associated hypotheses' leans (triangulated tip minus base, x and y,
+    /// m; leans longer than [`MAX_LEAN_M`] left out) and their count.
+    pub lean_sum_m: (Vector2<f64>, u32),
+}
+
+/// Longest horizontal reach of a triangulated tip from its base taken as a lean, m: a
+/// tip farther off is a mis-triangulation.
+pub const MAX_LEAN_M: f64 = 0.15;
+
+/// The lean (tip minus base, x and y, m) of a hypothesis, if its tip was triangulated
+/// within [`MAX_LEAN_M`] of its base.
+#[must_use]
+pub fn lean_of(h: &Hypothesis) -> Option<Vector2<f64>> {
+    let tip = h.tip_m?;
+    let lean = Vector2::new(tip.x - h.mean_m.x, tip.y - h.mean_m.y);
+    (lean.iter().all(|v| v.is_finite()) && lean.norm() < MAX_LEAN_M).then_some(lean)
 }
 
 impl Track {
@@ -130,6 +153,25 @@ impl Track {
     #[must_use]
     pub fn height_m(&self) -> f64 {
         self.estimate.state()[2]
+    }
+
+    /// Mean lean of the associated hypotheses (tip minus base, m), if any had one.
+    #[must_use]
+    pub fn lean_m(&self) -> Option<Vector2<f64>> {
+        let (sum, n) = self.lean_sum_m;
+        (n > 0).then(|| sum / f64::from(n))
+    }
+
+    /// Tilt from the vertical (rad) of the mean lean over the estimated height, if known.
+    #[must_use]
+    pub fn tilt_rad(&self) -> Option<f64> {
+        self.lean_m().map(|l| l.norm().atan2(self.height_m().max(0.0)))
+    }
+
+    /// Standard deviation of the height estimate (m).
+    #[must_use]
+    pub fn height_sigma_m(&self) -> f64 {
+        self.estimate.covariance()[(2, 2)].max(0.0).sqrt()
     }
 
     /// Largest standard deviation of the position (m).
@@ -210,12 +252,18 @@ impl Tracker {
             track_used[ti] = true;
             hyp_used[hi] = true;
             let h = &hypotheses[hi];
-            let z = Vector3::new(h.mean_m.x, h.mean_m.y, h.height_m);
             let t = &mut self.tracks[ti];
+            // A position-only detection leaves the height where it is.
+            let z = Vector3::new(h.mean_m.x, h.mean_m.y, if h.height_measured { h.height_m } else { t.height_m() });
+            t.height_updates += u32::from(h.height_measured);
             t.estimate = update(&t.estimate, &z, &measurement_covariance(h))
                 .map_err(|e| TrackingError::Update { track_id: t.id, message: e.to_string() })?;
             t.length += 1;
             t.misses = 0;
+            if let Some(l) = lean_of(h) {
+                t.lean_sum_m.0 += l;
+                t.lean_sum_m.1 += 1;
+            }
             t.valid |= t.length >= cfg.min_track_length;
             t.in_view = grid.contains(&t.position_m());
             diag.associations.push((t.id, hi, d2));
@@ -226,7 +274,8 @@ impl Tracker {
             }
             let id = self.next_id.max(1);
             self.next_id = id + 1;
-            let est = StateAndCovariance::new(Vector3::new(h.mean_m.x, h.mean_m.y, h.height_m), measurement_covariance(h));
+            let height = if h.height_measured { h.height_m } else { 0.0 };
+            let est = StateAndCovariance::new(Vector3::new(h.mean_m.x, h.mean_m.y, height), measurement_covariance(h));
             self.tracks.push(Track {
                 id,
                 estimate: est,
@@ -235,6 +284,8 @@ impl Tracker {
                 valid: cfg.min_track_length <= 1,
                 targeted: false,
                 in_view: true,
+                height_updates: u32::from(h.height_measured),
+                lean_sum_m: lean_of(h).map_or((Vector2::zeros(), 0), |l| (l, 1)),
             });
             diag.created.push(id);
         }

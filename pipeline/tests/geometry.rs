@@ -219,3 +219,69 @@ fn near_base_refit_finds_the_base_of_bent_toes() {
     assert!(whole > 0.002, "whole-toe lines {whole} m off");
     assert!(refit < 0.001, "refit {refit} m off (whole-toe {whole} m)");
 }
+
+/// Draws the part of a vertical segment's ideal toe (as [`draw_toe`]) between the images
+/// of heights `from_m` and `to_m`, at probability `value`.
+#[allow(clippy::too_many_arguments)]
+fn draw_toe_part(
+    img: &mut GrayImage,
+    grid: &GroundGrid,
+    cam: &CameraGeometry,
+    base: Vector2<f64>,
+    (from_m, to_m): (f64, f64),
+    width_m: f64,
+    value: u8,
+) {
+    let u = (base - cam.foot_m).normalize();
+    let n = Vector2::new(-u.y, u.x);
+    let d = (base - cam.foot_m).norm();
+    let (l0, l1) = (toe_from_height(from_m, d, cam.height_m).unwrap(), toe_from_height(to_m, d, cam.height_m).unwrap());
+    for row in 0..grid.height_px {
+        for col in 0..grid.width_px {
+            let p = grid.ground_from_pixel(f64::from(col) + 0.5, f64::from(row) + 0.5) - base;
+            let (s, t) = (p.dot(&u), p.dot(&n));
+            if s >= l0 && s <= l1 && t.abs() <= width_m / 2.0 {
+                img.put_pixel(col, row, Luma([value]));
+            }
+        }
+    }
+}
+
+/// A spear whose top 60 mm (a purple head) scores 0.2, below the 0.3 blob threshold: the
+/// thresholded toe ends at the image of 0.18 m, the hysteresis at 0.1 follows it to the
+/// tip's image (0.24 m), and a gap wider than `toe_end_max_gap_m` stops it there.
+#[test]
+fn the_toe_end_hysteresis_follows_a_dim_head_to_the_tip() {
+    let calib = Calibration::nominal(2048, 1536).unwrap();
+    let cams: Vec<CameraGeometry> = calib.cameras.iter().map(|c| CameraGeometry { foot_m: c.foot_m(), height_m: c.centre_m().z }).collect();
+    let grid = GroundGrid::new(&GroundConfig::default()).unwrap();
+    let base = Vector2::new(0.45, 0.02);
+    let draw = |head_from_m: f64| -> Vec<GrayImage> {
+        cams.iter()
+            .map(|cam| {
+                let mut img = GrayImage::new(grid.width_px, grid.height_px);
+                draw_toe_part(&mut img, &grid, cam, base, (0.0, 0.18), 0.012, 255);
+                draw_toe_part(&mut img, &grid, cam, base, (head_from_m, 0.24), 0.008, 51);
+                img
+            })
+            .collect()
+    };
+    let height = |ground: &[GrayImage], cfg: &HypothesisConfig| {
+        let out = find_hypotheses(ground, &cams, &grid, cfg).unwrap();
+        let h: Vec<_> = out.accepted().collect();
+        assert_eq!(h.len(), 1, "{:?}", out.hypotheses.iter().map(|h| h.rejection).collect::<Vec<_>>());
+        assert!((h[0].mean_m - base).norm() < 1e-3);
+        h[0].height_m
+    };
+    let dim_head = draw(0.18);
+    let off = HypothesisConfig::default();
+    assert!(off.toe_end_threshold >= off.probability_threshold, "off by default");
+    let thresholded = height(&dim_head, &off);
+    assert!((thresholded - 0.18).abs() < 0.003, "{thresholded}");
+    let on = HypothesisConfig { toe_end_threshold: 0.1, ..HypothesisConfig::default() };
+    let followed = height(&dim_head, &on);
+    assert!((followed - 0.24).abs() < 0.003, "{followed}");
+    // A 20 mm gap in height (about 30 mm of toe) before the head: not bridged.
+    let gapped = height(&draw(0.20), &on);
+    assert!((gapped - 0.18).abs() < 0.003, "{gapped}");
+}

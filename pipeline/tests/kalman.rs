@@ -19,6 +19,7 @@ fn hyp(x: f64, y: f64, h: f64, var_xy: f64, var_h: f64) -> Hypothesis {
         heights_m: [h; 3],
         height_m: h,
         height_variance_m2: var_h,
+        height_measured: true,
         t: 0.0,
         tip_m: None,
         rejection: None,
@@ -104,4 +105,65 @@ fn valid_tracks_are_predicted_forward_after_leaving_the_view() {
         let expect = 0.234 - 0.033 * f64::from(k + 1);
         assert!((t.position_m().x - expect).abs() < 1e-3, "{} vs {expect}", t.position_m().x);
     }
+}
+
+/// Position-only detections move the position and leave the height; a track of them
+/// alone is valid but never decided; one measured detection gives it its height.
+#[test]
+fn position_only_detections_leave_the_height_and_a_track_needs_one_that_measures_it() {
+    use pipeline::config::DecisionConfig;
+    use pipeline::decision::decide;
+    let grid = GroundGrid::new(&GroundConfig::default()).unwrap();
+    let cfg = TrackingConfig::default();
+    let mut tr = Tracker::new();
+    let still = motion(0.0, 0.0, 1e-8);
+    let blind = |x: f64| Hypothesis { height_measured: false, height_m: 0.5, ..hyp(x, 0.0, 0.5, 4e-6, 1e-5) };
+    for (k, x) in [0.5, 0.501, 0.502].into_iter().enumerate() {
+        tr.step(&[blind(x)], &still, &grid, &cfg).unwrap();
+        assert_eq!(tr.tracks.len(), 1);
+        assert_eq!(tr.tracks[0].length, k as u32 + 1);
+    }
+    let t = &tr.tracks[0];
+    assert!(t.valid && t.height_updates == 0);
+    assert!((t.position_m().x - 0.501).abs() < 1e-3, "the position follows: {}", t.position_m().x);
+    assert!(t.height_m().abs() < 1e-6, "no height from position-only detections: {}", t.height_m());
+    let window = DecisionConfig::default();
+    assert!(decide(&mut tr, 3, 0.1, &window).is_empty());
+    tr.step(&[hyp(0.502, 0.0, 0.22, 4e-6, 1e-5)], &still, &grid, &cfg).unwrap();
+    assert_eq!(tr.tracks[0].height_updates, 1);
+    assert!((tr.tracks[0].height_m() - 0.22).abs() < 1e-6, "one measurement sets the height: {}", tr.tracks[0].height_m());
+    assert_eq!(decide(&mut tr, 4, 0.13, &window).len(), 1);
+}
+
+/// The decision with the height's uncertainty: a track 3 mm inside the upper edge with
+/// σ_l = 3 mm waits at k = 2 while in view and is decided on leaving it; at k = 0 it is
+/// decided at once. A track leaning 30 degrees is not a target at a 20-degree limit.
+#[test]
+fn edge_tracks_wait_for_certainty_and_leaning_tracks_are_not_targets() {
+    use pipeline::config::DecisionConfig;
+    use pipeline::decision::decide;
+    let grid = GroundGrid::new(&GroundConfig::default()).unwrap();
+    let cfg = TrackingConfig { min_track_length: 1, ..TrackingConfig::default() };
+    let still = motion(0.0, 0.0, 1e-8);
+    let edge = hyp(0.5, 0.0, 0.247, 4e-6, 9e-6);
+    let mut thesis = Tracker::new();
+    thesis.step(std::slice::from_ref(&edge), &still, &grid, &cfg).unwrap();
+    assert_eq!(decide(&mut thesis, 0, 0.0, &DecisionConfig::default()).len(), 1);
+    let careful = DecisionConfig { edge_sigma_k: 2.0, ..DecisionConfig::default() };
+    let mut tr = Tracker::new();
+    tr.step(&[edge], &still, &grid, &cfg).unwrap();
+    assert!((tr.tracks[0].height_sigma_m() - 3e-3).abs() < 1e-4);
+    assert!(decide(&mut tr, 0, 0.0, &careful).is_empty(), "straddles the edge at 2 sigma");
+    // Out of view behind the region: decided on the point estimate.
+    tr.step(&[], &motion(-0.3, 0.0, 1e-8), &grid, &cfg).unwrap();
+    assert!(!tr.tracks[0].in_view);
+    assert_eq!(decide(&mut tr, 1, 0.03, &careful).len(), 1);
+    // Lean: tip 0.127 m aside at 0.22 m height is 30 degrees.
+    let leaning = Hypothesis { tip_m: Some(Vector3::new(0.627, 0.0, 0.22)), ..hyp(0.5, 0.0, 0.22, 4e-6, 1e-5) };
+    let mut tr = Tracker::new();
+    tr.step(&[leaning], &still, &grid, &cfg).unwrap();
+    assert!((tr.tracks[0].tilt_rad().unwrap().to_degrees() - 30.0).abs() < 0.1);
+    let upright = DecisionConfig { max_tilt_rad: 20f64.to_radians(), ..DecisionConfig::default() };
+    assert!(decide(&mut tr, 0, 0.0, &upright).is_empty());
+    assert_eq!(decide(&mut tr, 0, 0.0, &DecisionConfig::default()).len(), 1);
 }

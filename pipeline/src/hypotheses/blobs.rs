@@ -439,6 +439,55 @@ fn measure_blob(
     })
 }
 
+/// How far (m) a blob's toe goes on beyond its far end on the camera's probability
+/// ground image `ground`, and whether it runs into the grid's border: the hysteresis of
+/// `toe_end_threshold` (see [`HypothesisConfig::toe_end_threshold`]). Steps of one grid
+/// pixel along the blob's line from its far end; a step is on when a pixel of the
+/// corridor across the line (half width `toe_end_halfwidth_m`) is at least the
+/// threshold; the walk stops after a run of off steps longer than `toe_end_max_gap_m`,
+/// or at `toe_end_max_m`. `(0, false)` when the hysteresis is off (its threshold at or
+/// above `probability_threshold`).
+///
+/// Hand-written: a 1-D walk along one line per blob; imageproc's hysteresis is Canny's
+/// (gradient magnitudes over the whole image), not a line's continuation.
+#[must_use]
+pub fn toe_end_extension(blob: &Blob, ground: &GrayImage, grid: &GroundGrid, cfg: &HypothesisConfig) -> (f64, bool) {
+    if cfg.toe_end_threshold >= cfg.probability_threshold {
+        return (0.0, false);
+    }
+    let on = (cfg.toe_end_threshold * 255.0).ceil().clamp(0.0, 255.0) as u8;
+    let res = grid.m_per_px;
+    let d = blob.direction;
+    let n = Vector2::new(-d.y, d.x);
+    let end = blob.centroid_m + d * blob.extent_m.1;
+    let across = (cfg.toe_end_halfwidth_m / res).round() as i32;
+    let steps = (cfg.toe_end_max_m / res).round() as i32;
+    let max_gap = (cfg.toe_end_max_gap_m / res).round() as i32;
+    let (mut last_on, mut gap) = (0, 0);
+    for k in 1..=steps {
+        let mut hit = false;
+        for t in -across..=across {
+            let q = end + d * (f64::from(k) * res) + n * (f64::from(t) * res);
+            let (c, r) = grid.pixel_from_ground(&q);
+            if c < 0.0 || r < 0.0 || c >= f64::from(ground.width()) || r >= f64::from(ground.height()) {
+                // The toe reaches the border while it is still on: its end is not seen.
+                return (f64::from(last_on) * res, gap == 0);
+            }
+            hit |= ground.get_pixel(c as u32, r as u32).0[0] >= on;
+        }
+        if hit {
+            last_on = k;
+            gap = 0;
+        } else {
+            gap += 1;
+            if gap > max_gap {
+                break;
+            }
+        }
+    }
+    (f64::from(last_on) * res, false)
+}
+
 /// Direction (image angle, rad) of the toes of a camera at the region's centre: the
 /// orientation of its line structuring element.
 #[must_use]

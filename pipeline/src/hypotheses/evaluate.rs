@@ -110,10 +110,22 @@ pub(super) fn evaluate(
     let height_variance_m2 = var_h / nm + cfg.min_height_variance_m2.max(0.0) * 3.0 / nm;
     let t = ((l_bar - cfg.typical_toe_length_m) / (cfg.toe_length_sigma_m.max(1e-9) / nm.sqrt())).abs();
     let on_blob = on_any_mask(&out.masks, grid, &mean_m);
+    let height_measured = measured.len() >= cfg.min_height_toes.clamp(1, 3);
     let rejection = if !oriented {
         Some(Rejection::Orientation)
-    } else if measured.len() < cfg.min_height_toes.clamp(1, 3) {
-        Some(Rejection::Truncated)
+    } else if !height_measured {
+        // Position only: the tests that need no toe.
+        if !cfg.accept_position_only {
+            Some(Rejection::Truncated)
+        } else if mean_score >= cfg.max_mean_score {
+            Some(Rejection::Score)
+        } else if !on_blob {
+            Some(Rejection::NotOnBlob)
+        } else if covariance_m2.norm() >= cfg.max_covariance_norm_m2 {
+            Some(Rejection::Covariance)
+        } else {
+            None
+        }
     } else if tip.map_or_else(
         || measured.iter().any(|m| (m.1 - height_m).abs() > cfg.max_height_spread_m),
         |(_, residual)| residual > cfg.max_height_spread_m,
@@ -140,6 +152,7 @@ pub(super) fn evaluate(
         heights_m,
         height_m,
         height_variance_m2,
+        height_measured,
         t,
         tip_m: tip.map(|(p, _)| p),
         rejection,

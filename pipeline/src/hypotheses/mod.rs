@@ -15,6 +15,8 @@
 //!   h_i = l_i z_i / (d_i + l_i)
 //!   (the geometry eq. 4.4 garbles; docs/design.md §5.2), height = mean h_i;
 //! - accepted when mean S < max, t < max, mu_h on a blob pixel and ||Sigma_h||_F < max;
+//!   added here: a toe's far end found with a hysteresis threshold
+//!   ([`toe_end_extension`]: a purple head scores below the blob threshold);
 //!   added here: at least `min_height_toes` untruncated toes whose heights agree within
 //!   `max_height_spread_m`.
 //!
@@ -33,7 +35,7 @@ mod blobs;
 mod evaluate;
 mod geometry;
 
-pub use blobs::{LineElement, components_8, extract_blobs, line_mask, threshold_and_close, toe_angle_px};
+pub use blobs::{LineElement, components_8, extract_blobs, line_mask, threshold_and_close, toe_angle_px, toe_end_extension};
 pub use evaluate::refine_base;
 pub use geometry::{height_from_toe, intersect_lines, steiner_matrix, tls_line, toe_from_height, triangulate_tip};
 
@@ -122,6 +124,9 @@ pub struct Hypothesis {
     pub height_m: f64,
     /// Variance of the height estimate Sigma_l, m^2.
     pub height_variance_m2: f64,
+    /// Whether its toes gave a height (false: accepted for its position only, see
+    /// `HypothesisConfig::accept_position_only`; `height_m` is then meaningless).
+    pub height_measured: bool,
     /// The t statistic of the toe-length test.
     pub t: f64,
     /// The tip triangulated from the toes' far ends (`triangulate_tip`), rig ground
@@ -211,7 +216,12 @@ fn blobs_of_cameras(
         .map(|i| {
             let mask = line_mask(cfg.closing_length_px, toe_angle_px(&cameras[i], grid));
             let closed = threshold_and_close(&ground[i], cfg.probability_threshold, &mask);
-            let blobs = extract_blobs(&closed, i, &cameras[i], grid, cfg)?;
+            let mut blobs = extract_blobs(&closed, i, &cameras[i], grid, cfg)?;
+            for b in &mut blobs {
+                let (more_m, at_border) = toe_end_extension(b, &ground[i], grid, cfg);
+                b.extent_m.1 += more_m;
+                b.truncated |= at_border;
+            }
             Ok((closed, blobs))
         })
         .collect();
