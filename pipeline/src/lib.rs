@@ -62,4 +62,4 @@ pub mod tracking;
 pub use calib::{CalibError, Calibration, Camera};
 pub use config::PipelineConfig;
 pub use decision::HarvestTarget;
-pub use pipeline::{Pipeline, PipelineError, StageTimings, StepOutput, TrackReport};
+pub use pipeline::{GroundReplay, GroundStep, Pipeline, PipelineError, StageTimings, StepOutput, TrackReport};

@@ -303,15 +303,9 @@ impl Pipeline {
         timings.flow_ms = flow_ms;
         let _ = ms(t);
 
-        // Stage 4b: tracking.
-        let t = Instant::now();
-        let diag = self.tracker.step(&hyp.hypotheses, &motion, &self.grid, &self.config.tracking)?;
-        timings.tracking_ms = ms(t);
-
-        // Stage 5: decision.
-        let t = Instant::now();
-        let new_targets = decide(&mut self.tracker, self.frame, t_s, &self.config.decision);
-        timings.decision_ms = ms(t);
+        // Stages 4b and 5: tracking and the decision.
+        let (associations, new_targets) =
+            track_and_decide(&mut self.tracker, &hyp, &motion, &self.grid, &self.config, (self.frame, t_s), &mut timings)?;
 
         if motion.measured {
             self.last_motion_m = motion.displacement_m;
@@ -322,18 +316,14 @@ impl Pipeline {
         self.frame += 1;
         let tracks = self.tracker.tracks.iter().map(TrackReport::of).collect();
         timings.total_ms = ms(t_all);
-        Ok(StepOutput {
-            frame,
-            t_s,
-            hypotheses: hyp,
-            motion,
-            tracks,
-            new_targets,
-            associations: diag.associations,
-            timings,
-            ground,
-            colour_models: models,
-        })
+        Ok(StepOutput { frame, t_s, hypotheses: hyp, motion, tracks, new_targets, associations, timings, ground, colour_models: models })
+    }
+
+    /// Each camera's ground foot point and height, as stage 3 uses them (they follow
+    /// [`Pipeline::set_calibration`]).
+    #[must_use]
+    pub fn geometry(&self) -> &[CameraGeometry] {
+        &self.geometry
     }
 
     /// The checks of [`Pipeline::step`]'s inputs: a finite time after the previous step's,
@@ -443,5 +433,122 @@ impl Pipeline {
                 (m, ms(t))
             },
         )
+    }
+}
+
+/// A step's associations (as [`crate::tracking::TrackingDiagnostics::associations`]) and its new targets.
+type TrackedAndDecided = (Vec<(u64, usize, f64)>, Vec<HarvestTarget>);
+
+/// Stages 4b and 5 of a step (shared by [`Pipeline::step`] and [`GroundReplay::step`]):
+/// the tracker's step on the hypotheses and U_k, then the decision at (frame, t_s); the
+/// associations and the new targets, with both stages' wall times put in `timings`.
+fn track_and_decide(
+    tracker: &mut Tracker,
+    hyp: &HypothesisOutput,
+    motion: &GroundMotion,
+    grid: &GroundGrid,
+    config: &PipelineConfig,
+    (frame, t_s): (u64, f64),
+    timings: &mut StageTimings,
+) -> Result<TrackedAndDecided, PipelineError> {
+    let t = Instant::now();
+    let diag = tracker.step(&hyp.hypotheses, motion, grid, &config.tracking)?;
+    timings.tracking_ms = ms(t);
+    let t = Instant::now();
+    let new_targets = decide(tracker, frame, t_s, &config.decision);
+    timings.decision_ms = ms(t);
+    Ok((diag.associations, new_targets))
+}
+
+/// What stages 3–5 take of a timestep, as stages 1, 2 and 4a made it: the per-camera
+/// probability ground images, the ground motion U_k and the cameras' geometry. A run's
+/// steps kept this way ([`StepOutput::ground`], [`StepOutput::motion`],
+/// [`Pipeline::geometry`]) can be run again through [`GroundReplay`] with other
+/// thresholds of those stages, without the images.
+#[derive(Debug, Clone)]
+pub struct GroundStep {
+    /// Time stamp, s.
+    pub t_s: f64,
+    /// Per-camera probability ground images (the grid's size).
+    pub ground: Vec<GrayImage>,
+    /// U_k from the previous step to this one.
+    pub motion: GroundMotion,
+    /// Each camera's ground foot point and height at this step.
+    pub geometry: Vec<CameraGeometry>,
+}
+
+/// Stages 3 (hypotheses), 4b (tracking) and 5 (decision) over [`GroundStep`]s: the same
+/// computation as [`Pipeline::step`] from the ground images on, so that a run's steps
+/// replayed with the run's own configuration give its tracks and targets exactly, and
+/// with other `hypotheses`, `tracking` or `decision` thresholds give what the pipeline
+/// would have done with them (the `probability`, `ground` and `flow` sections act before
+/// the ground images and are not replayed: the grid must be the one the steps were made
+/// on).
+#[derive(Debug, Clone)]
+pub struct GroundReplay {
+    config: PipelineConfig,
+    grid: GroundGrid,
+    tracker: Tracker,
+    prev_t_s: Option<f64>,
+    frame: u64,
+}
+
+impl GroundReplay {
+    /// A replay with `config` (validated; its `ground` section gives the grid).
+    ///
+    /// # Errors
+    /// [`PipelineError::Config`], [`PipelineError::Ground`].
+    pub fn new(config: PipelineConfig) -> Result<Self, PipelineError> {
+        config.validate()?;
+        let grid = GroundGrid::new(&config.ground)?;
+        Ok(Self { config, grid, tracker: Tracker::new(), prev_t_s: None, frame: 0 })
+    }
+
+    /// The ground grid.
+    #[must_use]
+    pub fn grid(&self) -> &GroundGrid {
+        &self.grid
+    }
+
+    /// The configuration.
+    #[must_use]
+    pub fn config(&self) -> &PipelineConfig {
+        &self.config
+    }
+
+    /// One step; the output's `colour_models` is empty and its stage 1, 2 and 4a
+    /// timings are zero (those stages are not run).
+    ///
+    /// # Errors
+    /// [`PipelineError::Time`] (not after the previous step), [`PipelineError::Hypotheses`]
+    /// (not three images of the grid's size or three cameras), [`PipelineError::Tracking`].
+    pub fn step(&mut self, input: &GroundStep) -> Result<StepOutput, PipelineError> {
+        let t_all = Instant::now();
+        let t_s = input.t_s;
+        if !t_s.is_finite() || self.prev_t_s.is_some_and(|p| t_s <= p) {
+            return Err(PipelineError::Time { t_s, prev_s: self.prev_t_s.unwrap_or(f64::NAN) });
+        }
+        let mut timings = StageTimings::default();
+        let t = Instant::now();
+        let hyp = find_hypotheses(&input.ground, &input.geometry, &self.grid, &self.config.hypotheses)?;
+        timings.hypotheses_ms = ms(t);
+        let (associations, new_targets) =
+            track_and_decide(&mut self.tracker, &hyp, &input.motion, &self.grid, &self.config, (self.frame, t_s), &mut timings)?;
+        self.prev_t_s = Some(t_s);
+        let frame = self.frame;
+        self.frame += 1;
+        timings.total_ms = ms(t_all);
+        Ok(StepOutput {
+            frame,
+            t_s,
+            hypotheses: hyp,
+            motion: input.motion,
+            tracks: self.tracker.tracks.iter().map(TrackReport::of).collect(),
+            new_targets,
+            associations,
+            timings,
+            ground: input.ground.clone(),
+            colour_models: Vec::new(),
+        })
     }
 }
