@@ -6,8 +6,8 @@
 //! harvestable spear whose base lies on the ground grid (the pipeline's region of
 //! interest): how many of the three cameras' probability ground images and closed masks
 //! are on at the base (within [`BASE_PROBE_RADIUS_M`]), how many cameras have a blob
-//! reaching the base (a blob pixel within [`BLOB_REACH_M`]), and whether a hypothesis, a
-//! track and a valid track lie within the match radius. A spear's *level* in a step is
+//! reaching the base (a blob pixel within [`BLOB_REACH_M`]), and whether an accepted
+//! hypothesis, a track and a valid track lie within the match radius. A spear's *level* in a step is
 //! the number of those stages passed in order; its best level over the run says where it
 //! got furthest, and the next stage is the one that lost it:
 //!
@@ -17,8 +17,8 @@
 //! | `probability` | on the grid, but in no step above the probability threshold at the base in all three cameras |
 //! | `closing` | above threshold in all three, but not on all three closed masks |
 //! | `blobs` | on all three masks, but some camera's blob at the base was dropped (area, eccentricity, bearing split) |
-//! | `hypotheses` | a blob at the base from each camera, but no triple's mean within the match radius (triangle limits, a merged line) |
-//! | `tracking` | a hypothesis, but no track within the match radius |
+//! | `hypotheses` | a blob at the base from each camera, but no accepted hypothesis' mean within the match radius (no triple there — triangle limits, a merged line —, or its triples rejected: `hypotheses_lost_by_rejection` says why) |
+//! | `tracking` | an accepted hypothesis, but no track within the match radius |
 //! | `track_validation` | a track, never valid |
 //! | `decision` | a valid track, but no target issued within the match radius (height outside the window, or never decided) |
 //! | `matching` | a target within the match radius, taken by a closer spear (one-to-one matching) |
@@ -71,6 +71,28 @@ pub const SITUATIONS: [&str; 6] = ["cluster", "window_edge", "tilted", "purple",
 /// The kinds of false target (module docs).
 pub const FALSE_KINDS: [&str; 4] = ["unharvestable", "duplicate", "offset", "phantom"];
 
+/// Why no accepted hypothesis stood at a spear's base in a step: the rejection of a
+/// hypothesis within the match radius ([`pipeline::hypotheses::Rejection`]), or
+/// `no_triple` when no triple of blobs made one there.
+pub const REJECTIONS: [&str; 9] =
+    ["no_triple", "score", "toe_length", "not_on_blob", "covariance", "orientation", "truncated", "height_spread", "suppressed"];
+
+/// The name in [`REJECTIONS`] of a rejection.
+#[must_use]
+pub fn rejection_name(r: pipeline::hypotheses::Rejection) -> &'static str {
+    use pipeline::hypotheses::Rejection as R;
+    match r {
+        R::Score => "score",
+        R::ToeLength => "toe_length",
+        R::NotOnBlob => "not_on_blob",
+        R::Covariance => "covariance",
+        R::Orientation => "orientation",
+        R::Truncated => "truncated",
+        R::HeightSpread => "height_spread",
+        R::Suppressed => "suppressed",
+    }
+}
+
 /// What one step showed of one spear.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize)]
 pub struct StepChecks {
@@ -82,7 +104,7 @@ pub struct StepChecks {
     pub mask_cameras: u8,
     /// Cameras with a blob reaching the base.
     pub blob_cameras: u8,
-    /// A hypothesis mean within the match radius.
+    /// An accepted hypothesis' mean within the match radius.
     pub hypothesis: bool,
     /// A track within the match radius.
     pub track: bool,
@@ -108,7 +130,7 @@ impl StepChecks {
 }
 
 /// The best of each check over the run, for one spear.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize)]
+#[derive(Debug, Clone, Default, PartialEq, Eq, Serialize)]
 pub struct SpearTrace {
     /// Steps with the base on the ground grid.
     pub steps_in_view: u32,
@@ -120,6 +142,22 @@ pub struct SpearTrace {
     pub mask_cameras: u8,
     /// Most cameras with a blob reaching the base in one step.
     pub blob_cameras: u8,
+    /// Steps with a blob of every camera at the base but no accepted hypothesis within
+    /// the match radius, by the rejections of the hypotheses there ([`REJECTIONS`]; a
+    /// step counts once per distinct reason).
+    pub hypothesis_rejections: BTreeMap<&'static str, u32>,
+}
+
+impl SpearTrace {
+    /// The reason in most steps of [`SpearTrace::hypothesis_rejections`] (ties: the
+    /// first in [`REJECTIONS`]), if any.
+    #[must_use]
+    pub fn main_rejection(&self) -> Option<&'static str> {
+        REJECTIONS.iter().copied().filter(|r| self.hypothesis_rejections.contains_key(r)).fold(None, |best, r| match best {
+            Some(b) if self.hypothesis_rejections[b] >= self.hypothesis_rejections[r] => Some(b),
+            _ => Some(r),
+        })
+    }
 }
 
 /// The per-step checks of every harvestable spear (kept in the closed loop's
@@ -174,12 +212,14 @@ impl StageTrace {
                     blob_cams[b.camera] = true;
                 }
             }
+            let near_base: Vec<&pipeline::hypotheses::Hypothesis> =
+                step.hypotheses.hypotheses.iter().filter(|hy| near([hy.mean_m.x, hy.mean_m.y], p, MATCH_RADIUS_M)).collect();
             let checks = StepChecks {
                 in_view,
                 probability_cameras: cameras_on(&step.ground, grid, p, BASE_PROBE_RADIUS_M, on),
                 mask_cameras: cameras_on(&step.hypotheses.masks, grid, p, BASE_PROBE_RADIUS_M, 1),
                 blob_cameras: blob_cams.iter().map(|&b| u8::from(b)).sum(),
-                hypothesis: step.hypotheses.hypotheses.iter().any(|hy| near([hy.mean_m.x, hy.mean_m.y], p, MATCH_RADIUS_M)),
+                hypothesis: near_base.iter().any(|hy| hy.accepted()),
                 track: step.tracks.iter().any(|t| near([t.state[0], t.state[1]], p, MATCH_RADIUS_M)),
                 valid_track: step.tracks.iter().any(|t| t.valid && near([t.state[0], t.state[1]], p, MATCH_RADIUS_M)),
             };
@@ -188,6 +228,17 @@ impl StageTrace {
             trace.probability_cameras = trace.probability_cameras.max(checks.probability_cameras);
             trace.mask_cameras = trace.mask_cameras.max(checks.mask_cameras);
             trace.blob_cameras = trace.blob_cameras.max(checks.blob_cameras);
+            if checks.level() == 4 {
+                let mut reasons: Vec<&'static str> = near_base.iter().filter_map(|hy| hy.rejection.map(rejection_name)).collect();
+                if reasons.is_empty() {
+                    reasons.push("no_triple");
+                }
+                reasons.sort_unstable();
+                reasons.dedup();
+                for r in reasons {
+                    *trace.hypothesis_rejections.entry(r).or_default() += 1;
+                }
+            }
         }
     }
 }
@@ -226,6 +277,9 @@ pub struct PerceptionFailures {
     pub missed_by_situation: BTreeMap<&'static str, usize>,
     /// False targets per kind (the counts add up to `targets - matched`).
     pub false_by_kind: BTreeMap<&'static str, usize>,
+    /// Spears lost at `hypotheses`, by the reason of most of their steps
+    /// ([`SpearTrace::main_rejection`]; every reason listed).
+    pub hypotheses_lost_by_rejection: BTreeMap<&'static str, usize>,
     /// Each missed spear.
     pub missed: Vec<MissedSpear>,
     /// Each false target.
@@ -280,7 +334,7 @@ pub fn analyse(
         if !s.harvestable || matched.get(i).is_some_and(Option::is_some) {
             continue;
         }
-        let t = trace.spears.get(&i).copied().unwrap_or_default();
+        let t = trace.spears.get(&i).cloned().unwrap_or_default();
         // Past a valid track: a target near (taken by another spear) or none.
         let level = if t.best_level >= 7 && targets.iter().any(|e| near(e.xy_m, base(i), MATCH_RADIUS_M)) { 8 } else { t.best_level };
         missed.push(MissedSpear {
@@ -319,7 +373,11 @@ pub fn analyse(
     for f in &false_targets {
         *false_by_kind.entry(f.kind).or_default() += 1;
     }
-    PerceptionFailures { missed_by_stage, missed_by_situation, false_by_kind, missed, false_targets }
+    let mut hypotheses_lost_by_rejection: BTreeMap<&'static str, usize> = REJECTIONS.into_iter().map(|s| (s, 0)).collect();
+    for m in missed.iter().filter(|m| m.lost_at == "hypotheses") {
+        *hypotheses_lost_by_rejection.entry(m.trace.main_rejection().unwrap_or("no_triple")).or_default() += 1;
+    }
+    PerceptionFailures { missed_by_stage, missed_by_situation, false_by_kind, hypotheses_lost_by_rejection, missed, false_targets }
 }
 
 #[cfg(test)]
@@ -372,12 +430,36 @@ mod tests {
         let (report, matched) = crate::perception_score::score("pipeline", &bed, &targets, &[], &[]);
         assert_eq!((report.matched, matched[h[0]]), (1, Some(0)));
         let mut trace = StageTrace::default();
-        trace
-            .spears
-            .insert(h[1], SpearTrace { steps_in_view: 10, best_level: 3, probability_cameras: 3, mask_cameras: 3, blob_cameras: 2 });
-        trace
-            .spears
-            .insert(h[2], SpearTrace { steps_in_view: 10, best_level: 7, probability_cameras: 3, mask_cameras: 3, blob_cameras: 3 });
+        trace.spears.insert(
+            h[1],
+            SpearTrace {
+                steps_in_view: 10,
+                best_level: 3,
+                probability_cameras: 3,
+                mask_cameras: 3,
+                blob_cameras: 2,
+                ..SpearTrace::default()
+            },
+        );
+        trace.spears.insert(
+            h[2],
+            SpearTrace {
+                steps_in_view: 10,
+                best_level: 7,
+                probability_cameras: 3,
+                mask_cameras: 3,
+                blob_cameras: 3,
+                ..SpearTrace::default()
+            },
+        );
+        // Lost at the hypotheses: rejected for its toes in 5 steps, its score in 3.
+        let rejected = SpearTrace {
+            steps_in_view: 10,
+            best_level: 4,
+            hypothesis_rejections: [("truncated", 5), ("score", 3)].into_iter().collect(),
+            ..SpearTrace::default()
+        };
+        trace.spears.insert(h[3], rejected);
         let f = analyse(&bed, &trace, &targets, &matched, (0.20, 0.25), &grid);
         // The counts add up to the scores'.
         assert_eq!(f.missed.len(), report.harvestable - report.matched);
@@ -387,8 +469,12 @@ mod tests {
         let lost = |i: usize| f.missed.iter().find(|m| m.spear == i).map(|m| m.lost_at);
         assert_eq!(lost(h[1]), Some("blobs"));
         assert_eq!(lost(h[2]), Some("decision"));
+        assert_eq!(lost(h[3]), Some("hypotheses"));
+        assert_eq!(f.hypotheses_lost_by_rejection["truncated"], 1);
+        assert_eq!(f.hypotheses_lost_by_rejection.values().sum::<usize>(), 1);
         // A spear never traced was never in view.
-        assert_eq!(lost(h[3]), Some("never_in_view"));
+        assert!(h.len() >= 5, "bed needs five isolated harvestable spears");
+        assert_eq!(lost(h[4]), Some("never_in_view"));
         let kind = |j: usize| f.false_targets.iter().find(|t| t.target == j).map(|t| t.kind);
         assert_eq!([kind(1), kind(2), kind(3), kind(4)], [Some("duplicate"), Some("unharvestable"), Some("offset"), Some("phantom")]);
         // A valid track with a target near that a closer spear took: lost at matching.

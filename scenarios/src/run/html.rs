@@ -138,6 +138,11 @@ fn perception(s: &mut String, r: &Report) {
             .collect();
         let lost = if lost.is_empty() { "–".to_owned() } else { lost.join(", ") };
         s.push_str(&row("missed spears lost at", esc(&lost)));
+        let why: Vec<String> =
+            f.hypotheses_lost_by_rejection.iter().filter(|(_, n)| **n > 0).map(|(k, n)| format!("{} {n}", k.replace('_', " "))).collect();
+        if !why.is_empty() {
+            s.push_str(&row("&nbsp;&nbsp;at the hypotheses, because", esc(&why.join(", "))));
+        }
         let kinds: Vec<String> = f.false_by_kind.iter().filter(|(_, n)| **n > 0).map(|(k, n)| format!("{k} {n}")).collect();
         let kinds = if kinds.is_empty() { "–".to_owned() } else { kinds.join(", ") };
         s.push_str(&row("false targets", esc(&kinds)));

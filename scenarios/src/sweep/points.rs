@@ -106,6 +106,9 @@ pub struct PooledPerception {
     /// False targets per kind, summed.
     #[serde(default)]
     pub false_by_kind: BTreeMap<String, usize>,
+    /// Spears lost at the hypotheses, by the main rejection there, summed.
+    #[serde(default)]
+    pub hypotheses_lost_by_rejection: BTreeMap<String, usize>,
 }
 
 /// Adds the counts of the object at `path` of `report` into `into`.
@@ -187,11 +190,13 @@ pub fn pool_point(key: String, params: serde_json::Map<String, Value>, runs_fail
     let mut losses = Losses::default();
     let (mut loc, mut height) = (Vec::new(), Vec::new());
     let mut spears = 0;
-    let (mut by_stage, mut by_situation, mut by_kind) = (BTreeMap::new(), BTreeMap::new(), BTreeMap::new());
+    let (mut by_stage, mut by_situation, mut by_kind, mut by_rejection) =
+        (BTreeMap::new(), BTreeMap::new(), BTreeMap::new(), BTreeMap::new());
     for r in reports {
         add_counts(r, "perception.failures.missed_by_stage", &mut by_stage);
         add_counts(r, "perception.failures.missed_by_situation", &mut by_situation);
         add_counts(r, "perception.failures.false_by_kind", &mut by_kind);
+        add_counts(r, "perception.failures.hypotheses_lost_by_rejection", &mut by_rejection);
         spears += count(r, "spears.total");
         s.harvestable += count(r, "spears.harvestable");
         s.harvested += count(r, "harvest.harvested");
@@ -243,6 +248,7 @@ pub fn pool_point(key: String, params: serde_json::Map<String, Value>, runs_fail
         missed_by_stage: by_stage,
         missed_by_situation: by_situation,
         false_by_kind: by_kind,
+        hypotheses_lost_by_rejection: by_rejection,
     };
     let economic_bar_cleared = harvest.success_rate > sim::outcome::BAR_SUCCESS
         && harvest.collateral_damage_rate <= sim::outcome::BAR_COLLATERAL
