@@ -13,6 +13,7 @@ pub mod render;
 pub mod run;
 pub mod shard;
 pub mod sweep;
+pub mod tune;
 
 /// The command line.
 #[derive(Parser)]
@@ -53,6 +54,10 @@ pub enum Command {
     /// point with every seed): DIR/runs.jsonl (resumable), DIR/summary.csv, plots,
     /// Pareto fronts and DIR/report.html; exits non-zero when a run fails a gate.
     Sweep(sweep::SweepArgs),
+    /// Search the perception's thresholds (pipeline.hypotheses/tracking/decision keys) on
+    /// one set of seeds and report the chosen setting on a disjoint set: DIR/tune.json,
+    /// DIR/tuned.toml (the chosen configuration), DIR/tune.md and a recall-precision plot.
+    Tune(tune::TuneArgs),
     /// Join the output folders of sweep shards into OUT (runs.jsonl, summary, plots,
     /// report); exits non-zero when a run fails a gate.
     SweepMerge(sweep::SweepMergeArgs),
@@ -71,6 +76,7 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Dataset(a) => dataset::run(&a),
         Command::Sweep(a) => sweep::run(&a),
         Command::SweepMerge(a) => sweep::merge(&a),
+        Command::Tune(a) => tune::run(&a),
         Command::Bench(c) => bench::run(c),
     }
 }

@@ -75,6 +75,27 @@ pub fn simulate_full(scenario: &Scenario, perception: Perception, progress: bool
 /// As [`simulate`]; a recording asked of the oracle (it renders nothing); a recording
 /// that cannot be written.
 pub fn simulate_recorded(scenario: &Scenario, perception: Perception, progress: bool, record: Option<&Path>) -> Result<RunResult> {
+    simulate_with(scenario, perception, progress, record, false)
+}
+
+/// As [`simulate_full`] with the pipeline, keeping every step's [`pipeline::GroundStep`]
+/// in the log (`log.ground_steps`, about 1.8 MB a step): the run that
+/// [`crate::closed_loop::replay`] replays.
+///
+/// # Errors
+/// As [`simulate`].
+pub fn simulate_keeping_ground_steps(scenario: &Scenario, progress: bool) -> Result<RunResult> {
+    simulate_with(scenario, Perception::Pipeline, progress, None, true)
+}
+
+/// [`simulate_recorded`], keeping the ground steps if `keep_ground_steps`.
+fn simulate_with(
+    scenario: &Scenario,
+    perception: Perception,
+    progress: bool,
+    record: Option<&Path>,
+    keep_ground_steps: bool,
+) -> Result<RunResult> {
     if record.is_some() && perception == Perception::Oracle {
         anyhow::bail!("--record needs the cameras: use --perception pipeline (the oracle renders nothing)");
     }
@@ -92,33 +113,63 @@ pub fn simulate_recorded(scenario: &Scenario, perception: Perception, progress: 
     let mut on_progress = |f: f64| bar.set_position((f * 1000.0) as u64);
     let perceived = match perception {
         Perception::Oracle => run_oracle(scenario, &config, &mut on_progress)?,
-        Perception::Pipeline => run_pipeline(scenario, &config, &mut on_progress, record)?,
+        Perception::Pipeline => run_pipeline(scenario, &config, &mut on_progress, record, keep_ground_steps)?,
     };
     let wall_s = wall.elapsed().as_secs_f64();
     bar.finish_and_clear();
     let scoring = Instant::now();
+    let trace = matches!(perception, Perception::Pipeline).then_some(&perceived.log.trace);
     let (mut perception_report, matched) =
-        crate::perception_score::score(perception.name(), &bed, &perceived.targets, &perceived.tracks, &perceived.latencies_ms);
+        score_perception(perception.name(), &bed, &perceived, trace, &scenario.pipeline).context("scenario [pipeline.ground]")?;
     perception_report.frames = perceived.log.frames;
     perception_report.frames_failed = perceived.log.failures.len();
     let window = &scenario.pipeline.decision;
-    if matches!(perception, Perception::Pipeline) {
-        let grid = pipeline::ground::GroundGrid::new(&scenario.pipeline.ground).context("scenario [pipeline.ground]")?;
-        perception_report.failures = Some(crate::perception_failures::analyse(
-            &bed,
-            &perceived.log.trace,
-            &perceived.targets,
-            &matched,
-            (window.min_height_m, window.max_height_m),
-            &grid,
-        ));
-    }
     let breakdown = crate::losses::breakdown(&bed, &perceived.outcome, &perceived.tracks, (window.min_height_m, window.max_height_m));
     let fates = spear_fates(&bed, &perceived, &matched, &breakdown.per_spear);
     let mut report = build_report(scenario, perception, (perceived.outcome.sim_s, wall_s), perception_report, fates, breakdown, &perceived);
     report.timing.breakdown_s.insert("scoring".into(), scoring.elapsed().as_secs_f64());
     report.gates_failed = scenario.gate.failures(&serde_json::to_value(&report)?);
     Ok(RunResult { report, outcome: perceived.outcome, log: perceived.log })
+}
+
+/// The targets, valid tracks and latencies a run's perception produced, to be scored.
+pub(crate) struct PerceivedEstimates<'a> {
+    /// The targets the robot got (world frame).
+    pub(crate) targets: &'a [Estimate],
+    /// The valid tracks at their last estimate (world frame).
+    pub(crate) tracks: &'a [Estimate],
+    /// Latency of each step or target, ms.
+    pub(crate) latencies_ms: &'a [f64],
+}
+
+impl<'a> From<&'a Perceived> for PerceivedEstimates<'a> {
+    fn from(p: &'a Perceived) -> Self {
+        Self { targets: &p.targets, tracks: &p.tracks, latencies_ms: &p.latencies_ms }
+    }
+}
+
+/// The perception scores of a run ([`crate::perception_score::score`]) and, with the
+/// pipeline's `trace`, its failure analysis under `config`'s decision window and grid;
+/// per bed spear, the target matched to it.
+///
+/// # Errors
+/// `config.ground` does not make a grid.
+pub(crate) fn score_perception<'a>(
+    source: &str,
+    bed: &scenes::Bed,
+    perceived: impl Into<PerceivedEstimates<'a>>,
+    trace: Option<&crate::perception_failures::StageTrace>,
+    config: &pipeline::PipelineConfig,
+) -> Result<(PerceptionReport, Vec<Option<usize>>), pipeline::ground::GroundError> {
+    let p = perceived.into();
+    let (mut report, matched) = crate::perception_score::score(source, bed, p.targets, p.tracks, p.latencies_ms);
+    if let Some(trace) = trace {
+        let grid = pipeline::ground::GroundGrid::new(&config.ground)?;
+        let window = &config.decision;
+        report.failures =
+            Some(crate::perception_failures::analyse(bed, trace, p.targets, &matched, (window.min_height_m, window.max_height_m), &grid));
+    }
+    Ok((report, matched))
 }
 
 /// The run with ground-truth targets (the scenario's `[oracle]` noise and latency).
@@ -148,13 +199,23 @@ fn run_oracle(scenario: &Scenario, config: &RunConfig<'_>, on_progress: &mut dyn
     })
 }
 
-/// The closed loop: the pipeline on the rendered cameras, recorded into `record`.
-fn run_pipeline(scenario: &Scenario, config: &RunConfig<'_>, on_progress: &mut dyn FnMut(f64), record: Option<&Path>) -> Result<Perceived> {
+/// The closed loop: the pipeline on the rendered cameras, recorded into `record`, its
+/// ground steps kept if `keep_ground_steps`.
+fn run_pipeline(
+    scenario: &Scenario,
+    config: &RunConfig<'_>,
+    on_progress: &mut dyn FnMut(f64),
+    record: Option<&Path>,
+    keep_ground_steps: bool,
+) -> Result<Perceived> {
     let frames = f64::from(scenario.duration_s()) * f64::from(scenario.run.camera_rate_hz);
     let overlay_frames = OVERLAY_FRACTIONS.iter().map(|f| (f * frames).round() as u64).collect();
     let mut source = PipelineTargets::new(scenario, config.bed, overlay_frames)?;
     if let Some(path) = record {
         source.record_to(path)?;
+    }
+    if keep_ground_steps {
+        source.keep_ground_steps();
     }
     let adapter = source.adapter_name().to_owned();
     let t = Instant::now();

@@ -106,6 +106,10 @@ pub struct PerceptionLog {
     /// Each step checked against the ground truth, per harvestable spear (the failure
     /// analysis, `crate::perception_failures`).
     pub trace: crate::perception_failures::StageTrace,
+    /// Each successful step as stages 3–5 take it (ground images, motion, geometry),
+    /// kept only after [`PipelineTargets::keep_ground_steps`]: the input of
+    /// [`crate::closed_loop::replay`].
+    pub ground_steps: Vec<pipeline::GroundStep>,
 }
 
 /// Wall time the closed loop's frames spent in each part, s (sums over the run).
@@ -169,6 +173,53 @@ pub struct PipelineTargets<'b> {
     faults: FaultInjector,
     /// The bed's extent a target must lie in: x from, x to, |y| up to, m.
     bed_extent_m: [f64; 3],
+    /// Keep each step's [`pipeline::GroundStep`] in the log.
+    keep_ground_steps: bool,
+}
+
+/// Why the closed loop refuses a target the pipeline emitted.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) enum Refusal {
+    /// A coordinate or the height is not finite.
+    NonFinite,
+    /// Outside the bed (with [`BED_TOLERANCE_M`]).
+    OutsideBed,
+    /// The same track, or within 2 mm of an earlier target.
+    Duplicate,
+}
+
+/// The extent a target must lie in: x from, x to, |y| up to (world frame, m).
+pub(crate) fn bed_extent_m(scenario: &Scenario) -> [f64; 3] {
+    [-BED_TOLERANCE_M, f64::from(scenario.bed.length_m) + BED_TOLERANCE_M, 0.5 * f64::from(scenario.bed.width_m) + BED_TOLERANCE_M]
+}
+
+/// Whether a target of `track_id` at world `xy` with `height_m` is refused, given the
+/// targets issued before it and the bed's extent ([`bed_extent_m`]).
+pub(crate) fn refusal(issued: &[IssuedTarget], extent_m: [f64; 3], track_id: u64, xy: [f64; 2], height_m: f64) -> Option<Refusal> {
+    if !(xy[0].is_finite() && xy[1].is_finite() && height_m.is_finite()) {
+        return Some(Refusal::NonFinite);
+    }
+    let [x0, x1, half_w] = extent_m;
+    if !(x0..=x1).contains(&xy[0]) || xy[1].abs() > half_w {
+        return Some(Refusal::OutsideBed);
+    }
+    if issued.iter().any(|t| t.track_id == track_id || (t.xy_m[0] - xy[0]).hypot(t.xy_m[1] - xy[1]) < 0.002) {
+        return Some(Refusal::Duplicate);
+    }
+    None
+}
+
+/// World position of a rig-ground-frame point at `t_s` by odometry (nominal travel), m.
+pub(crate) fn world_by_odometry(tractor: &scenes::TractorParams, t_s: f64, x_m: f64, y_m: f64) -> [f64; 2] {
+    [x_m + f64::from(tractor.start_x_m) + f64::from(tractor.speed_m_per_s) * t_s, y_m]
+}
+
+/// A valid track's record in the world frame by odometry at `t_s` (`None` when its
+/// position or height is not finite): what [`PerceptionLog::tracks`] keeps.
+pub(crate) fn world_track(tractor: &scenes::TractorParams, t_s: f64, tr: &pipeline::TrackReport) -> Option<TrackRecord> {
+    let xy = world_by_odometry(tractor, t_s, tr.state[0], tr.state[1]);
+    let h = tr.state[2];
+    (xy[0].is_finite() && xy[1].is_finite() && h.is_finite()).then(|| TrackRecord { state: [xy[0], xy[1], h], ..tr.record.clone() })
 }
 
 impl<'b> PipelineTargets<'b> {
@@ -208,12 +259,15 @@ impl<'b> PipelineTargets<'b> {
             recorder: None,
             online,
             faults: FaultInjector::new(&scenario.faults, scenario.run.seed),
-            bed_extent_m: [
-                -BED_TOLERANCE_M,
-                f64::from(scenario.bed.length_m) + BED_TOLERANCE_M,
-                0.5 * f64::from(scenario.bed.width_m) + BED_TOLERANCE_M,
-            ],
+            bed_extent_m: bed_extent_m(scenario),
+            keep_ground_steps: false,
         })
+    }
+
+    /// Keeps every successful step's [`pipeline::GroundStep`] in the log (about 1.8 MB a
+    /// step with the default 0.6 m x 1 m grid at 1 mm).
+    pub fn keep_ground_steps(&mut self) {
+        self.keep_ground_steps = true;
     }
 
     /// The online calibration of a `run.calibration = "online"` run (its attempts so far).
@@ -331,26 +385,19 @@ impl<'b> PipelineTargets<'b> {
     /// the bed, or a duplicate (the same track, or within 2 mm of an earlier target).
     /// Each refusal is counted in the report's `faults`.
     fn refuse(&mut self, track_id: u64, xy: [f64; 2], height_m: f64) -> bool {
+        let Some(why) = refusal(&self.log.targets, self.bed_extent_m, track_id, xy, height_m) else { return false };
         let r = self.faults.report_mut();
-        if !(xy[0].is_finite() && xy[1].is_finite() && height_m.is_finite()) {
-            r.targets_non_finite += 1;
-            return true;
+        match why {
+            Refusal::NonFinite => r.targets_non_finite += 1,
+            Refusal::OutsideBed => r.targets_outside_bed += 1,
+            Refusal::Duplicate => r.targets_duplicate += 1,
         }
-        let [x0, x1, half_w] = self.bed_extent_m;
-        if !(x0..=x1).contains(&xy[0]) || xy[1].abs() > half_w {
-            r.targets_outside_bed += 1;
-            return true;
-        }
-        if self.log.targets.iter().any(|t| t.track_id == track_id || (t.xy_m[0] - xy[0]).hypot(t.xy_m[1] - xy[1]) < 0.002) {
-            r.targets_duplicate += 1;
-            return true;
-        }
-        false
+        true
     }
 
     /// World position of a rig-ground-frame point at `t_s` by odometry, m.
     fn to_world(&self, t_s: f64, x_m: f64, y_m: f64) -> [f64; 2] {
-        [x_m + f64::from(self.tractor.start_x_m) + f64::from(self.tractor.speed_m_per_s) * t_s, y_m]
+        world_by_odometry(&self.tractor, t_s, x_m, y_m)
     }
 
     fn instances(&self, view: &WorldView<'_>) -> Vec<SpearInstance> {
@@ -423,6 +470,10 @@ impl PipelineTargets<'_> {
         };
         self.log.step_ms.push(step.timings.total_ms);
         self.log.stages.push(step.timings);
+        if self.keep_ground_steps {
+            let geometry = self.pipeline.geometry().to_vec();
+            self.log.ground_steps.push(pipeline::GroundStep { t_s: t, ground: step.ground.clone(), motion: step.motion, geometry });
+        }
         let rig_x0_m = self.to_world(t, 0.0, 0.0)[0];
         let threshold = self.pipeline.config().hypotheses.probability_threshold;
         self.log.trace.observe(self.bed, self.pipeline.grid(), &step, rig_x0_m, threshold);
@@ -454,14 +505,12 @@ impl PipelineTargets<'_> {
             }
         }
         for tr in step.tracks.iter().filter(|tr| tr.valid) {
-            let xy = self.to_world(t, tr.state[0], tr.state[1]);
+            let Some(record) = world_track(&self.tractor, t, tr) else { continue };
+            let [x, y, h] = record.state;
+            let xy = [x, y];
             // The odometry is a translation, so the lean is the same in both frames.
             let lean = self.lean_of_track.get(&tr.track_id).map_or([0.0; 2], |(s, n)| [s[0] / f64::from(*n), s[1] / f64::from(*n)]);
-            let h = tr.state[2];
-            if !(xy[0].is_finite() && xy[1].is_finite() && h.is_finite()) {
-                continue;
-            }
-            self.log.tracks.insert(tr.track_id, TrackRecord { state: [xy[0], xy[1], h], ..tr.record.clone() });
+            self.log.tracks.insert(tr.track_id, record);
             let o = Obstacle {
                 id: (tr.track_id & u64::from(u32::MAX)) as u32,
                 base_m: Vec3::new(xy[0] as f32, xy[1] as f32, 0.0),

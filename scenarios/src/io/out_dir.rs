@@ -44,6 +44,8 @@ pub enum Kind {
     Sweep,
     /// `harvest-twin sweep-merge`.
     SweepMerge,
+    /// `harvest-twin tune`.
+    Tune,
 }
 
 impl Kind {
@@ -58,11 +60,12 @@ impl Kind {
             Kind::Dataset => "dataset",
             Kind::Sweep => "sweep",
             Kind::SweepMerge => "sweep-merge",
+            Kind::Tune => "tune",
         }
     }
 
     fn from_name(s: &str) -> Option<Self> {
-        [Kind::Render, Kind::Run, Kind::Perceive, Kind::Calibrate, Kind::Dataset, Kind::Sweep, Kind::SweepMerge]
+        [Kind::Render, Kind::Run, Kind::Perceive, Kind::Calibrate, Kind::Dataset, Kind::Sweep, Kind::SweepMerge, Kind::Tune]
             .into_iter()
             .find(|k| k.name() == s)
     }
@@ -78,6 +81,8 @@ impl Kind {
             Some(Kind::Run)
         } else if has("frames") && has("ground_truth.json") {
             Some(Kind::Render)
+        } else if has("tune.json") {
+            Some(Kind::Tune)
         } else if has("tracks.json") {
             Some(Kind::Perceive)
         } else if has("calibration.toml") && has("report.json") {

@@ -250,6 +250,18 @@ pub fn toml_to_json(v: &toml::Value) -> serde_json::Value {
     }
 }
 
+/// The `point`-th point of the grid of `axes` (the values of the keys `varied`), by
+/// odometer decoding: the last axis varies fastest.
+pub(crate) fn grid_point(varied: &[String], axes: &[Vec<toml::Value>], point: usize) -> Vec<(String, toml::Value)> {
+    let mut rest = point;
+    let mut idx = vec![0; axes.len()];
+    for (a, axis) in axes.iter().enumerate().rev() {
+        idx[a] = rest % axis.len().max(1);
+        rest /= axis.len().max(1);
+    }
+    varied.iter().zip(axes).zip(&idx).map(|((k, ax), &i)| (k.clone(), ax[i].clone())).collect()
+}
+
 /// The stable id of a run: `key=value` of every varied parameter, then the seed.
 #[must_use]
 pub fn run_key(params: &[(String, toml::Value)], seed: u64) -> String {

@@ -52,6 +52,7 @@ pub mod plots;
 pub mod points;
 pub mod records;
 pub mod report;
+pub mod tune;
 
 pub use file::{
     GateOn, MAX_RUNS, Quick, RANGE_END_TOLERANCE, SCENARIO_KEY, Seeds, SweepFile, Vary, run_key, set_dotted, toml_to_json, value_text,

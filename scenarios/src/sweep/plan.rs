@@ -12,7 +12,7 @@ use crate::closed_loop::Perception;
 use crate::gate::Gate;
 use crate::scenario::Scenario;
 use crate::sweep::file::{
-    GateOn, MAX_RUNS, SCENARIO_KEY, SweepFile, Vary, apply, flatten, run_key, scenario_base, toml_to_json, value_text,
+    GateOn, MAX_RUNS, SCENARIO_KEY, SweepFile, Vary, apply, flatten, grid_point, run_key, scenario_base, toml_to_json, value_text,
 };
 
 /// One run of a sweep: a point of the grid with one seed, parsed into its scenario.
@@ -145,15 +145,7 @@ impl Sweep {
         let mut runs = Vec::with_capacity(points * seeds.len());
         let mut keys = BTreeSet::new();
         for point in 0..points {
-            // Odometer decoding: the last axis varies fastest.
-            let mut rest = point;
-            let mut idx = vec![0; axes.len()];
-            for (a, axis) in axes.iter().enumerate().rev() {
-                idx[a] = rest % axis.len();
-                rest /= axis.len();
-            }
-            let params: Vec<(String, toml::Value)> =
-                varied.iter().zip(&axes).zip(&idx).map(|((k, ax), &i)| (k.clone(), ax[i].clone())).collect();
+            let params = grid_point(&varied, &axes, point);
             let mut a = set.clone();
             a.extend(params.iter().filter(|(k, _)| k != SCENARIO_KEY).cloned());
             let (b, bp) = params
