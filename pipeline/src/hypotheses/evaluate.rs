@@ -111,29 +111,21 @@ pub(super) fn evaluate(
     let t = ((l_bar - cfg.typical_toe_length_m) / (cfg.toe_length_sigma_m.max(1e-9) / nm.sqrt())).abs();
     let on_blob = on_any_mask(&out.masks, grid, &mean_m);
     let height_measured = measured.len() >= cfg.min_height_toes.clamp(1, 3);
+    // A position-only triple (too few toes give a height) passes the tests that need no toe.
     let rejection = if !oriented {
         Some(Rejection::Orientation)
-    } else if !height_measured {
-        // Position only: the tests that need no toe.
-        if !cfg.accept_position_only {
-            Some(Rejection::Truncated)
-        } else if mean_score >= cfg.max_mean_score {
-            Some(Rejection::Score)
-        } else if !on_blob {
-            Some(Rejection::NotOnBlob)
-        } else if covariance_m2.norm() >= cfg.max_covariance_norm_m2 {
-            Some(Rejection::Covariance)
-        } else {
-            None
-        }
-    } else if tip.map_or_else(
-        || measured.iter().any(|m| (m.1 - height_m).abs() > cfg.max_height_spread_m),
-        |(_, residual)| residual > cfg.max_height_spread_m,
-    ) {
+    } else if !height_measured && !cfg.accept_position_only {
+        Some(Rejection::Truncated)
+    } else if height_measured
+        && tip.map_or_else(
+            || measured.iter().any(|m| (m.1 - height_m).abs() > cfg.max_height_spread_m),
+            |(_, residual)| residual > cfg.max_height_spread_m,
+        )
+    {
         Some(Rejection::HeightSpread)
     } else if mean_score >= cfg.max_mean_score {
         Some(Rejection::Score)
-    } else if t >= cfg.max_t {
+    } else if height_measured && t >= cfg.max_t {
         Some(Rejection::ToeLength)
     } else if !on_blob {
         Some(Rejection::NotOnBlob)

@@ -270,6 +270,19 @@ pub fn run_key(params: &[(String, toml::Value)], seed: u64) -> String {
     parts.join(",")
 }
 
+/// The base scenario of the sweep or tune file `file`: `base` resolved against the file's folder, read and parsed as a table; returns the
+/// folder, the table and the base's path.
+pub(crate) fn load_base(file: &Path, base: &Path) -> anyhow::Result<(PathBuf, toml::Table, PathBuf)> {
+    use anyhow::Context;
+    let p = file.display();
+    let dir = file.parent().unwrap_or(Path::new("")).to_owned();
+    let base_path = dir.join(base);
+    let base_text = std::fs::read_to_string(&base_path)
+        .with_context(|| format!("{p}: key `base`: cannot read the base scenario {}", base_path.display()))?;
+    let table: toml::Table = toml::from_str(&base_text).map_err(|e| anyhow::anyhow!("{p}: base scenario {}: {e}", base_path.display()))?;
+    Ok((dir, table, base_path))
+}
+
 /// The scenario table and path named by a value of the `scenario` axis (a path
 /// relative to the sweep file's folder).
 pub(crate) fn scenario_base(dir: &Path, v: &toml::Value) -> Result<(toml::Table, PathBuf), String> {

@@ -12,7 +12,8 @@ use crate::closed_loop::Perception;
 use crate::gate::Gate;
 use crate::scenario::Scenario;
 use crate::sweep::file::{
-    GateOn, MAX_RUNS, SCENARIO_KEY, SweepFile, Vary, apply, flatten, grid_point, run_key, scenario_base, toml_to_json, value_text,
+    GateOn, MAX_RUNS, SCENARIO_KEY, SweepFile, Vary, apply, flatten, grid_point, load_base, run_key, scenario_base, toml_to_json,
+    value_text,
 };
 
 /// One run of a sweep: a point of the grid with one seed, parsed into its scenario.
@@ -86,11 +87,7 @@ impl Sweep {
                 *vary = Vary { key: k, values: Some(values), range: None, step: None, samples: None };
             }
         }
-        let dir = path.parent().unwrap_or(Path::new("")).to_owned();
-        let base_path = dir.join(&file.base);
-        let base_text = std::fs::read_to_string(&base_path)
-            .with_context(|| format!("{p}: key `base`: cannot read the base scenario {}", base_path.display()))?;
-        let base: toml::Table = toml::from_str(&base_text).map_err(|e| anyhow!("{p}: base scenario {}: {e}", base_path.display()))?;
+        let (dir, base, base_path) = load_base(path, &file.base)?;
         let mut set = Vec::new();
         flatten("", &file.set, &mut set);
         let reserved = |k: &str| k == "run.seed" || k == "run" || k == "name";

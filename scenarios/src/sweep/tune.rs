@@ -46,7 +46,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::closed_loop::replay::KeptRun;
 use crate::scenario::Scenario;
-use crate::sweep::file::{Seeds, Vary, apply, flatten, grid_point, value_text};
+use crate::sweep::file::{Seeds, Vary, apply, flatten, grid_point, load_base, value_text};
 use crate::sweep::pareto::{Dot, Pareto, ParetoSpec, draw_pareto, pareto_front};
 use crate::sweep::points::{PooledPerception, pool_point};
 
@@ -145,11 +145,7 @@ impl Tune {
         if let Some(s) = held_out_seeds.iter().find(|s| tuning_seeds.contains(s)) {
             bail!("{p}: key `held_out_seeds`: seed {s} is also a tuning seed (the two sets must be disjoint)");
         }
-        let dir = path.parent().unwrap_or(Path::new("")).to_owned();
-        let base_path = dir.join(&file.base);
-        let base_text = std::fs::read_to_string(&base_path)
-            .with_context(|| format!("{p}: key `base`: cannot read the base scenario {}", base_path.display()))?;
-        let base: toml::Table = toml::from_str(&base_text).map_err(|e| anyhow!("{p}: base scenario {}: {e}", base_path.display()))?;
+        let (_, base, base_path) = load_base(path, &file.base)?;
         let mut set = Vec::new();
         flatten("", &file.set, &mut set);
         if let Some((k, _)) = set.iter().find(|(k, _)| k == "run.seed" || k == "name") {
