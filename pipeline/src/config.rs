@@ -188,6 +188,8 @@ pub struct HypothesisConfig {
     /// scores 0.15–0.27 where a green stem scores above 0.3, so without it the toe
     /// ends below the head and the height comes out 20–50 mm short. At or above
     /// `probability_threshold` (e.g. 1), off: the thesis's toe is the thresholded blob.
+    /// Default 0.05, chosen by `sweeps/tune.toml` (with the tilt limit: height RMSE
+    /// 8.7 → 4.6 mm, recall 83 → 88 % on its held-out seeds; docs/perception.md).
     pub toe_end_threshold: f64,
     /// Half width (m) of the corridor about the toe's line that the hysteresis samples.
     pub toe_end_halfwidth_m: f64,
@@ -236,7 +238,7 @@ impl Default for HypothesisConfig {
             max_unrefined_triangle_side_m: 0.04,
             base_refine_iterations: 4,
             base_refine_min_px: 60,
-            toe_end_threshold: 1.0,
+            toe_end_threshold: 0.05,
             toe_end_halfwidth_m: 0.003,
             toe_end_max_gap_m: 0.003,
             toe_end_max_m: 0.15,
@@ -337,20 +339,15 @@ pub struct DecisionConfig {
     pub edge_sigma_k: f64,
     /// Largest tilt from the vertical (rad) of a target: a track whose mean lean (the
     /// associated hypotheses' triangulated tips) over its height says more is not
-    /// harvested (a leaning spear is not cut straight). π/2 or more: off.
+    /// harvested (a leaning spear is not cut straight). π/2 or more: off. Default 0.35
+    /// (20°, above the 15° a harvestable spear may lean), chosen by `sweeps/tune.toml`:
+    /// it removes false targets on leaning spears and no matched one.
     pub max_tilt_rad: f64,
 }
 
 impl Default for DecisionConfig {
     fn default() -> Self {
-        Self {
-            min_height_m: 0.20,
-            max_height_m: 0.25,
-            cut_height_m: 0.02,
-            decide_on_exit: false,
-            edge_sigma_k: 0.0,
-            max_tilt_rad: std::f64::consts::FRAC_PI_2,
-        }
+        Self { min_height_m: 0.20, max_height_m: 0.25, cut_height_m: 0.02, decide_on_exit: false, edge_sigma_k: 0.0, max_tilt_rad: 0.35 }
     }
 }
 

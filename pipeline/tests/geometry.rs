@@ -274,11 +274,12 @@ fn the_toe_end_hysteresis_follows_a_dim_head_to_the_tip() {
         h[0].height_m
     };
     let dim_head = draw(0.18);
-    let off = HypothesisConfig::default();
-    assert!(off.toe_end_threshold >= off.probability_threshold, "off by default");
+    // Off (at or above the blob threshold): the toe is the thresholded blob.
+    let off = HypothesisConfig { toe_end_threshold: 1.0, ..HypothesisConfig::default() };
     let thresholded = height(&dim_head, &off);
     assert!((thresholded - 0.18).abs() < 0.003, "{thresholded}");
-    let on = HypothesisConfig { toe_end_threshold: 0.1, ..HypothesisConfig::default() };
+    let on = HypothesisConfig::default();
+    assert!(on.toe_end_threshold < 0.2, "on by default, below the head's 0.2");
     let followed = height(&dim_head, &on);
     assert!((followed - 0.24).abs() < 0.003, "{followed}");
     // A 20 mm gap in height (about 30 mm of toe) before the head: not bridged.

@@ -165,5 +165,6 @@ fn edge_tracks_wait_for_certainty_and_leaning_tracks_are_not_targets() {
     assert!((tr.tracks[0].tilt_rad().unwrap().to_degrees() - 30.0).abs() < 0.1);
     let upright = DecisionConfig { max_tilt_rad: 20f64.to_radians(), ..DecisionConfig::default() };
     assert!(decide(&mut tr, 0, 0.0, &upright).is_empty());
-    assert_eq!(decide(&mut tr, 0, 0.0, &DecisionConfig::default()).len(), 1);
+    let no_limit = DecisionConfig { max_tilt_rad: std::f64::consts::FRAC_PI_2, ..DecisionConfig::default() };
+    assert_eq!(decide(&mut tr, 0, 0.0, &no_limit).len(), 1);
 }
