@@ -338,13 +338,22 @@ fn every_shipped_sweep_expands_and_validates() {
     for entry in std::fs::read_dir(&dir).unwrap() {
         let p = entry.unwrap().path();
         if p.extension().is_some_and(|e| e == "toml") {
-            let s = Sweep::load(&p).unwrap_or_else(|e| panic!("{e:#}"));
-            assert!(!s.runs.is_empty(), "{}", p.display());
+            let text = std::fs::read_to_string(&p).unwrap();
+            if text.lines().any(|l| l.starts_with("tuning_seeds")) {
+                // A tune file (`harvest-twin tune`), which `sweep` refuses saying so.
+                let t = scenarios::sweep::tune::Tune::load(&p).unwrap_or_else(|e| panic!("{e:#}"));
+                assert!(!t.points.is_empty() && !t.held_out_seeds.is_empty(), "{}", p.display());
+                let e = format!("{:#}", Sweep::load(&p).unwrap_err());
+                assert!(e.contains("harvest-twin tune"), "{e}");
+            } else {
+                let s = Sweep::load(&p).unwrap_or_else(|e| panic!("{e:#}"));
+                assert!(!s.runs.is_empty(), "{}", p.display());
+            }
             names.push(p.file_stem().unwrap().to_string_lossy().into_owned());
         }
     }
     names.sort();
-    assert_eq!(names, ["ci", "failures", "faults", "lighting", "speed", "thresholds"]);
+    assert_eq!(names, ["ci", "failures", "faults", "lighting", "speed", "thresholds", "tune"]);
     let ci = Sweep::load(&dir.join("ci.toml")).unwrap();
     assert!(ci.perception().is_ok() && !ci.file.gate.is_empty());
     let speed = Sweep::load(&dir.join("speed.toml")).unwrap();

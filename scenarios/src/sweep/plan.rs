@@ -71,7 +71,8 @@ impl Sweep {
         let de = toml::Deserializer::parse(&text).map_err(|e| anyhow!("{}: {e}", path.display()))?;
         let file: SweepFile = serde_path_to_error::deserialize(de).map_err(|e| {
             let key = e.path().to_string();
-            anyhow!("{}: key `{key}`: {}", path.display(), e.into_inner().message())
+            let hint = if key == "held_out_seeds" || key == "tuning_seeds" { " (a tune file: `harvest-twin tune`)" } else { "" };
+            anyhow!("{}: key `{key}`: {}{hint}", path.display(), e.into_inner().message())
         })?;
         let p = path.display();
         file.gate.validate().map_err(|m| anyhow!("{p}: {m}"))?;

@@ -398,26 +398,34 @@ fn cells(p: &PooledPerception) -> String {
     )
 }
 
-/// `tune.md`: the choice, then base and every point on both seed sets.
+/// `tune.md`: the choice, then base and every point on both seed sets, a column per
+/// varied key (without its `pipeline.` prefix).
 #[must_use]
 pub fn markdown(r: &TuneReport) -> String {
     let seeds = |s: &[u64]| s.iter().map(u64::to_string).collect::<Vec<_>>().join(", ");
     let mut out = format!(
-        "# tune {}\n\n{}\n\nTuning seeds: {}. Held-out seeds: {}.\n\nChosen: {}\n\n",
+        "# Tune `{}`\n\n{}\n\nTuning seeds: {}. Held-out seeds: {}.\n\nChosen: {}\n\n",
         r.name,
         r.description,
         seeds(&r.tuning_seeds),
         seeds(&r.held_out_seeds),
         r.chosen_because
     );
-    out.push_str("| point | seeds | recall | precision | loc. RMSE mm | height RMSE mm |\n|---|---|---|---|---|---|\n");
+    let keys: Vec<&String> = r.points.first().map(|p| p.params.keys().collect()).unwrap_or_default();
+    let head: Vec<&str> = keys.iter().map(|k| k.strip_prefix("pipeline.").unwrap_or(k)).collect();
+    out.push_str(&format!(
+        "| point | {} | seeds | recall | precision | loc. RMSE mm | height RMSE mm |\n|{}\n",
+        head.join(" | "),
+        "---|".repeat(head.len() + 6)
+    ));
     let mut row = |name: &str, p: &PointResult| {
-        out.push_str(&format!("| {name} | tuning | {} |\n", cells(&p.tuning)));
-        out.push_str(&format!("| | held-out | {} |\n", cells(&p.held_out)));
+        let values: Vec<String> = keys.iter().map(|k| p.params.get(*k).map_or_else(String::new, ToString::to_string)).collect();
+        out.push_str(&format!("| {name} | {} | tuning | {} |\n", values.join(" | "), cells(&p.tuning)));
+        out.push_str(&format!("| |{} held-out | {} |\n", " |".repeat(keys.len()), cells(&p.held_out)));
     };
     row("base", &r.base);
     for (i, p) in r.points.iter().enumerate() {
-        let name = if i == r.chosen { format!("**{}** (chosen)", p.key) } else { p.key.clone() };
+        let name = if i == r.chosen { format!("**{i} (chosen)**") } else { i.to_string() };
         row(&name, p);
     }
     out
@@ -481,6 +489,37 @@ mod tests {
         assert_eq!(i, 1, "{why}");
         assert!(why.contains("no point reaches"), "{why}");
         assert!(choose(&[], &[], 0.9).is_none());
+    }
+
+    #[test]
+    fn the_table_has_a_column_per_varied_key_and_marks_the_choice() {
+        let point = |v: f64, m: usize| PointResult {
+            key: format!("pipeline.decision.max_tilt_rad={v}"),
+            params: [("pipeline.decision.max_tilt_rad".to_owned(), serde_json::json!(v))].into_iter().collect(),
+            tuning: pooled(m, 10, m),
+            held_out: pooled(m, 12, m + 1),
+        };
+        let r = TuneReport {
+            name: "t".into(),
+            description: String::new(),
+            tuning_seeds: vec![1],
+            held_out_seeds: vec![2],
+            min_precision: 0.9,
+            base: PointResult { key: "base".into(), params: serde_json::Map::new(), ..point(0.0, 7) },
+            points: vec![point(0.35, 8), point(1.0, 9)],
+            chosen: 1,
+            chosen_because: "why".into(),
+            wall_s: 1.0,
+        };
+        let md = markdown(&r);
+        let rows: Vec<&str> = md.lines().filter(|l| l.starts_with('|')).collect();
+        assert!(rows[0].starts_with("| point | decision.max_tilt_rad | seeds |"), "{}", rows[0]);
+        // Header, rule, and two rows (tuning, held-out) each for the base and two points.
+        assert_eq!(rows.len(), 2 + 2 * 3);
+        let cells = |l: &str| l.matches('|').count();
+        assert!(rows.iter().all(|l| cells(l) == cells(rows[0])), "{md}");
+        assert!(rows[6].starts_with("| **1 (chosen)** | 1.0 | tuning | 9/10 "), "{}", rows[6]);
+        assert!(rows[7].contains("| held-out | 9/12 "), "{}", rows[7]);
     }
 
     fn write(dir: &Path, name: &str, text: &str) -> PathBuf {
