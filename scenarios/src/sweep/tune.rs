@@ -20,8 +20,8 @@
 //!
 //! Each seed's bed is run once in the closed loop with the base configuration (the
 //! scenario with `[set]`), keeping the ground steps; every point of the grid is then
-//! replayed on them ([`crate::closed_loop::replay`]: stages 3–5 only, about a tenth of
-//! a rendered run) and scored against the bed. A replay of the base configuration must
+//! replayed on them ([`crate::closed_loop::replay`]: stages 3–5 only, about 0.5 s of
+//! wall time for a 5 m bed against 36 s for its closed loop) and scored against the bed. A replay of the base configuration must
 //! give the closed loop's own targets (checked on every seed). Only one seed's steps are
 //! held at a time (about 270 MB for a 5 m bed at 1 m/s).
 //!
