@@ -39,11 +39,13 @@ fn a_replay_repeats_its_run_and_with_other_thresholds_gives_that_runs_targets() 
     other.pipeline.tracking.min_track_length = 5;
     other.pipeline.decision.max_height_m = 0.23;
     other.pipeline.hypotheses.max_shared_blobs = 2;
+    other.pipeline.hypotheses.toe_end_threshold = 1.0;
     let direct = targets_of(&other);
     let replayed: Vec<[f64; 3]> =
         kept.replay(&other.pipeline).unwrap().targets.iter().map(|t| [t.xy_m[0], t.xy_m[1], t.height_m]).collect();
     assert_eq!(replayed, direct);
-    assert_ne!(replayed.len(), kept.targets.len(), "the thresholds change the targets");
+    let own: Vec<[f64; 3]> = kept.targets.iter().map(|t| [t.xy_m[0], t.xy_m[1], t.height_m]).collect();
+    assert_ne!(replayed, own, "the thresholds change the targets");
     // A section acting before the ground images cannot be replayed.
     let mut gamma = s.pipeline.clone();
     gamma.probability.gamma = 2.0;
