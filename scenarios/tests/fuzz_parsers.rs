@@ -171,6 +171,12 @@ fn the_shipped_sweeps_load() {
     for (name, text) in seeds {
         let path = dir.join("sweeps").join(&name);
         std::fs::write(&path, &text).unwrap();
+        if text.lines().any(|l| l.starts_with("tuning_seeds")) {
+            // A tune file (`harvest-twin tune`).
+            let tune = scenarios::sweep::tune::Tune::load(&path).unwrap_or_else(|e| panic!("{name}: {e:#}"));
+            assert!(!tune.points.is_empty());
+            continue;
+        }
         let sweep = Sweep::load(&path).unwrap_or_else(|e| panic!("{name}: {e:#}"));
         assert!(!sweep.runs.is_empty());
     }
