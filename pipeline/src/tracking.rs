@@ -155,6 +155,14 @@ impl Track {
         self.estimate.state()[2]
     }
 
+    /// Adds hypothesis `h`'s lean ([`lean_of`]) to the track's sum, when it has one.
+    fn add_lean(&mut self, h: &Hypothesis) {
+        if let Some(l) = lean_of(h) {
+            self.lean_sum_m.0 += l;
+            self.lean_sum_m.1 += 1;
+        }
+    }
+
     /// Mean lean of the associated hypotheses (tip minus base, m), if any had one.
     #[must_use]
     pub fn lean_m(&self) -> Option<Vector2<f64>> {
@@ -260,10 +268,7 @@ impl Tracker {
                 .map_err(|e| TrackingError::Update { track_id: t.id, message: e.to_string() })?;
             t.length += 1;
             t.misses = 0;
-            if let Some(l) = lean_of(h) {
-                t.lean_sum_m.0 += l;
-                t.lean_sum_m.1 += 1;
-            }
+            t.add_lean(h);
             t.valid |= t.length >= cfg.min_track_length;
             t.in_view = grid.contains(&t.position_m());
             diag.associations.push((t.id, hi, d2));
@@ -285,8 +290,11 @@ impl Tracker {
                 targeted: false,
                 in_view: true,
                 height_updates: u32::from(h.height_measured),
-                lean_sum_m: lean_of(h).map_or((Vector2::zeros(), 0), |l| (l, 1)),
+                lean_sum_m: (Vector2::zeros(), 0),
             });
+            if let Some(t) = self.tracks.last_mut() {
+                t.add_lean(h);
+            }
             diag.created.push(id);
         }
         let x_min = grid.x_min_m();
