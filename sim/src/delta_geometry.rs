@@ -11,7 +11,7 @@
 //! Differences to the tutorial: everything is in SI units and `f64`, and tan 30 degrees is
 //! exact (the tutorial rounds it to 0.57735, which moves angles by about 1e-4 degrees).
 
-use glam::DVec3;
+use glam::{DMat3, DVec3};
 use serde::{Deserialize, Serialize};
 
 use crate::error::SimError;
@@ -159,22 +159,43 @@ impl DeltaGeometry {
         if p.is_finite() { Ok(p) } else { Err(no_assembly) }
     }
 
-    /// The Jacobian d(effector position)/d(joint angles) at `theta`, by central differences
-    /// of the closed-form forward kinematics; columns are the joints.
+    /// The Jacobian d(effector position)/d(joint angles) at `theta`; columns are the
+    /// joints. Closed form: each forearm keeps the (inset) effector at distance `re`
+    /// from its elbow E_i(θ_i), so (p − E_i)·(∂p/∂θ_j − δ_ij E_i′) = 0, i.e.
+    /// A J = diag((p − E_i)·E_i′) with the rows of A the vectors p − E_i.
     ///
     /// # Errors
-    /// [`SimError::NoAssembly`] when the forward kinematics fails near `theta`.
+    /// [`SimError::NoAssembly`] when the forward kinematics fails at `theta` or the
+    /// pose is singular (a forearm perpendicular to its elbow's motion).
     pub fn jacobian(&self, theta: [f64; 3]) -> Result<[DVec3; 3], SimError> {
-        const H: f64 = 1e-6;
-        let mut cols = [DVec3::ZERO; 3];
-        for (i, col) in cols.iter_mut().enumerate() {
-            let mut plus = theta;
-            let mut minus = theta;
-            plus[i] += H;
-            minus[i] -= H;
-            *col = (self.forward(plus)? - self.forward(minus)?) / (2.0 * H);
+        let p = self.forward(theta)?;
+        let rf = self.upper_arm_m;
+        let t = (self.base_side_m - self.effector_side_m) * TAN30 / 2.0;
+        let half_sqrt3 = 0.5 * 3.0_f64.sqrt();
+        // Elbows (shifted by the inset, as in `forward`) and their derivatives.
+        let elbow = |i: usize| -> (DVec3, DVec3) {
+            let (s, c) = theta[i].sin_cos();
+            let r = t + rf * c;
+            match i {
+                0 => (DVec3::new(0.0, -r, -rf * s), DVec3::new(0.0, rf * s, -rf * c)),
+                1 => (DVec3::new(r * half_sqrt3, 0.5 * r, -rf * s), DVec3::new(-rf * s * half_sqrt3, -0.5 * rf * s, -rf * c)),
+                _ => (DVec3::new(-r * half_sqrt3, 0.5 * r, -rf * s), DVec3::new(rf * s * half_sqrt3, -0.5 * rf * s, -rf * c)),
+            }
+        };
+        let (e, de): (Vec<DVec3>, Vec<DVec3>) = (0..3).map(elbow).unzip();
+        let rows = [p - e[0], p - e[1], p - e[2]];
+        // A has the rows p - E_i: its transpose has them as columns.
+        let a = DMat3::from_cols(rows[0], rows[1], rows[2]).transpose();
+        if a.determinant().abs() < 1e-15 {
+            return Err(SimError::NoAssembly(theta[0], theta[1], theta[2]));
         }
-        Ok(cols)
+        let inv = a.inverse();
+        let mut cols = [DVec3::ZERO; 3];
+        for (j, col) in cols.iter_mut().enumerate() {
+            // Column j of A⁻¹ D: A⁻¹'s column j scaled by D_jj.
+            *col = inv.col(j) * rows[j].dot(de[j]);
+        }
+        if cols.iter().all(|c| c.is_finite()) { Ok(cols) } else { Err(SimError::NoAssembly(theta[0], theta[1], theta[2])) }
     }
 }
 
@@ -254,5 +275,30 @@ mod tests {
         let p0 = g.forward(theta).unwrap_or_else(|e| panic!("{e}"));
         let p1 = g.forward([theta[0] + rate[0] * dt, theta[1] + rate[1] * dt, theta[2] + rate[2] * dt]).unwrap_or_else(|e| panic!("{e}"));
         assert!(((p1 - p0) / dt - v).length() < 1e-5);
+    }
+
+    #[test]
+    fn closed_form_jacobian_matches_central_differences_over_the_workspace() {
+        let g = DeltaGeometry::default();
+        const H: f64 = 1e-6;
+        let mut checked = 0;
+        for a in [-0.3, 0.0, 0.4, 0.9] {
+            for b in [-0.2, 0.3, 0.8] {
+                for c in [-0.1, 0.5, 1.0] {
+                    let theta = [a, b, c];
+                    let Ok(j) = g.jacobian(theta) else { continue };
+                    for i in 0..3 {
+                        let (mut plus, mut minus) = (theta, theta);
+                        plus[i] += H;
+                        minus[i] -= H;
+                        let fd = (g.forward(plus).unwrap_or_else(|e| panic!("{e}")) - g.forward(minus).unwrap_or_else(|e| panic!("{e}")))
+                            / (2.0 * H);
+                        assert!((fd - j[i]).length() < 1e-6 * fd.length().max(1.0), "theta {theta:?} joint {i}: {fd} vs {}", j[i]);
+                    }
+                    checked += 1;
+                }
+            }
+        }
+        assert!(checked >= 30, "only {checked} poses assembled");
     }
 }
