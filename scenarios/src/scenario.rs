@@ -46,6 +46,10 @@ pub struct RunParams {
     /// `calibration = "online"`: consecutive camera frames each update adjusts together
     /// (the update frame and the ones just before it; `pipeline::online_calib::calibrate_sequence`).
     pub calibration_timesteps: usize,
+    /// Also search the offline optimum of the pass (`harvest.optimum` in report.json:
+    /// the most harvestable spears any cut order could cut, `sim::cut_order`); it
+    /// takes up to about a minute on a dense bed.
+    pub optimum: bool,
 }
 
 impl Default for RunParams {
@@ -61,6 +65,7 @@ impl Default for RunParams {
             calibration_rate_hz: 1.0,
             calibration_window: 8,
             calibration_timesteps: 6,
+            optimum: false,
         }
     }
 }

@@ -9,7 +9,8 @@
 //! | [`trajectory`] | jerk-limited quintic segments |
 //! | [`ballistics`] | analytic free flight of a released spear |
 //! | [`swing`] | one cut-and-throw swing: approach, dive, pass, throw, recover |
-//! | [`scheduler`] | earliest-deadline-first ordering of the cuts, misses |
+//! | [`scheduler`] | choosing the next cut (earliest deadline first or look-ahead), misses |
+//! | [`cut_order`] | searching orders of cuts: the offline optimum, the look-ahead |
 //! | [`world`] | the rapier world: soil, spears (fixed until cut), enclosure, trays, tool sensors, cutting |
 //! | [`oracle`] | targets sources: the [`oracle::TargetSource`] trait and ground-truth targets |
 //! | [`runner`] | the run loop, the limits log |
@@ -24,6 +25,7 @@
 //! inputs give the same outcome on the same binary (tested). rapier's
 //! `enhanced-determinism` (cross-platform bitwise repeatability) is not enabled.
 pub mod ballistics;
+pub mod cut_order;
 pub mod delta_geometry;
 pub mod error;
 pub mod event;

@@ -213,6 +213,8 @@ pub struct RobotParams {
     pub trays: TrayParams,
     /// Cutting and damage thresholds.
     pub cut: CutParams,
+    /// How the next cut is chosen: `"edf"` (earliest deadline first) or `"lookahead"`.
+    pub scheduler: crate::scheduler::SchedulerKind,
 }
 
 impl Default for RobotParams {
@@ -226,6 +228,7 @@ impl Default for RobotParams {
             swing: SwingParams::default(),
             trays: TrayParams::default(),
             cut: CutParams::default(),
+            scheduler: crate::scheduler::SchedulerKind::default(),
         }
     }
 }

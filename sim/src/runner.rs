@@ -14,7 +14,7 @@ use crate::outcome::{Fate, HarvestScores, SpearOutcome};
 use crate::robot::Robot;
 use crate::robot_params::{RobotParams, TrayParams};
 use crate::scheduler::Scheduler;
-use crate::swing::{RigMotion, SwingPlan, SwingPlanner};
+use crate::swing::{PlanCache, RigMotion, SwingPlan, SwingPlanner};
 use crate::target::Target;
 use crate::trajectory::{MotionState, Trajectory};
 use crate::world::{HarvesterWorld, PhysicsParams, SpearStatus};
@@ -154,7 +154,8 @@ fn run_loop(
     let robot = Robot::new(*config.robot)?;
     let speed = checked_tractor_speed(config.tractor)?;
     let rig = RigMotion { start_x_m: f64::from(config.tractor.start_x_m), speed_m_per_s: speed };
-    let mut run = RunLoop::new(config, &robot, rig);
+    let cache = PlanCache::default();
+    let mut run = RunLoop::new(config, &robot, rig, &cache);
     let end_s = end_time_s(config, &robot, rig);
     let steps = (end_s / run.dt).ceil() as usize;
     let frame_period = source.frame_period_s().filter(|p| p.is_finite() && *p > 0.0);
@@ -276,9 +277,9 @@ struct RunLoop<'r> {
 
 impl<'r> RunLoop<'r> {
     /// The robot hovering at rest over its first throw's side, the world built around it.
-    fn new(config: &RunConfig<'_>, robot: &'r Robot, rig: RigMotion) -> Self {
-        let planner = SwingPlanner { robot, rig };
-        let scheduler = Scheduler::new();
+    fn new(config: &RunConfig<'_>, robot: &'r Robot, rig: RigMotion, cache: &'r PlanCache) -> Self {
+        let planner = SwingPlanner { robot, rig, cache };
+        let scheduler = Scheduler::new(config.robot.scheduler);
         let start = planner.hover_state(-scheduler.next_side());
         let traj = Trajectory::resting(start.position_m);
         let world = HarvesterWorld::new(config.bed, config.tractor, robot, config.physics, &start);
@@ -340,8 +341,7 @@ impl<'r> RunLoop<'r> {
         if free && t >= self.next_decision && !self.scheduler.pending().is_empty() {
             self.next_decision = t + DECISION_PERIOD_S;
             let obstacles: Vec<_> = source.obstacles().iter().filter(|o| !self.done_targets.contains(&o.id)).copied().collect();
-            let state = self.traj.state_at(t);
-            let decided = self.scheduler.decide(t, &state, &self.planner, &obstacles);
+            let decided = self.scheduler.decide(t, &self.traj, &self.planner, &obstacles);
             if decided.is_none() {
                 // Nothing to start (or only swings worth waiting for): look again a
                 // little later rather than at every step.

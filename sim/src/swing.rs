@@ -28,6 +28,8 @@ pub const SPEAR_DENSITY_KG_PER_M3: f64 = 1050.0;
 const RIM_CLEARANCE_M: f64 = 0.03;
 /// Flight times tried for the throw, s.
 const FLIGHT_TIMES_S: [f64; 9] = [0.10, 0.13, 0.16, 0.19, 0.22, 0.26, 0.30, 0.35, 0.40];
+/// The shortest throw tried, s.
+pub const MIN_THROW_S: f64 = 0.03;
 /// Step of the cut-time search, s.
 pub const CUT_TIME_STEP_S: f64 = 0.005;
 /// Samples per segment for the joint-space (IK, rate, torque) check.
@@ -90,6 +92,25 @@ pub struct SwingPlanner<'a> {
     pub robot: &'a Robot,
     /// The rig's nominal motion.
     pub rig: RigMotion,
+    /// What the planner already worked out for these targets (one cache per target
+    /// source: it is keyed by target id).
+    pub cache: &'a PlanCache,
+}
+
+/// The part of a swing after the approach: (pass start, [pass, throw, recover], release
+/// state, landing point).
+type PassThrowRecover = (MotionState, [QuinticSegment; 3], MotionState, DVec3);
+
+/// (target id, side > 0, pass angle bits, cut time in steps of [`CUT_TIME_STEP_S`]).
+type PassKey = (u32, bool, u64, i64);
+
+/// Memo of the part of a swing after the approach. It depends only on the target, the
+/// side, the pass angle and the cut time (on a fixed grid of [`CUT_TIME_STEP_S`]), not
+/// on where the platform comes from, so the many decisions that try the same target
+/// from different states share it.
+#[derive(Debug, Default)]
+pub struct PlanCache {
+    pass: std::cell::RefCell<std::collections::HashMap<PassKey, Option<PassThrowRecover>>>,
 }
 
 /// Geometry of the carried spear part, from the target's height estimate.
@@ -168,15 +189,20 @@ impl<'a> SwingPlanner<'a> {
         }
     }
 
+    /// [`Self::pass_throw_recover`] for the cut at grid step `cut_tick`, from the cache.
+    fn pass_throw_recover_cached(&self, target: &Target, side: f64, angle: f64, cut_tick: i64) -> Option<PassThrowRecover> {
+        let key = (target.id, side > 0.0, angle.to_bits(), cut_tick);
+        if let Some(hit) = self.cache.pass.borrow().get(&key) {
+            return *hit;
+        }
+        let value = self.pass_throw_recover(target, side, angle, cut_tick as f64 * CUT_TIME_STEP_S);
+        self.cache.pass.borrow_mut().insert(key, value);
+        value
+    }
+
     /// Plans the part of a swing after the approach for a cut at `cut_s`: pass, throw
     /// and recover. Returns (segments, release state, landing point).
-    fn pass_throw_recover(
-        &self,
-        target: &Target,
-        side: f64,
-        angle: f64,
-        cut_s: f64,
-    ) -> Option<(MotionState, [QuinticSegment; 3], MotionState, DVec3)> {
+    fn pass_throw_recover(&self, target: &Target, side: f64, angle: f64, cut_s: f64) -> Option<PassThrowRecover> {
         let sw = &self.robot.params.swing;
         let trays = &self.robot.params.trays;
         let payload = self.payload(target);
@@ -223,7 +249,8 @@ impl<'a> SwingPlanner<'a> {
         candidates.sort_by(|a, b| a.0.total_cmp(&b.0));
         for (_, v_release) in candidates {
             let release = MotionState { position_m: release_p, velocity_m_per_s: v_release, acceleration_m_per_s2: DVec3::ZERO };
-            let Some(throw) = self.shortest(0.03, 0.30, 0.005, payload.kg, |t| QuinticSegment::hermite(t_out, t, &s_out, &release)) else {
+            let Some(throw) = self.shortest(MIN_THROW_S, 0.30, 0.005, payload.kg, |t| QuinticSegment::hermite(t_out, t, &s_out, &release))
+            else {
                 continue;
             };
             let hover = self.hover_state(side);
@@ -310,8 +337,9 @@ impl<'a> SwingPlanner<'a> {
     }
 
     /// Plans a swing for `target` with the platform in `start` at `start_s`: the
-    /// earliest cut time in `[earliest_cut_s, deadline_s]` for which the whole swing is
-    /// within limits, for the given side and pass angle.
+    /// earliest cut time in `[earliest_cut_s, deadline_s]`, on the grid of multiples of
+    /// [`CUT_TIME_STEP_S`], for which the whole swing is within limits, for the given
+    /// side and pass angle.
     #[must_use]
     #[allow(clippy::too_many_arguments)]
     pub fn plan(
@@ -327,8 +355,12 @@ impl<'a> SwingPlanner<'a> {
     ) -> Option<SwingPlan> {
         let sw = &self.robot.params.swing;
         let lead_s = sw.approach_lead_m / sw.cutting_speed_m_per_s;
-        let mut cut_s = earliest_cut_s.max(start_s + lead_s + 0.02);
-        while cut_s <= deadline_s {
+        let mut cut_tick = (earliest_cut_s.max(start_s + lead_s + 0.02) / CUT_TIME_STEP_S).ceil() as i64;
+        loop {
+            let cut_s = cut_tick as f64 * CUT_TIME_STEP_S;
+            if cut_s > deadline_s {
+                return None;
+            }
             let approach_s = cut_s - lead_s - start_s;
             // The approach first (cheap, and what usually fails), then the rest.
             let s_in = self.pass_start(target, side, angle, cut_s);
@@ -352,7 +384,7 @@ impl<'a> SwingPlanner<'a> {
             if approach_s > dive_s + 0.02
                 && self.segment_ok(&approach, 0.0)
                 && self.segment_ok(&dive_seg, 0.0)
-                && let Some((_, [pass, throw, recover], release, landing)) = self.pass_throw_recover(target, side, angle, cut_s)
+                && let Some((_, [pass, throw, recover], release, landing)) = self.pass_throw_recover_cached(target, side, angle, cut_tick)
             {
                 let segments = vec![approach, dive_seg, pass, throw, recover];
                 // The whole planned motion, the recovery to the waiting pose included.
@@ -370,8 +402,7 @@ impl<'a> SwingPlanner<'a> {
                     predicted_contact_ids,
                 });
             }
-            cut_s += CUT_TIME_STEP_S;
+            cut_tick += 1;
         }
-        None
     }
 }

@@ -28,6 +28,10 @@ pub struct RunArgs {
     /// calibration, transforms with the robot, ground truth, tracks and targets.
     #[arg(long)]
     record: Option<PathBuf>,
+    /// Also search the offline optimum of the pass: report.json `harvest.optimum` and
+    /// `harvest.scheduler_efficiency` (sets the scenario's `run.optimum`).
+    #[arg(long)]
+    optimum: bool,
     /// No progress bar.
     #[arg(long)]
     quiet: bool,
@@ -46,6 +50,7 @@ pub fn run(a: &RunArgs) -> Result<()> {
     if let Some(seed) = a.seed {
         sc.run.seed = seed;
     }
+    sc.run.optimum |= a.optimum;
     let staged = Staged::begin(&a.out, Kind::Run, &[&a.scenario], a.force)?;
     // A recording inside the output folder is written into the staged folder too.
     let record = a.record.as_deref().map(|p| staged.map(p));
@@ -67,6 +72,15 @@ pub fn run(a: &RunArgs) -> Result<()> {
         r.timing.real_time_factor,
         if r.economic_bar_cleared { "cleared" } else { "not cleared" },
     );
+    if let Some(o) = &r.harvest.optimum {
+        crate::outln!(
+            "offline optimum ({}): {} of {} harvestable spears cuttable; scheduler efficiency {:.1} %",
+            o.method_name(),
+            o.harvestable_cuttable,
+            r.spears.harvestable,
+            100.0 * r.harvest.scheduler_efficiency.unwrap_or(0.0)
+        );
+    }
     crate::outln!("report: {}", a.out.join("report.html").display());
     if let Some(path) = &a.record {
         crate::outln!("recording: {}", path.display());

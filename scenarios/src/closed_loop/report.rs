@@ -84,6 +84,37 @@ pub struct HarvestReport {
     pub losses: crate::losses::Losses,
     /// The non-target spears and the swings that hit them.
     pub collateral: crate::losses::Collateral,
+    /// The offline optimum of the pass (`run.optimum`; `null` when not searched).
+    pub optimum: Option<OptimumReport>,
+    /// `harvested` / `optimum.harvestable_cuttable` (`null` without the optimum; 1 when
+    /// nothing is cuttable).
+    pub scheduler_efficiency: Option<f64>,
+}
+
+/// The most harvestable spears any cut order could cut over the pass, every spear known
+/// from the start (`sim::cut_order`).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct OptimumReport {
+    /// Harvestable spears the best order cuts (an upper bound when `method` is
+    /// `upper_bound`).
+    pub harvestable_cuttable: usize,
+    /// `exact` (the search was exhaustive) or `upper_bound` (its budget ran out).
+    pub method: sim::cut_order::OptimumMethod,
+    /// Swing choices the search evaluated.
+    pub evaluations: usize,
+    /// Wall time of the search, s.
+    pub wall_s: f64,
+}
+
+impl OptimumReport {
+    /// `method` as written in report.json.
+    #[must_use]
+    pub fn method_name(&self) -> &'static str {
+        match self.method {
+            sim::cut_order::OptimumMethod::Exact => "exact",
+            sim::cut_order::OptimumMethod::UpperBound => "upper bound",
+        }
+    }
 }
 
 /// Timing.

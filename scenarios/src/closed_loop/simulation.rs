@@ -13,7 +13,7 @@ use sim::runner::{RunConfig, RunOutcome, RunTiming};
 use crate::Scenario;
 use crate::closed_loop::online_calibration::CalibrationSummary;
 use crate::closed_loop::perception::Perception;
-use crate::closed_loop::report::{HarvestReport, Report, SpearCounts, SpearFate, Timing};
+use crate::closed_loop::report::{HarvestReport, OptimumReport, Report, SpearCounts, SpearFate, Timing};
 use crate::closed_loop::targets::{PerceptionLog, PipelineTargets};
 use crate::losses::{Breakdown, Loss};
 use crate::perception_score::{Estimate, PerceptionReport, percentile};
@@ -128,6 +128,16 @@ fn simulate_with(
     let fates = spear_fates(&bed, &perceived, &matched, &breakdown.per_spear);
     let mut report = build_report(scenario, perception, (perceived.outcome.sim_s, wall_s), perception_report, fates, breakdown, &perceived);
     report.timing.breakdown_s.insert("scoring".into(), scoring.elapsed().as_secs_f64());
+    if scenario.run.optimum {
+        let searching = Instant::now();
+        let o = sim::cut_order::bed_optimum(&bed, &scenario.tractor, &scenario.robot, sim::cut_order::OPTIMUM_BUDGET)
+            .context("the offline optimum")?;
+        let wall_s = searching.elapsed().as_secs_f64();
+        report.timing.breakdown_s.insert("optimum".into(), wall_s);
+        let h = &mut report.harvest;
+        h.scheduler_efficiency = Some(if o.cuttable == 0 { 1.0 } else { h.harvested as f64 / o.cuttable as f64 });
+        h.optimum = Some(OptimumReport { harvestable_cuttable: o.cuttable, method: o.method, evaluations: o.evaluations, wall_s });
+    }
     report.gates_failed = scenario.gate.failures(&serde_json::to_value(&report)?);
     Ok(RunResult { report, outcome: perceived.outcome, log: perceived.log })
 }
@@ -363,6 +373,8 @@ fn build_report(
             cut_height_error_mm_rmse: s.cut_height_error_mm_rmse,
             losses: breakdown.losses,
             collateral: breakdown.collateral,
+            optimum: None,
+            scheduler_efficiency: None,
         },
         perception: perception_report,
         timing: Timing {
