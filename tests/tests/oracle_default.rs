@@ -72,6 +72,8 @@ fn the_run_command_writes_the_report_the_events_and_the_plot() {
             "losses",
             "mean_cycle_time_s",
             "missed",
+            "optimum",
+            "scheduler_efficiency",
             "success_ci95",
             "success_rate",
             "throughput_spears_per_s"
@@ -84,6 +86,8 @@ fn the_run_command_writes_the_report_the_events_and_the_plot() {
         assert!(lo <= v && v <= hi, "{rate} {v} outside {ci} [{lo}, {hi}]");
     }
     assert_eq!(report.harvest.losses.total(), report.harvest.missed);
+    // Not searched unless asked for.
+    assert!(json["harvest"]["optimum"].is_null() && json["harvest"]["scheduler_efficiency"].is_null());
     for k in ["real_time_factor", "sim_s", "wall_s"] {
         assert!(json["timing"].get(k).is_some(), "timing.{k}");
     }
@@ -109,6 +113,36 @@ fn the_run_command_writes_the_report_the_events_and_the_plot() {
     assert!(report.harvest.collateral_damage_rate <= 0.05, "{report:?}");
     assert!(report.harvest.cut_height_error_mm_rmse < 5.0, "{report:?}");
     assert!(report.harvest.harvested_damage_rate <= 0.05, "{report:?}");
+}
+
+/// `run.optimum`: no scheduler harvests more than the offline optimum says any cut order
+/// could cut, and the reported efficiency is the ratio of the two; pooled over short
+/// beds at 2 m/s, where the robot cannot cut every crown.
+#[test]
+fn the_offline_optimum_bounds_the_harvest() {
+    let (mut harvested, mut cuttable, mut harvestable) = (0, 0, 0);
+    for seed in [61, 62, 63] {
+        let mut sc = default_scenario();
+        sc.bed.length_m = 2.5;
+        sc.tractor.speed_m_per_s = 2.0;
+        sc.run.seed = seed;
+        sc.run.optimum = true;
+        let (r, _) = simulate(&sc, Perception::Oracle, false).expect("run");
+        let o = r.harvest.optimum.as_ref().expect("searched");
+        assert_eq!(o.method, sim::cut_order::OptimumMethod::Exact, "seed {seed}: {o:?}");
+        assert!(o.harvestable_cuttable <= r.spears.harvestable, "seed {seed}: {o:?}");
+        assert!(r.harvest.harvested <= o.harvestable_cuttable, "seed {seed}: harvested {} > optimum {o:?}", r.harvest.harvested);
+        let eff = r.harvest.scheduler_efficiency.expect("efficiency");
+        let expected = if o.harvestable_cuttable == 0 { 1.0 } else { r.harvest.harvested as f64 / o.harvestable_cuttable as f64 };
+        assert!((eff - expected).abs() < 1e-12, "seed {seed}: {eff} vs {expected}");
+        harvested += r.harvest.harvested;
+        cuttable += o.harvestable_cuttable;
+        harvestable += r.spears.harvestable;
+    }
+    println!("optimum over three 2.5 m beds at 2 m/s: {cuttable} of {harvestable} cuttable, {harvested} harvested");
+    // At 2 m/s the crowns are denser than one robot's cycle: the optimum itself leaves
+    // spears (the bound is not simply every harvestable spear).
+    assert!(cuttable < harvestable, "{cuttable} of {harvestable}");
 }
 
 #[test]

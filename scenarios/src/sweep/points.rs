@@ -69,6 +69,16 @@ pub struct PooledHarvest {
     pub throughput_spears_per_s: f64,
     /// The loss breakdown, summed.
     pub losses: Losses,
+    /// Harvestable spears the offline optimum could cut, summed (`null` unless every
+    /// run searched it: `run.optimum`).
+    #[serde(default)]
+    pub optimum_cuttable: Option<usize>,
+    /// Whether every run's optimum is exact (`false`: some are upper bounds).
+    #[serde(default)]
+    pub optimum_exact: Option<bool>,
+    /// harvested / optimum_cuttable (1 when nothing is cuttable).
+    #[serde(default)]
+    pub scheduler_efficiency: Option<f64>,
 }
 
 /// Pooled perception figures of a point.
@@ -217,6 +227,15 @@ pub fn pool_point(key: String, params: serde_json::Map<String, Value>, runs_fail
             losses.merge(&l);
         }
     }
+    let optima: Vec<(usize, bool)> = reports
+        .iter()
+        .filter_map(|r| {
+            let cuttable = crate::gate::lookup(r, "harvest.optimum.harvestable_cuttable")?.as_u64()?;
+            let exact = crate::gate::lookup(r, "harvest.optimum.method")?.as_str()? == "exact";
+            Some((usize::try_from(cuttable).ok()?, exact))
+        })
+        .collect();
+    let optimum_cuttable = (!reports.is_empty() && optima.len() == reports.len()).then(|| optima.iter().map(|o| o.0).sum::<usize>());
     let harvest = PooledHarvest {
         harvestable: s.harvestable,
         harvested: s.harvested,
@@ -232,6 +251,9 @@ pub fn pool_point(key: String, params: serde_json::Map<String, Value>, runs_fail
         harvested_damage_ci95: wilson95(s.in_tray_damaged, s.in_tray),
         throughput_spears_per_s: if reports.is_empty() { 0.0 } else { s.throughput / reports.len() as f64 },
         losses,
+        optimum_cuttable,
+        optimum_exact: optimum_cuttable.map(|_| optima.iter().all(|o| o.1)),
+        scheduler_efficiency: optimum_cuttable.map(|o| ratio(s.harvested, o, 1.0)),
     };
     let perception = PooledPerception {
         harvestable: s.p_harvestable,
@@ -372,5 +394,23 @@ mod tests {
         // An oracle point (no failures block) has none.
         let o = serde_json::json!({"perception": {"harvestable": 10, "matched": 10, "targets": 10}});
         assert!(pool_point("o".into(), serde_json::Map::new(), 0, &[&o]).perception.missed_by_stage.is_empty());
+    }
+
+    #[test]
+    fn the_optimum_is_pooled_only_when_every_run_searched_it() {
+        let run = |harvested: u64, optimum: Option<(u64, &str)>| {
+            let mut r = serde_json::json!({"spears": {"total": 20, "harvestable": 10}, "harvest": {"harvested": harvested}});
+            if let Some((n, method)) = optimum {
+                r["harvest"]["optimum"] = serde_json::json!({"harvestable_cuttable": n, "method": method});
+            }
+            r
+        };
+        let (a, b) = (run(7, Some((8, "exact"))), run(5, Some((8, "upper_bound"))));
+        let h = pool_point("k".into(), serde_json::Map::new(), 0, &[&a, &b]).harvest;
+        assert_eq!((h.optimum_cuttable, h.optimum_exact), (Some(16), Some(false)));
+        assert_eq!(h.scheduler_efficiency, Some(12.0 / 16.0));
+        let c = run(6, None);
+        let h = pool_point("k".into(), serde_json::Map::new(), 0, &[&a, &c]).harvest;
+        assert_eq!((h.optimum_cuttable, h.optimum_exact, h.scheduler_efficiency), (None, None, None));
     }
 }
