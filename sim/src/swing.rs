@@ -26,6 +26,8 @@ use crate::trajectory::{MotionState, Peaks, QuinticSegment};
 pub const SPEAR_DENSITY_KG_PER_M3: f64 = 1050.0;
 /// Clearance kept between the carried spear and the tray's inner rim, m.
 const RIM_CLEARANCE_M: f64 = 0.03;
+/// The spear's centre lands at least this far from the tray's front and rear walls, m.
+const LAND_WALL_MARGIN_M: f64 = 0.2;
 /// Flight times tried for the throw, s.
 const FLIGHT_TIMES_S: [f64; 9] = [0.10, 0.13, 0.16, 0.19, 0.22, 0.26, 0.30, 0.35, 0.40];
 /// The shortest throw tried, s.
@@ -230,7 +232,7 @@ impl<'a> SwingPlanner<'a> {
         let com_offset = DVec3::Z * (payload.half_length_m - self.robot.params.tool.length_m);
         let com0 = release_p + com_offset;
         let land = DVec3::from_array(trays.landing_point_m(side));
-        let land_x = com0.x.clamp(trays.x_range_m[0] + 0.12, trays.x_range_m[1] - 0.12);
+        let land_x = com0.x.clamp(trays.x_range_m[0] + LAND_WALL_MARGIN_M, trays.x_range_m[1] - LAND_WALL_MARGIN_M);
         let land_com = DVec3::new(land_x, land.y, trays.water_z_m + payload.half_length_m);
         let rim_y = side * trays.inner_y_m;
         let mut candidates: Vec<(f64, DVec3)> = FLIGHT_TIMES_S
