@@ -349,6 +349,10 @@ impl<'r> RunLoop<'r> {
             }
             if let Some(plan) = decided {
                 self.start_swing(t, plan);
+                // What was planned for targets no longer pending (this one, those given
+                // up) is not asked for again.
+                let pending = self.scheduler.pending();
+                self.planner.cache.retain_targets(|id| pending.iter().any(|p| p.target.id == id));
             }
         }
     }

@@ -94,8 +94,8 @@ pub struct SwingPlanner<'a> {
     pub robot: &'a Robot,
     /// The rig's nominal motion.
     pub rig: RigMotion,
-    /// What the planner already worked out for these targets (one cache per target
-    /// source: it is keyed by target id).
+    /// What the planner already worked out for these targets (one cache per robot and
+    /// rig motion: it is keyed by the target, not by them).
     pub cache: &'a PlanCache,
 }
 
@@ -103,8 +103,10 @@ pub struct SwingPlanner<'a> {
 /// state, landing point).
 type PassThrowRecover = (MotionState, [QuinticSegment; 3], MotionState, DVec3);
 
-/// (target id, side > 0, pass angle bits, cut time in steps of [`CUT_TIME_STEP_S`]).
-type PassKey = (u32, bool, u64, i64);
+/// (target id, bits of its cut point and height, side > 0, pass angle bits, cut time in
+/// steps of [`CUT_TIME_STEP_S`]): a target re-issued under the same id with other
+/// values is another entry.
+type PassKey = (u32, [u32; 4], bool, u64, i64);
 
 /// Memo of the part of a swing after the approach. It depends only on the target, the
 /// side, the pass angle and the cut time (on a fixed grid of [`CUT_TIME_STEP_S`]), not
@@ -113,6 +115,29 @@ type PassKey = (u32, bool, u64, i64);
 #[derive(Debug, Default)]
 pub struct PlanCache {
     pass: std::cell::RefCell<std::collections::HashMap<PassKey, Option<PassThrowRecover>>>,
+}
+
+/// Entries the cache holds at most (about 0.5 kB each): past it, it starts afresh, so
+/// that a long bed's search stays within a few hundred megabytes.
+const PLAN_CACHE_MAX_ENTRIES: usize = 400_000;
+
+impl PlanCache {
+    /// Keeps only the entries of the targets for which `keep(id)` holds.
+    pub fn retain_targets(&self, keep: impl Fn(u32) -> bool) {
+        self.pass.borrow_mut().retain(|k, _| keep(k.0));
+    }
+
+    /// Entries held.
+    #[must_use]
+    pub fn len(&self) -> usize {
+        self.pass.borrow().len()
+    }
+
+    /// Whether nothing is held.
+    #[must_use]
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
 }
 
 /// Geometry of the carried spear part, from the target's height estimate.
@@ -193,12 +218,18 @@ impl<'a> SwingPlanner<'a> {
 
     /// [`Self::pass_throw_recover`] for the cut at grid step `cut_tick`, from the cache.
     fn pass_throw_recover_cached(&self, target: &Target, side: f64, angle: f64, cut_tick: i64) -> Option<PassThrowRecover> {
-        let key = (target.id, side > 0.0, angle.to_bits(), cut_tick);
+        let p = target.cut_point_m;
+        let key =
+            (target.id, [p.x.to_bits(), p.y.to_bits(), p.z.to_bits(), target.height_m.to_bits()], side > 0.0, angle.to_bits(), cut_tick);
         if let Some(hit) = self.cache.pass.borrow().get(&key) {
             return *hit;
         }
         let value = self.pass_throw_recover(target, side, angle, cut_tick as f64 * CUT_TIME_STEP_S);
-        self.cache.pass.borrow_mut().insert(key, value);
+        let mut cache = self.cache.pass.borrow_mut();
+        if cache.len() >= PLAN_CACHE_MAX_ENTRIES {
+            cache.clear();
+        }
+        cache.insert(key, value);
         value
     }
 

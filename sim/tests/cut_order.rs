@@ -169,3 +169,22 @@ fn a_lookahead_run_is_deterministic_and_within_the_limits() {
     assert_eq!(a.limits.violations, 0, "{:?}", a.limits);
     assert!(a.swings > 0 && a.scores.harvested > 0, "the look-ahead cut nothing: {:?}", a.scores);
 }
+
+#[test]
+fn the_plan_cache_changes_no_decision() {
+    // The same decisions with a fresh cache, a warm one and one emptied between them
+    // give the same swings: the cache only saves work.
+    let (targets, obstacles, speed) = instance(3, 4, 0.25);
+    let warm = Case::new(speed);
+    let planner = warm.planner();
+    let first = cut_order::dry_run(SchedulerKind::Edf, &planner, &targets, &obstacles);
+    assert!(!warm.cache.is_empty());
+    let again = cut_order::dry_run(SchedulerKind::Edf, &planner, &targets, &obstacles);
+    warm.cache.retain_targets(|_| false);
+    assert!(warm.cache.is_empty());
+    let emptied = cut_order::dry_run(SchedulerKind::Edf, &planner, &targets, &obstacles);
+    let fresh = Case::new(speed);
+    let cold = cut_order::dry_run(SchedulerKind::Edf, &fresh.planner(), &targets, &obstacles);
+    assert_eq!((&first, &again, &emptied), (&cold, &cold, &cold));
+    assert!(!cold.is_empty());
+}
