@@ -12,13 +12,22 @@
 //!
 //! **The search** ([`search`]) is depth-first over the next target, in deadline order,
 //! and keeps the order that cuts the most targets (ties: the one whose last spear is
-//! let go earliest, leaving the most time to what comes next). Where the robot would
-//! be at rest before any remaining target comes within its horizon, what follows
-//! depends only on the rest pose, the targets left and the swung-at targets near them,
-//! so the value of such a state is memoised: beds decompose at their gaps, and the
-//! search is exhaustive within each dense stretch. A budget bounds the swing choices
-//! evaluated; where it runs out, the targets still open are counted as if all were
-//! cut, so the result is then a proven upper bound instead of the exact optimum.
+//! let go earliest, leaving the most time to what comes next). Three things keep it
+//! small:
+//! - where the robot would be at rest before any remaining target comes within its
+//!   horizon, what follows depends only on the rest pose, the targets left and the
+//!   swung-at targets near them, so such a state's value is memoised exactly: beds
+//!   decompose at their gaps;
+//! - dominance: after a swing at target *i*, a state with the same *i*, side and
+//!   recently swung-at targets that was free earlier is at least as good (the planner
+//!   is first-in-first-out: a robot free earlier never cuts the next target later);
+//! - branch and bound: no order cuts more than the targets that fit, in deadline
+//!   order, at least the shortest possible cycle apart (`Search::bound`).
+//!
+//! A budget bounds the swing choices evaluated; where it runs out, the bound of the
+//! state is taken instead, so the result is an upper bound rather than the exact
+//! optimum. Exactness and bound rest on the first-in-first-out property, which the
+//! tests check against brute force.
 //!
 //! No maintained crate schedules jobs with state-dependent, planner-computed setup
 //! times and time windows, so the search is written here.
@@ -333,7 +342,7 @@ impl Search<'_, '_> {
 pub enum OptimumMethod {
     /// Exhaustive search (memoised at the robot's rests): the exact optimum.
     Exact,
-    /// The budget ran out: a proven upper bound.
+    /// The budget ran out: an upper bound.
     UpperBound,
 }
 
