@@ -353,7 +353,7 @@ fn every_shipped_sweep_expands_and_validates() {
         }
     }
     names.sort();
-    assert_eq!(names, ["ci", "failures", "faults", "lighting", "speed", "thresholds", "tune"]);
+    assert_eq!(names, ["ci", "failures", "faults", "lighting", "scheduler", "speed", "thresholds", "tune"]);
     let ci = Sweep::load(&dir.join("ci.toml")).unwrap();
     assert!(ci.perception().is_ok() && !ci.file.gate.is_empty());
     let speed = Sweep::load(&dir.join("speed.toml")).unwrap();
@@ -364,4 +364,11 @@ fn every_shipped_sweep_expands_and_validates() {
     let runs: Vec<(f32, u64)> = failures.runs.iter().map(|r| (r.scenario.tractor.speed_m_per_s, r.seed)).collect();
     let expected: Vec<(f32, u64)> = [1.0, 2.0].into_iter().flat_map(|v| (2..=9).map(move |s| (v, s))).collect();
     assert_eq!(runs, expected);
+    // docs/capacity.md's runs: both schedulers at 1 and 2 m/s on seeds 30-45, each
+    // searching the offline optimum.
+    let scheduler = Sweep::load(&dir.join("scheduler.toml")).unwrap();
+    assert_eq!(scheduler.runs.len(), 2 * 2 * 16);
+    assert!(scheduler.runs.iter().all(|r| r.scenario.run.optimum && (30..=45).contains(&r.seed)));
+    let kinds: std::collections::BTreeSet<String> = scheduler.runs.iter().map(|r| format!("{:?}", r.scenario.robot.scheduler)).collect();
+    assert_eq!(kinds.into_iter().collect::<Vec<_>>(), ["Edf", "Lookahead"]);
 }
