@@ -149,10 +149,7 @@ pub fn next_cut(
         *evaluations += 1;
         if let Choice::Commit(plan) = choose_swing(planner, t, &state.traj.state_at(t), &p, state.next_side, &obstacles) {
             let mut traj = state.traj.clone();
-            traj.truncate_at(t);
-            for seg in &plan.segments {
-                traj.push(*seg);
-            }
+            traj.replace_from(t, &plan.segments);
             traj.forget_before(t);
             let mut done = state.done.clone();
             done[i] = true;
@@ -423,10 +420,7 @@ pub fn dry_run(kind: SchedulerKind, planner: &SwingPlanner<'_>, targets: &[Targe
         let obs: Vec<Obstacle> = obstacles.iter().filter(|o| !cut.contains(&o.id)).copied().collect();
         match scheduler.decide(t, &traj, planner, &obs) {
             Some(plan) => {
-                traj.truncate_at(t);
-                for seg in &plan.segments {
-                    traj.push(*seg);
-                }
+                traj.replace_from(t, &plan.segments);
                 cut.push(plan.target_id);
                 t = plan.release_s;
             }

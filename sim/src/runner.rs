@@ -359,10 +359,7 @@ impl<'r> RunLoop<'r> {
 
     /// Replaces the trajectory from `t` on by the swing's and records it.
     fn start_swing(&mut self, t: f64, plan: SwingPlan) {
-        self.traj.truncate_at(t);
-        for seg in &plan.segments {
-            self.traj.push(*seg);
-        }
+        self.traj.replace_from(t, &plan.segments);
         self.world.events.push(Event::Swing {
             t_s: t,
             target_id: plan.target_id,

@@ -211,6 +211,15 @@ impl Trajectory {
         self.rest = state;
     }
 
+    /// Follows `segments` from `t_s` on instead of what was planned after it (a new
+    /// swing starting at `t_s`).
+    pub fn replace_from(&mut self, t_s: f64, segments: &[QuinticSegment]) {
+        self.truncate_at(t_s);
+        for seg in segments {
+            self.push(*seg);
+        }
+    }
+
     /// Appends a segment that starts where the trajectory ends. Its end state becomes
     /// the state held afterwards.
     pub fn push(&mut self, segment: QuinticSegment) {
