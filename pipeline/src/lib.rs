@@ -8,7 +8,9 @@
 //! 1. [`probability`] — YCbCr, gamma, PCA second axis → probability map;
 //! 2. [`ground`] — H_i = [p1 p2 p4] warp onto a 1 mm ground grid over the ROI;
 //! 3. [`hypotheses`] — blobs, TLS lines, triples, eq. 4.1–4.3, Steiner covariance, heights;
-//! 4. [`flow`] + [`tracking`] — U_k from pyramidal LK, Kalman filter per track;
+//! 4. [`flow`] + [`tracking`] — U_k from pyramidal LK (fused along x with the wheel
+//!    encoder's travel when [`Pipeline::step_with_odometry`] gets an [`Odometry`],
+//!    see [`odometry`]), Kalman filter per track;
 //! 5. [`decision`] — harvest targets, cut point 2 cm above ground.
 //!
 //! For the extrinsic calibration (docs/design.md §5.1), [`akaze`] detects and describes features and
@@ -49,6 +51,7 @@ pub mod decision;
 pub mod flow;
 pub mod ground;
 pub mod hypotheses;
+pub mod odometry;
 pub mod offline;
 pub mod online_calib;
 pub mod overlay;
@@ -62,4 +65,5 @@ pub mod tracking;
 pub use calib::{CalibError, Calibration, Camera};
 pub use config::PipelineConfig;
 pub use decision::HarvestTarget;
+pub use odometry::{Odometry, OdometryError};
 pub use pipeline::{GroundReplay, GroundStep, Pipeline, PipelineError, StageTimings, StepOutput, TrackReport};

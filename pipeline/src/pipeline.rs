@@ -5,6 +5,14 @@
 //! distortion) and the crop of its image that the ROI covers, so that a timestep maps
 //! colours only inside the crop and gathers the ground grid. Cameras run in parallel
 //! (rayon) within each stage.
+//!
+//! Ground motion U_k (stage 4a): [`Pipeline::step`] measures it with the optical flow
+//! alone, seeded with the previous step's U_k (a constant-speed guess) and falling back
+//! to it when the flow tracks too few points. [`Pipeline::step_with_odometry`] also takes
+//! the wheel encoder's travel since the previous step ([`Odometry`]): the flow is seeded
+//! with the encoder's displacement (minus the travel along x) and the U_k that the tracker
+//! predicts with fuses the two along x by inverse-variance weighting, or is the encoder's
+//! alone when the flow did not measure ([`Odometry::fuse`]).
 
 use crate::calib::{Calibration, Camera};
 use crate::config::PipelineConfig;
@@ -12,6 +20,7 @@ use crate::decision::{HarvestTarget, decide};
 use crate::flow::{FlowError, FlowState, GroundMotion, ground_motion};
 use crate::ground::{GroundError, GroundGrid, GroundWarpMap};
 use crate::hypotheses::{CameraGeometry, HypothesisError, HypothesisOutput, find_hypotheses};
+use crate::odometry::{Odometry, OdometryError};
 use crate::probability::{ColourModel, ProbabilityError};
 pub use crate::track_report::TrackReport;
 use crate::tracking::{Tracker, TrackingError};
@@ -58,6 +67,10 @@ pub enum PipelineError {
     /// Stage 4b.
     #[error(transparent)]
     Tracking(#[from] TrackingError),
+    /// A wheel-encoder reading that is not finite, or whose standard deviation is
+    /// negative or too large to square.
+    #[error(transparent)]
+    Odometry(#[from] OdometryError),
     /// A worker panicked while holding a buffer.
     #[error("internal buffer poisoned by a panic")]
     Poisoned,
@@ -114,7 +127,8 @@ pub struct StepOutput {
     pub t_s: f64,
     /// Stage 3 diagnostics (blobs, hypotheses, masks).
     pub hypotheses: HypothesisOutput,
-    /// U_k used for the prediction into this step.
+    /// U_k used for the prediction into this step: the flow's, fused with the wheel
+    /// encoder's along x when the step had an [`Odometry`].
     pub motion: GroundMotion,
     /// Live tracks after the step.
     pub tracks: Vec<TrackReport>,
@@ -272,14 +286,39 @@ impl Pipeline {
         self.cameras.iter().map(Camera::ground_homography).collect()
     }
 
-    /// One timestep on the three camera images taken at `t_s`.
+    /// One timestep on the three camera images taken at `t_s`, with U_k from the optical
+    /// flow alone ([`Pipeline::step_with_odometry`] with no reading).
     ///
     /// # Errors
     /// [`PipelineError::ImageCount`], [`PipelineError::Time`], and each stage's error
     /// (e.g. [`GroundError::ImageSize`] for an image of the wrong size).
     pub fn step(&mut self, images: &[&RgbImage], t_s: f64) -> Result<StepOutput, PipelineError> {
+        self.step_with_odometry(images, t_s, None)
+    }
+
+    /// One timestep on the three camera images taken at `t_s`, with the wheel encoder's
+    /// reading of the rig's travel since the previous step, if there is one.
+    ///
+    /// With a reading, the optical flow is seeded with the encoder's displacement of the
+    /// ground (u = -`travel_m`; v keeps the previous step's) instead of the previous
+    /// step's U_k, and the step's U_k ([`StepOutput::motion`], what the tracker predicts
+    /// with) is [`Odometry::fuse`] of the flow's: along x the inverse-variance weighting
+    /// of flow and encoder, or the encoder's alone (variance `sigma_m`²) when the flow
+    /// tracked too few points; along y the flow's. That U_k is `measured`, and so the
+    /// guess of a next step without a reading. At the first step (no previous image, no
+    /// flow) a reading gives U_k along x too; there are no tracks yet to predict.
+    /// With `None` this is exactly [`Pipeline::step`].
+    ///
+    /// # Errors
+    /// [`PipelineError::Odometry`] for a reading that is not finite or has a negative
+    /// `sigma_m` ([`Odometry::validate`]; checked with the images and the time, before
+    /// anything runs, so the pipeline is left unchanged), and those of [`Pipeline::step`].
+    pub fn step_with_odometry(&mut self, images: &[&RgbImage], t_s: f64, odometry: Option<Odometry>) -> Result<StepOutput, PipelineError> {
         let t_all = Instant::now();
         self.check_step_inputs(images, t_s)?;
+        if let Some(o) = &odometry {
+            o.validate()?;
+        }
         let mut timings = StageTimings::default();
 
         // Stage 1: colour model (PCA) of each camera's ROI crop, and the map of the
@@ -296,9 +335,16 @@ impl Pipeline {
 
         // Stage 3 and 4a are independent: run them side by side.
         let t = Instant::now();
-        let ((hyp, hyp_ms), (motion, flow_ms)) = self.hypotheses_and_motion(&ground, &flow_img);
+        // The flow's guess of U_k: the encoder's along x when there is a reading, else
+        // the previous step's.
+        let guess_m = odometry.map_or(self.last_motion_m, |o| [o.ground_displacement_m(), self.last_motion_m[1]]);
+        let ((hyp, hyp_ms), (motion, flow_ms)) = self.hypotheses_and_motion(&ground, &flow_img, guess_m);
         let hyp = hyp?;
         let motion = motion?;
+        let motion = match &odometry {
+            Some(o) => o.fuse(&motion),
+            None => motion,
+        };
         timings.hypotheses_ms = hyp_ms;
         timings.flow_ms = flow_ms;
         let _ = ms(t);
@@ -326,8 +372,8 @@ impl Pipeline {
         &self.geometry
     }
 
-    /// The checks of [`Pipeline::step`]'s inputs: a finite time after the previous step's,
-    /// one image per camera, each of its camera's size.
+    /// The checks of [`Pipeline::step`]'s images and time: a finite time after the
+    /// previous step's, one image per camera, each of its camera's size.
     fn check_step_inputs(&self, images: &[&RgbImage], t_s: f64) -> Result<(), PipelineError> {
         if !t_s.is_finite() {
             return Err(PipelineError::Time { t_s, prev_s: self.prev_t_s.unwrap_or(f64::NAN) });
@@ -409,9 +455,9 @@ impl Pipeline {
     }
 
     /// Stages 3 and 4a side by side: the hypotheses of the ground images and U_k from the
-    /// previous step's flow image to this one's (unmeasured at the first step), each
-    /// with its wall time (ms).
-    fn hypotheses_and_motion(&self, ground: &[GrayImage], flow_img: &[u8]) -> (TimedHypotheses, TimedMotion) {
+    /// previous step's flow image to this one's, seeded with `guess_m` (unmeasured at the
+    /// first step), each with its wall time (ms).
+    fn hypotheses_and_motion(&self, ground: &[GrayImage], flow_img: &[u8], guess_m: [f64; 2]) -> (TimedHypotheses, TimedMotion) {
         let flow_cfg = &self.config.flow;
         rayon::join(
             || {
@@ -425,8 +471,8 @@ impl Pipeline {
                     // built from, so the result is the stateless call's; a poisoned lock
                     // just costs the reuse.
                     Some(prev) => match self.flow_state.lock() {
-                        Ok(mut st) => st.ground_motion(prev, flow_img, &self.flow_grid, self.last_motion_m, flow_cfg),
-                        Err(_) => ground_motion(prev, flow_img, &self.flow_grid, self.last_motion_m, flow_cfg),
+                        Ok(mut st) => st.ground_motion(prev, flow_img, &self.flow_grid, guess_m, flow_cfg),
+                        Err(_) => ground_motion(prev, flow_img, &self.flow_grid, guess_m, flow_cfg),
                     },
                     None => Ok(GroundMotion::unmeasured([0.0, 0.0], flow_cfg.min_motion_variance_m2)),
                 };

@@ -4,7 +4,9 @@
 //! Sparse pyramidal Lucas–Kanade ([`lk`], hand-written after OpenCV's; see there why not
 //! kornia's) on a regular grid of points between consecutive summed ground images; U_k
 //! is the median displacement and the spread (1.4826 MAD, squared, plus a floor) gives
-//! Sigma_u, Sigma_v.
+//! Sigma_u, Sigma_v. LK is seeded with a guess of U_k: the previous step's, or the wheel
+//! encoder's when the pipeline has a reading ([`crate::odometry`], which also fuses the
+//! measured U_k with the encoder's along x).
 //! Deliberate difference: the flow runs on the ground-projected *luminance* rather than
 //! the probability map, because the probability map is flat (0) on soil and so has no
 //! texture to track; luminance of the same ground cells carries the soil texture.
@@ -39,7 +41,10 @@ pub struct GroundMotion {
     pub tracked_points: usize,
     /// Points seeded.
     pub seeded_points: usize,
-    /// False when too few points tracked and the displacement is a fallback.
+    /// False when the displacement is a fallback guess: too few points tracked (and, in
+    /// the pipeline, no wheel-encoder reading; a U_k fused with one,
+    /// [`crate::odometry::Odometry::fuse`], is measured even when the flow's was not:
+    /// `tracked_points` below the flow's minimum tells that case).
     pub measured: bool,
 }
 
@@ -126,7 +131,8 @@ fn checked_size(prev: &[u8], next: &[u8], grid: &GroundGrid) -> Result<(usize, u
 }
 
 /// Measures U_k from `prev` to `next` (luminance on `grid`, row-major u8).
-/// `initial_m` is a guess of the displacement (e.g. the previous U_k) that seeds LK.
+/// `initial_m` is a guess of the displacement (e.g. the previous U_k, or the wheel
+/// encoder's) that seeds LK, and the fallback displacement when too few points track.
 ///
 /// # Errors
 /// [`FlowError::BadInput`] for mismatched sizes.
