@@ -23,7 +23,7 @@ pub use bed::{Bed, BedStats, END_APRON_M, generate};
 pub use enclosure::{CameraMount, Enclosure, Light, Rig};
 pub use error::SceneError;
 pub use footprint::{Footprint, MAX_BED_BYTES, human_bytes};
-pub use motion::{TractorParams, VibrationParams};
+pub use motion::{RigPath, SpeedControl, TractorParams, VibrationParams};
 pub use params::{BedParams, SoilParams, SpearParams, WeedParams};
 pub use soil::{AlbedoTexture, Heightfield};
 pub use spear::{Spear, radius_profile};

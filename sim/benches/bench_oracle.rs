@@ -21,7 +21,7 @@ fn run_once(bed: &scenes::Bed, speed: f32) -> RunOutcome {
     let tractor = scenes::TractorParams { speed_m_per_s: speed, ..scenes::TractorParams::default() };
     let robot = RobotParams::default();
     let physics = PhysicsParams::default();
-    let mut source = OracleTargets::new(bed, &tractor, &OracleParams::default(), 1);
+    let mut source = OracleTargets::new(bed, &OracleParams::default(), 1);
     run(&RunConfig { bed, tractor: &tractor, robot: &robot, physics: &physics, duration_s: None }, &mut source, &mut |_| {}).expect("run")
 }
 

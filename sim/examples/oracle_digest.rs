@@ -26,7 +26,7 @@ fn main() {
     let mut digest = String::new();
     for seed in first..first + n {
         let bed = scenes::generate(&scenes::BedParams { length_m: 5.0, ..scenes::BedParams::default() }, seed).expect("bed");
-        let mut source = OracleTargets::new(&bed, &tractor, &OracleParams::default(), seed);
+        let mut source = OracleTargets::new(&bed, &OracleParams::default(), seed);
         let t = Instant::now();
         let out =
             run(&RunConfig { bed: &bed, tractor: &tractor, robot: &robot, physics: &physics, duration_s: None }, &mut source, &mut |_| {})

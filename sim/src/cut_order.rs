@@ -215,7 +215,7 @@ pub fn search(planner: &SwingPlanner<'_>, windows: &[PendingTarget], obstacles: 
         evaluations: 0,
         memo: HashMap::new(),
         dominance: HashMap::new(),
-        obstacle_s: OBSTACLE_REACH_M / planner.rig.speed_m_per_s.max(1e-3),
+        obstacle_s: OBSTACLE_REACH_M / planner.rig.knots().map(|k| k.2).fold(f64::INFINITY, f64::min).max(1e-3),
         incumbent: 0,
         first_cut_s: first_cut_s(planner),
         cycle_s: first_cut_s(planner)
@@ -376,17 +376,16 @@ pub fn optimum(planner: &SwingPlanner<'_>, targets: &[Target], obstacles: &[Obst
 /// [`crate::SimError::InvalidParameter`] for invalid robot parameters.
 pub fn bed_optimum(
     bed: &scenes::Bed,
-    tractor: &scenes::TractorParams,
+    rig: &scenes::RigPath,
     robot: &crate::robot_params::RobotParams,
     budget: usize,
 ) -> Result<Optimum, crate::SimError> {
     let robot = crate::robot::Robot::new(*robot)?;
     let oracle = crate::oracle::OracleParams { position_noise_m: 0.0, latency_s: 0.0, ..crate::oracle::OracleParams::default() };
-    let source = crate::oracle::OracleTargets::new(bed, tractor, &oracle, 0);
+    let source = crate::oracle::OracleTargets::new(bed, &oracle, 0);
     let cache = crate::swing::PlanCache::default();
-    let rig = crate::swing::RigMotion { start_x_m: f64::from(tractor.start_x_m), speed_m_per_s: f64::from(tractor.speed_m_per_s) };
     let planner = SwingPlanner { robot: &robot, rig, cache: &cache };
-    Ok(optimum(&planner, source.targets(), crate::oracle::TargetSource::obstacles(&source), budget))
+    Ok(optimum(&planner, &source.targets_on(rig), crate::oracle::TargetSource::obstacles(&source), budget))
 }
 
 /// The workspace windows of the targets that enter it, in deadline order.

@@ -36,6 +36,7 @@ pub mod robot;
 pub mod robot_params;
 pub mod runner;
 pub mod scheduler;
+pub mod speed;
 pub mod swing;
 pub mod target;
 pub mod trajectory;

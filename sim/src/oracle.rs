@@ -38,10 +38,24 @@ pub trait TargetSource {
         let _ = view;
         Ok(())
     }
-    /// Targets that became available at or before `t_s` and were not returned before.
-    fn poll(&mut self, t_s: f64) -> Vec<Target>;
+    /// Targets that became available at or before `t_s` and were not returned before;
+    /// `rig` is the rig's travel (committed at least up to `t_s`).
+    fn poll(&mut self, t_s: f64, rig: &scenes::RigPath) -> Vec<Target>;
+    /// How far ahead the source has seen: every harvestable spear whose base passed
+    /// rig-frame x [`ViewHorizon::rig_x_m`] at least [`ViewHorizon::latency_s`] ago
+    /// has been reported (what the speed control may assume about the unseen bed).
+    fn view_horizon(&self) -> ViewHorizon;
     /// Everything standing that the tool should avoid, as far as the source knows.
     fn obstacles(&self) -> &[Obstacle];
+}
+
+/// How far ahead a [`TargetSource`] has seen ([`TargetSource::view_horizon`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ViewHorizon {
+    /// Rig-frame x at which a spear becomes visible, m.
+    pub rig_x_m: f64,
+    /// Delay from a spear passing that x to its target reaching the robot, s.
+    pub latency_s: f64,
 }
 
 /// Settings of the oracle (scenario section `[oracle]`).
@@ -90,22 +104,26 @@ impl OracleParams {
 }
 
 /// Ground-truth targets: every harvestable spear, cut point at the requested height on
-/// its centreline.
+/// its centreline, available once its base has passed the far edge of the cameras'
+/// view (`view_far_x_m`, rig frame) plus the latency.
 #[derive(Debug, Clone)]
 pub struct OracleTargets {
-    targets: Vec<Target>,
+    /// The targets (without their availability) and each one's spear base x (world,
+    /// m), in order of base x.
+    targets: Vec<(Target, f32)>,
+    view_far_x_m: f64,
+    latency_s: f64,
     next: usize,
     obstacles: Vec<Obstacle>,
 }
 
 impl OracleTargets {
-    /// Targets for a bed seen from a tractor. Deterministic in `seed`.
+    /// Targets for a bed. Deterministic in `seed`.
     #[must_use]
-    pub fn new(bed: &scenes::Bed, tractor: &scenes::TractorParams, params: &OracleParams, seed: u64) -> Self {
+    pub fn new(bed: &scenes::Bed, params: &OracleParams, seed: u64) -> Self {
         let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x0a_c1e0);
         let noise = Normal::new(0.0, params.position_noise_m.max(0.0)).ok();
-        let v = f64::from(tractor.speed_m_per_s).max(1e-6);
-        let mut targets: Vec<Target> = bed
+        let mut targets: Vec<(Target, f32)> = bed
             .spears
             .iter()
             .filter(|s| s.harvestable)
@@ -121,20 +139,31 @@ impl OracleTargets {
                 if let Some(n) = noise.filter(|_| params.position_noise_m > 0.0) {
                     p += Vec3::new(n.sample(&mut rng) as f32, n.sample(&mut rng) as f32, 0.0);
                 }
-                let seen_s = (f64::from(s.base_m.x - tractor.start_x_m) - params.view_far_x_m) / v;
-                Target { id: s.id, cut_point_m: p, height_m: s.height_m, available_s: seen_s.max(0.0) + params.latency_s }
+                (Target { id: s.id, cut_point_m: p, height_m: s.height_m, available_s: f64::INFINITY }, s.base_m.x)
             })
             .collect();
-        targets.sort_by(|a, b| a.available_s.total_cmp(&b.available_s).then(a.id.cmp(&b.id)));
+        // In order of base x: the order in which the view's edge passes them.
+        targets.sort_by(|a, b| a.1.total_cmp(&b.1).then(a.0.id.cmp(&b.0.id)));
         let obstacles =
             bed.spears.iter().map(|s| Obstacle { id: s.id, base_m: s.base_m, tip_m: s.tip_m, radius_m: 0.5 * s.diameter_m }).collect();
-        Self { targets, next: 0, obstacles }
+        Self { targets, view_far_x_m: params.view_far_x_m, latency_s: params.latency_s, next: 0, obstacles }
     }
 
-    /// All targets, in order of availability.
+    /// When the `k`-th target becomes available on `rig`, s: its base passes the view's
+    /// far edge (at t = 0 for those already past it), plus the latency.
+    fn available_s(&self, k: usize, rig: &scenes::RigPath) -> f64 {
+        // The travel in f32 from the base's x, as the scenario gives both.
+        let d = f64::from(self.targets[k].1 - rig.start_x_m() as f32) - self.view_far_x_m;
+        rig.time_to_travel(d).max(0.0) + self.latency_s
+    }
+
+    /// All targets with their availability on `rig`, in order of availability.
     #[must_use]
-    pub fn targets(&self) -> &[Target] {
-        &self.targets
+    pub fn targets_on(&self, rig: &scenes::RigPath) -> Vec<Target> {
+        let mut all: Vec<Target> =
+            (0..self.targets.len()).map(|k| Target { available_s: self.available_s(k, rig), ..self.targets[k].0 }).collect();
+        all.sort_by(|a, b| a.available_s.total_cmp(&b.available_s).then(a.id.cmp(&b.id)));
+        all
     }
 }
 
@@ -143,12 +172,22 @@ impl TargetSource for OracleTargets {
         "oracle"
     }
 
-    fn poll(&mut self, t_s: f64) -> Vec<Target> {
-        let start = self.next;
-        while self.next < self.targets.len() && self.targets[self.next].available_s <= t_s {
+    fn poll(&mut self, t_s: f64, rig: &scenes::RigPath) -> Vec<Target> {
+        let mut out = Vec::new();
+        while self.next < self.targets.len() {
+            let available_s = self.available_s(self.next, rig);
+            if available_s > t_s {
+                break;
+            }
+            out.push(Target { available_s, ..self.targets[self.next].0 });
             self.next += 1;
         }
-        self.targets[start..self.next].to_vec()
+        out.sort_by(|a, b| a.available_s.total_cmp(&b.available_s).then(a.id.cmp(&b.id)));
+        out
+    }
+
+    fn view_horizon(&self) -> ViewHorizon {
+        ViewHorizon { rig_x_m: self.view_far_x_m, latency_s: self.latency_s }
     }
 
     fn obstacles(&self) -> &[Obstacle] {

@@ -14,7 +14,8 @@ use crate::outcome::{Fate, HarvestScores, SpearOutcome};
 use crate::robot::Robot;
 use crate::robot_params::{RobotParams, TrayParams};
 use crate::scheduler::Scheduler;
-use crate::swing::{PlanCache, RigMotion, SwingPlan, SwingPlanner};
+use crate::speed::SpeedLimits;
+use crate::swing::{PlanCache, SwingPlan, SwingPlanner};
 use crate::target::Target;
 use crate::trajectory::{MotionState, Trajectory};
 use crate::world::{HarvesterWorld, PhysicsParams, SpearStatus};
@@ -69,6 +70,9 @@ pub struct RunOutcome {
     /// Each target id the source issued, with the id of the spear it was associated
     /// with (its base within 30 mm of the cut point), in target-id order.
     pub target_spears: std::collections::BTreeMap<u32, u32>,
+    /// The rig's travel over the run (one knot at constant speed; the speed control's
+    /// knots with adaptive speed).
+    pub rig_path: scenes::RigPath,
 }
 
 /// What to run.
@@ -152,16 +156,20 @@ fn run_loop(
 ) -> Result<RunOutcome, SimError> {
     use std::time::Instant;
     let robot = Robot::new(*config.robot)?;
-    let speed = checked_tractor_speed(config.tractor)?;
-    let rig = RigMotion { start_x_m: f64::from(config.tractor.start_x_m), speed_m_per_s: speed };
+    let limits = checked_tractor(config.tractor)?;
     let cache = PlanCache::default();
-    let mut run = RunLoop::new(config, &robot, rig, &cache);
-    let end_s = end_time_s(config, &robot, rig);
-    let steps = (end_s / run.dt).ceil() as usize;
+    let mut run = RunLoop::new(config, &robot, &cache, limits);
+    run.control_speed(0.0, source);
     let frame_period = source.frame_period_s().filter(|p| p.is_finite() && *p > 0.0);
     let mut frame = 0_u64;
     let mut last_progress = 0;
-    for step in 0..steps {
+    let mut step = 0_usize;
+    loop {
+        // The end moves with the speed control's knots (fixed at constant speed).
+        let steps = (end_time_s(config, &robot, run.world.rig_path()) / run.dt).ceil() as usize;
+        if step >= steps {
+            break;
+        }
         let t = run.world.time_s();
         let w0 = Instant::now();
         if let Some(p) = frame_period
@@ -170,10 +178,11 @@ fn run_loop(
             source.observe(&run.world.view(run.traj.state_at(t).position_m))?;
             frame += 1;
         }
-        let polled = source.poll(t);
+        let polled = source.poll(t, run.world.rig_path());
         let w1 = Instant::now();
         run.add_targets(polled, t);
         run.drop_severed_targets();
+        run.control_speed(t, source);
         run.decide_swing(t, source);
         run.report_misses();
         let w2 = Instant::now();
@@ -189,27 +198,57 @@ fn run_loop(
             last_progress = pct;
             progress(pct as f64 / 100.0);
         }
+        step += 1;
     }
     progress(1.0);
     Ok(run.finish())
 }
 
-/// The tractor's speed, m/s, if it is one the run supports.
-fn checked_tractor_speed(tractor: &scenes::TractorParams) -> Result<f64, SimError> {
+/// The tractor's settings, if they are ones the run supports: the speed in (0, 10]
+/// m/s and, for adaptive speed, its band, acceleration and cycle; the adaptive
+/// control's settings (`None` at constant speed).
+fn checked_tractor(tractor: &scenes::TractorParams) -> Result<Option<SpeedLimits>, SimError> {
     let speed = f64::from(tractor.speed_m_per_s);
     if !(speed.is_finite() && speed > 0.0 && speed <= 10.0) {
         return Err(SimError::InvalidParameter { name: "tractor.speed_m_per_s", value: speed, reason: "must be in (0, 10] m/s" });
     }
-    Ok(speed)
+    if tractor.speed_control == scenes::SpeedControl::Constant {
+        return Ok(None);
+    }
+    let l = SpeedLimits::of(tractor);
+    let checks = [
+        ("tractor.speed_min_m_per_s", l.min_m_per_s, l.min_m_per_s > 0.0 && l.min_m_per_s <= 10.0, "must be in (0, 10] m/s"),
+        (
+            "tractor.speed_max_m_per_s",
+            l.max_m_per_s,
+            l.max_m_per_s >= l.min_m_per_s && l.max_m_per_s <= 10.0,
+            "must be in [speed_min_m_per_s, 10] m/s",
+        ),
+        (
+            "tractor.speed_accel_max_m_per_s2",
+            l.accel_max_m_per_s2,
+            l.accel_max_m_per_s2 > 0.0 && l.accel_max_m_per_s2 <= 10.0,
+            "must be in (0, 10] m/s²",
+        ),
+        ("tractor.speed_cycle_s", l.cycle_s, l.cycle_s > 0.0 && l.cycle_s <= 10.0, "must be in (0, 10] s"),
+        ("tractor.speed_unseen_m_per_s", l.unseen_m_per_s, l.unseen_m_per_s <= 10.0, "must be in [0, 10] m/s"),
+    ];
+    for (name, value, ok, reason) in checks {
+        if !ok {
+            return Err(SimError::InvalidParameter { name, value, reason });
+        }
+    }
+    Ok(Some(l))
 }
 
 /// When the run stops, s: once the last spear has left the workspace, plus time to
-/// land, or earlier at the configured duration.
-fn end_time_s(config: &RunConfig<'_>, robot: &Robot, rig: RigMotion) -> f64 {
+/// land, or earlier at the configured duration. On an adaptive path, the prediction
+/// beyond the committed knots (the last speed held).
+fn end_time_s(config: &RunConfig<'_>, robot: &Robot, rig: &scenes::RigPath) -> f64 {
     let reach = robot.params.limits.working_radius_m;
     let last_x = config.bed.spears.iter().map(|s| f64::from(s.base_m.x)).fold(f64::NEG_INFINITY, f64::max);
-    let end_s = if last_x.is_finite() { ((last_x - rig.start_x_m - robot.mount_m().x + reach) / rig.speed_m_per_s).max(0.0) } else { 0.0 }
-        + SETTLE_S;
+    let end_s =
+        if last_x.is_finite() { rig.time_to_travel(last_x - rig.start_x_m() - robot.mount_m().x + reach).max(0.0) } else { 0.0 } + SETTLE_S;
     config.duration_s.filter(|d| d.is_finite() && *d > 0.0).map_or(end_s, |d| d.min(end_s))
 }
 
@@ -250,7 +289,9 @@ struct ToolCommand {
 /// scheduler and the bookkeeping of targets, swings and limits.
 struct RunLoop<'r> {
     robot: &'r Robot,
-    planner: SwingPlanner<'r>,
+    cache: &'r PlanCache,
+    /// The adaptive speed control's settings (`None`: constant speed).
+    speed: Option<SpeedLimits>,
     scheduler: Scheduler,
     traj: Trajectory,
     world: HarvesterWorld,
@@ -277,17 +318,18 @@ struct RunLoop<'r> {
 
 impl<'r> RunLoop<'r> {
     /// The robot hovering at rest over its first throw's side, the world built around it.
-    fn new(config: &RunConfig<'_>, robot: &'r Robot, rig: RigMotion, cache: &'r PlanCache) -> Self {
-        let planner = SwingPlanner { robot, rig, cache };
+    fn new(config: &RunConfig<'_>, robot: &'r Robot, cache: &'r PlanCache, speed: Option<SpeedLimits>) -> Self {
         let scheduler = Scheduler::new(config.robot.scheduler);
-        let start = planner.hover_state(-scheduler.next_side());
+        let path = config.tractor.initial_path();
+        let start = SwingPlanner { robot, rig: &path, cache }.hover_state(-scheduler.next_side());
         let traj = Trajectory::resting(start.position_m);
         let world = HarvesterWorld::new(config.bed, config.tractor, robot, config.physics, &start);
         let dt = world.dt_s();
         let targeted = vec![false; world.spears.len()];
         Self {
             robot,
-            planner,
+            cache,
+            speed,
             scheduler,
             traj,
             world,
@@ -305,6 +347,18 @@ impl<'r> RunLoop<'r> {
         }
     }
 
+    /// With adaptive speed: extends the rig's travel to [`crate::speed::COMMIT_S`] ahead
+    /// of `t` from the targets pending and what the source has not seen yet, and moves
+    /// the pending targets' windows with it.
+    fn control_speed(&mut self, t: f64, source: &dyn TargetSource) {
+        let Some(limits) = self.speed else { return };
+        let pending = self.scheduler.pending().to_vec();
+        if crate::speed::extend(self.world.rig_path_mut(), self.robot, &limits, &pending, source.view_horizon(), t) {
+            let planner = SwingPlanner { robot: self.robot, rig: self.world.rig_path(), cache: self.cache };
+            self.scheduler.refresh_windows(&planner);
+        }
+    }
+
     /// Matches new targets with spears and hands them to the scheduler; widens the
     /// harvest window by those it accepted.
     fn add_targets(&mut self, targets: Vec<Target>, t: f64) {
@@ -314,7 +368,8 @@ impl<'r> RunLoop<'r> {
                 self.target_spear.insert(target.id, i);
             }
             let before = self.scheduler.pending().len();
-            self.scheduler.add(target, &self.planner, t);
+            let planner = SwingPlanner { robot: self.robot, rig: self.world.rig_path(), cache: self.cache };
+            self.scheduler.add(target, &planner, t);
             if let Some(p) =
                 self.scheduler.pending().iter().find(|p| p.target.id == target.id).filter(|_| self.scheduler.pending().len() > before)
             {
@@ -341,7 +396,8 @@ impl<'r> RunLoop<'r> {
         if free && t >= self.next_decision && !self.scheduler.pending().is_empty() {
             self.next_decision = t + DECISION_PERIOD_S;
             let obstacles: Vec<_> = source.obstacles().iter().filter(|o| !self.done_targets.contains(&o.id)).copied().collect();
-            let decided = self.scheduler.decide(t, &self.traj, &self.planner, &obstacles);
+            let planner = SwingPlanner { robot: self.robot, rig: self.world.rig_path(), cache: self.cache };
+            let decided = self.scheduler.decide(t, &self.traj, &planner, &obstacles);
             if decided.is_none() {
                 // Nothing to start (or only swings worth waiting for): look again a
                 // little later rather than at every step.
@@ -352,7 +408,7 @@ impl<'r> RunLoop<'r> {
                 // What was planned for targets no longer pending (this one, those given
                 // up) is not asked for again.
                 let pending = self.scheduler.pending();
-                self.planner.cache.retain_targets(|id| pending.iter().any(|p| p.target.id == id));
+                self.cache.retain_targets(|id| pending.iter().any(|p| p.target.id == id));
             }
         }
     }
@@ -427,7 +483,16 @@ impl<'r> RunLoop<'r> {
         let mut events = std::mem::take(&mut self.world.events);
         events.sort_by(|a, b| event_time(a).total_cmp(&event_time(b)));
         let target_spears = self.target_spear.iter().map(|(&t, &i)| (t, self.world.spears[i].spear.id)).collect();
-        RunOutcome { spears: outcomes, scores, events, sim_s: self.world.time_s(), limits: self.limits, swings: self.swings, target_spears }
+        RunOutcome {
+            spears: outcomes,
+            scores,
+            events,
+            sim_s: self.world.time_s(),
+            limits: self.limits,
+            swings: self.swings,
+            target_spears,
+            rig_path: self.world.rig_path().clone(),
+        }
     }
 }
 

@@ -147,6 +147,18 @@ impl Scheduler {
         self.pending.sort_by(|a, b| a.deadline_s.total_cmp(&b.deadline_s).then(a.target.id.cmp(&b.target.id)));
     }
 
+    /// Recomputes every pending target's workspace window from the planner's rig path
+    /// (after the speed control added knots: the windows of targets still ahead move
+    /// with the speed), keeping the deadline order.
+    pub fn refresh_windows(&mut self, planner: &SwingPlanner<'_>) {
+        for p in &mut self.pending {
+            if let Some(w) = workspace_window(p.target, planner) {
+                *p = w;
+            }
+        }
+        self.pending.sort_by(|a, b| a.deadline_s.total_cmp(&b.deadline_s).then(a.target.id.cmp(&b.target.id)));
+    }
+
     /// Drops targets whose deadline is too close to make (reported as misses).
     pub fn expire(&mut self, now_s: f64, min_lead_s: f64) {
         let missed = &mut self.missed;
@@ -199,7 +211,7 @@ impl Scheduler {
 }
 
 /// The time a target's cut point is in the (shrunk) working circle, from the nominal
-/// rig motion; `None` when it never is.
+/// rig path; `None` when it never is.
 #[must_use]
 pub fn workspace_window(target: Target, planner: &SwingPlanner<'_>) -> Option<PendingTarget> {
     let robot = planner.robot;
@@ -207,13 +219,28 @@ pub fn workspace_window(target: Target, planner: &SwingPlanner<'_>) -> Option<Pe
     let m = robot.mount_m();
     let p0 = planner.rig.rig_from_world(target.cut_point_m.as_dvec3(), 0.0);
     let dy = p0.y - m.y;
-    if dy.abs() >= r || planner.rig.speed_m_per_s <= 0.0 {
+    if dy.abs() >= r {
         return None;
     }
     let half = (r * r - dy * dy).sqrt();
-    let v = planner.rig.speed_m_per_s;
-    // x_rig(t) = p0.x - v t enters at m.x + half and leaves at m.x - half.
-    Some(PendingTarget { target, enters_s: (p0.x - (m.x + half)) / v, deadline_s: (p0.x - (m.x - half)) / v })
+    // x_rig(t) = p0.x - travel(t) enters at m.x + half and leaves at m.x - half.
+    let deadline_s = planner.rig.time_to_travel(p0.x - (m.x - half));
+    deadline_s.is_finite().then(|| PendingTarget { target, enters_s: planner.rig.time_to_travel(p0.x - (m.x + half)), deadline_s })
+}
+
+/// The rig x interval over which a world point is in the (shrunk) working circle, m:
+/// (rig x where it enters, rig x where it leaves); `None` when it never is. The speed
+/// control plans on these.
+#[must_use]
+pub fn workspace_stretch_m(robot: &Robot, p_world: DVec3) -> Option<(f64, f64)> {
+    let r = robot.params.limits.working_radius_m - WINDOW_MARGIN_M;
+    let m = robot.mount_m();
+    let dy = p_world.y - m.y;
+    if dy.abs() >= r {
+        return None;
+    }
+    let half = (r * r - dy * dy).sqrt();
+    Some((p_world.x - (m.x + half), p_world.x - (m.x - half)))
 }
 
 /// A decision at `now_s` drops targets whose deadline is less than this ahead, s: the

@@ -44,23 +44,9 @@ const SWEEP_MAX_STEP_M: f64 = 0.002;
 /// Margin added to the tool's boxes in the swept-volume check, m.
 const SWEEP_MARGIN_M: f64 = 0.003;
 
-/// The rig's nominal motion along x as the planner assumes it (constant speed; the
-/// planner does not know the vibration).
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct RigMotion {
-    /// Rig x at t = 0, world frame, m.
-    pub start_x_m: f64,
-    /// Tractor speed, m/s.
-    pub speed_m_per_s: f64,
-}
-
-impl RigMotion {
-    /// Rig-frame position of a world point at time `t_s`.
-    #[must_use]
-    pub fn rig_from_world(&self, p_world: DVec3, t_s: f64) -> DVec3 {
-        p_world - DVec3::X * (self.start_x_m + self.speed_m_per_s * t_s)
-    }
-}
+/// The rig's nominal travel as the planner assumes it (no vibration): the run's
+/// [`scenes::RigPath`], committed up to its last knot, the last speed held beyond.
+pub use scenes::RigPath;
 
 /// A planned swing.
 #[derive(Debug, Clone, PartialEq)]
@@ -92,8 +78,8 @@ pub struct SwingPlan {
 pub struct SwingPlanner<'a> {
     /// The robot.
     pub robot: &'a Robot,
-    /// The rig's nominal motion.
-    pub rig: RigMotion,
+    /// The rig's nominal travel.
+    pub rig: &'a RigPath,
     /// What the planner already worked out for these targets (one cache per robot and
     /// rig motion: it is keyed by the target, not by them).
     pub cache: &'a PlanCache,
@@ -104,9 +90,10 @@ pub struct SwingPlanner<'a> {
 type PassThrowRecover = (MotionState, [QuinticSegment; 3], MotionState, DVec3);
 
 /// (target id, bits of its cut point and height, side > 0, pass angle bits, cut time in
-/// steps of [`CUT_TIME_STEP_S`]): a target re-issued under the same id with other
-/// values is another entry.
-type PassKey = (u32, [u32; 4], bool, u64, i64);
+/// steps of [`CUT_TIME_STEP_S`], bits of the rig's x and speed at the cut): a target
+/// re-issued under the same id with other values, or a cut time the speed control has
+/// since moved the rig at, is another entry.
+type PassKey = (u32, [u32; 4], bool, u64, i64, [u64; 2]);
 
 /// Memo of the part of a swing after the approach. It depends only on the target, the
 /// side, the pass angle and the cut time (on a fixed grid of [`CUT_TIME_STEP_S`]), not
@@ -206,7 +193,7 @@ impl<'a> SwingPlanner<'a> {
     fn pass_start(&self, target: &Target, side: f64, angle: f64, cut_s: f64) -> MotionState {
         let sw = &self.robot.params.swing;
         let vc = sw.cutting_speed_m_per_s;
-        let v_blade = Self::pass_direction(side, angle) * vc - DVec3::X * self.rig.speed_m_per_s;
+        let v_blade = Self::pass_direction(side, angle) * vc - DVec3::X * self.rig.speed_at(cut_s);
         let cut_rig = self.rig.rig_from_world(target.cut_point_m.as_dvec3(), cut_s);
         let lead_s = sw.approach_lead_m / vc;
         MotionState {
@@ -219,12 +206,20 @@ impl<'a> SwingPlanner<'a> {
     /// [`Self::pass_throw_recover`] for the cut at grid step `cut_tick`, from the cache.
     fn pass_throw_recover_cached(&self, target: &Target, side: f64, angle: f64, cut_tick: i64) -> Option<PassThrowRecover> {
         let p = target.cut_point_m;
-        let key =
-            (target.id, [p.x.to_bits(), p.y.to_bits(), p.z.to_bits(), target.height_m.to_bits()], side > 0.0, angle.to_bits(), cut_tick);
+        let cut_s = cut_tick as f64 * CUT_TIME_STEP_S;
+        let rig = [self.rig.x_at(cut_s).to_bits(), self.rig.speed_at(cut_s).to_bits()];
+        let key = (
+            target.id,
+            [p.x.to_bits(), p.y.to_bits(), p.z.to_bits(), target.height_m.to_bits()],
+            side > 0.0,
+            angle.to_bits(),
+            cut_tick,
+            rig,
+        );
         if let Some(hit) = self.cache.pass.borrow().get(&key) {
             return *hit;
         }
-        let value = self.pass_throw_recover(target, side, angle, cut_tick as f64 * CUT_TIME_STEP_S);
+        let value = self.pass_throw_recover(target, side, angle, cut_s);
         let mut cache = self.cache.pass.borrow_mut();
         if cache.len() >= PLAN_CACHE_MAX_ENTRIES {
             cache.clear();
@@ -241,8 +236,10 @@ impl<'a> SwingPlanner<'a> {
         let payload = self.payload(target);
         let vc = sw.cutting_speed_m_per_s;
         let dir = Self::pass_direction(side, angle);
-        // Blade velocity in the rig frame: straight relative to the ground.
-        let v_blade = dir * vc - DVec3::X * self.rig.speed_m_per_s;
+        // Blade velocity in the rig frame: straight relative to the ground (at the
+        // rig's speed at the cut: over the pass of a few hundredths of a second the
+        // speed control changes it by well under 1 %).
+        let v_blade = dir * vc - DVec3::X * self.rig.speed_at(cut_s);
         let cut_rig = self.rig.rig_from_world(target.cut_point_m.as_dvec3(), cut_s);
         let t_in = cut_s - sw.approach_lead_m / vc;
         let t_out = cut_s + sw.follow_through_m / vc;
@@ -345,9 +342,9 @@ impl<'a> SwingPlanner<'a> {
             }
             let state = segments[k].state_at(t);
             let blade = self.robot.blade_from_platform(state.position_m);
-            let speed = (state.velocity_m_per_s - DVec3::X * self.rig.speed_m_per_s).length();
+            let speed = (state.velocity_m_per_s - DVec3::X * self.rig.speed_at(t)).length();
             // Rig-frame offset of world points at this instant.
-            let shift = DVec3::X * (self.rig.start_x_m + self.rig.speed_m_per_s * t);
+            let shift = DVec3::X * self.rig.x_at(t);
             for (i, (id, r, pts)) in near.iter().enumerate() {
                 if hit[i] || (*id == target.id && t > approach_end) {
                     continue;
@@ -405,7 +402,7 @@ impl<'a> SwingPlanner<'a> {
             // Horizontal velocity at the top of the drop: a blend between at rest
             // relative to the ground (a vertical drop onto the spear) and at rest in the
             // rig (nothing to match from the approach).
-            let v_top = -DVec3::X * (self.rig.speed_m_per_s * sw.dive_ground_fraction);
+            let v_top = -DVec3::X * (self.rig.speed_at(cut_s) * sw.dive_ground_fraction);
             let v_bottom = s_in.velocity_m_per_s;
             let dive = MotionState {
                 position_m: s_in.position_m + DVec3::Z * dive_h - (v_top + v_bottom) * (0.5 * dive_s),

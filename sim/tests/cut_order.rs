@@ -10,7 +10,7 @@ use sim::cut_order::{self, Exhausted, ModelState, OptimumMethod};
 use sim::robot::Robot;
 use sim::robot_params::RobotParams;
 use sim::scheduler::{PendingTarget, SchedulerKind};
-use sim::swing::{PlanCache, RigMotion, SwingPlanner};
+use sim::swing::{PlanCache, RigPath, SwingPlanner};
 use sim::target::{Obstacle, Target};
 
 /// `n` targets within a `spread_m` stretch of the row (every target an obstacle to
@@ -57,20 +57,16 @@ fn brute_force(planner: &SwingPlanner<'_>, windows: &[PendingTarget], obstacles:
 struct Case {
     robot: Robot,
     cache: PlanCache,
-    rig: RigMotion,
+    rig: RigPath,
 }
 
 impl Case {
     fn new(speed: f64) -> Self {
-        Self {
-            robot: Robot::new(RobotParams::default()).unwrap(),
-            cache: PlanCache::default(),
-            rig: RigMotion { start_x_m: 0.0, speed_m_per_s: speed },
-        }
+        Self { robot: Robot::new(RobotParams::default()).unwrap(), cache: PlanCache::default(), rig: RigPath::constant(0.0, speed) }
     }
 
     fn planner(&self) -> SwingPlanner<'_> {
-        SwingPlanner { robot: &self.robot, rig: self.rig, cache: &self.cache }
+        SwingPlanner { robot: &self.robot, rig: &self.rig, cache: &self.cache }
     }
 }
 
@@ -160,7 +156,7 @@ fn a_lookahead_run_is_deterministic_and_within_the_limits() {
     let robot = RobotParams { scheduler: SchedulerKind::Lookahead, ..RobotParams::default() };
     let physics = sim::PhysicsParams::default();
     let once = || {
-        let mut source = OracleTargets::new(&bed, &tractor, &OracleParams::default(), 1);
+        let mut source = OracleTargets::new(&bed, &OracleParams::default(), 1);
         run(&RunConfig { bed: &bed, tractor: &tractor, robot: &robot, physics: &physics, duration_s: None }, &mut source, &mut |_| {})
             .expect("run")
     };

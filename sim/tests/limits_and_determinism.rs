@@ -20,7 +20,7 @@ fn run_following_the_platform(bed: &scenes::Bed, speed: f32) -> (RunOutcome, Vec
     let tractor = scenes::TractorParams { speed_m_per_s: speed, ..scenes::TractorParams::default() };
     let robot = RobotParams::default();
     let physics = PhysicsParams::default();
-    let mut source = OracleTargets::new(bed, &tractor, &OracleParams::default(), 1);
+    let mut source = OracleTargets::new(bed, &OracleParams::default(), 1);
     let (mut positions, mut dt) = (Vec::new(), 0.0);
     let out = run_observed(
         &RunConfig { bed, tractor: &tractor, robot: &robot, physics: &physics, duration_s: None },

@@ -334,6 +334,7 @@ fn online_calibration_in_the_closed_loop_replaces_the_pipelines_calibration() {
     let mut source = scenarios::closed_loop::PipelineTargets::new(&sc, &bed, Vec::new()).unwrap();
     let start = source.online_calibration().unwrap().current().clone();
     let before = online_calib::pose_errors(&start, &truth);
+    let rig_path = sc.tractor.initial_path();
     for frame in 0..7u32 {
         let t_s = 0.6 + f64::from(frame) / f64::from(sc.run.camera_rate_hz);
         let view = sim::world::WorldView {
@@ -342,6 +343,7 @@ fn online_calibration_in_the_closed_loop_replaces_the_pipelines_calibration() {
             pieces: Vec::new(),
             spears: &[],
             platform_rig_m: glam::DVec3::ZERO,
+            rig_path: &rig_path,
         };
         source.observe(&view).unwrap();
     }

@@ -59,6 +59,7 @@ fn the_run_command_writes_the_report_the_events_and_the_plot() {
     assert_eq!(
         keys(&json["harvest"]),
         [
+            "bed_m_per_hour",
             "collateral",
             "collateral_damage_ci95",
             "collateral_damage_rate",
@@ -71,14 +72,24 @@ fn the_run_command_writes_the_report_the_events_and_the_plot() {
             "in_tray_damaged",
             "losses",
             "mean_cycle_time_s",
+            "mean_speed_m_per_s",
             "missed",
             "optimum",
+            "over_bed_s",
             "scheduler_efficiency",
+            "spears_per_hour",
             "success_ci95",
             "success_rate",
             "throughput_spears_per_s"
         ]
     );
+    // At constant speed the mean speed is the scenario's, and the pace follows from it:
+    // a 5 m bed in 5 s at 1 m/s.
+    let h = &report.harvest;
+    assert!((h.mean_speed_m_per_s - 1.0).abs() < 1e-9 && (h.over_bed_s - 5.0).abs() < 1e-9, "{h:?}");
+    assert!((h.bed_m_per_hour - 3600.0).abs() < 1e-6 && (h.spears_per_hour - h.harvested as f64 * 720.0).abs() < 1e-6);
+    let profile = std::fs::read_to_string(out.join("speed_profile.csv")).expect("speed_profile.csv");
+    assert!(profile.starts_with("t_s,rig_x_m,speed_m_per_s\n") && profile.lines().count() == 3, "{profile}");
     // Every rate's interval holds the rate, and the losses add up to the missed spears.
     for (rate, ci) in [("success_rate", "success_ci95"), ("collateral_damage_rate", "collateral_damage_ci95")] {
         let (v, lo, hi) =

@@ -353,7 +353,7 @@ fn every_shipped_sweep_expands_and_validates() {
         }
     }
     names.sort();
-    assert_eq!(names, ["ci", "failures", "faults", "lighting", "scheduler", "speed", "thresholds", "tune"]);
+    assert_eq!(names, ["adaptive", "ci", "failures", "faults", "lighting", "scheduler", "speed", "thresholds", "tune"]);
     let ci = Sweep::load(&dir.join("ci.toml")).unwrap();
     assert!(ci.perception().is_ok() && !ci.file.gate.is_empty());
     let speed = Sweep::load(&dir.join("speed.toml")).unwrap();
@@ -371,4 +371,10 @@ fn every_shipped_sweep_expands_and_validates() {
     assert!(scheduler.runs.iter().all(|r| r.scenario.run.optimum && (30..=45).contains(&r.seed)));
     let kinds: std::collections::BTreeSet<String> = scheduler.runs.iter().map(|r| format!("{:?}", r.scenario.robot.scheduler)).collect();
     assert_eq!(kinds.into_iter().collect::<Vec<_>>(), ["Edf", "Lookahead"]);
+    // docs/capacity.md's adaptive-speed runs: both speed controls from three speeds on
+    // seeds 30-45 (not those the adaptive defaults were set on).
+    let adaptive = Sweep::load(&dir.join("adaptive.toml")).unwrap();
+    assert_eq!(adaptive.runs.len(), 2 * 3 * 16);
+    assert!(adaptive.runs.iter().all(|r| (30..=45).contains(&r.seed)));
+    assert_eq!(adaptive.runs.iter().filter(|r| r.scenario.tractor.speed_control == scenes::SpeedControl::Adaptive).count(), 3 * 16);
 }

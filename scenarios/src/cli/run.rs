@@ -72,6 +72,16 @@ pub fn run(a: &RunArgs) -> Result<()> {
         r.timing.real_time_factor,
         if r.economic_bar_cleared { "cleared" } else { "not cleared" },
     );
+    crate::outln!(
+        "ground speed {:.2} m/s mean ({} speed): {:.0} m of bed and {:.0} harvested spears per hour",
+        r.harvest.mean_speed_m_per_s,
+        match sc.tractor.speed_control {
+            scenes::SpeedControl::Constant => "constant",
+            scenes::SpeedControl::Adaptive => "adaptive",
+        },
+        r.harvest.bed_m_per_hour,
+        r.harvest.spears_per_hour
+    );
     if let Some(o) = &r.harvest.optimum {
         crate::outln!(
             "offline optimum ({}): {} of {} harvestable spears cuttable; scheduler efficiency {:.1} %",

@@ -35,6 +35,8 @@ pub struct KeptRun {
     pub perception: PerceptionReport,
     /// The targets the closed loop issued (world frame).
     pub targets: Vec<Estimate>,
+    /// The rig's travel over the run (the odometry the targets were placed by).
+    pub rig_path: scenes::RigPath,
 }
 
 /// A replay's perception.
@@ -56,7 +58,14 @@ impl KeptRun {
         let r = simulate_keeping_ground_steps(scenario, progress)?;
         let bed = scenes::generate(&scenario.bed, scenario.run.seed).context("generating the bed")?;
         let targets = r.log.targets.iter().map(|t| Estimate { xy_m: t.xy_m, height_m: t.height_m }).collect();
-        Ok(Self { scenario: scenario.clone(), bed, steps: r.log.ground_steps, perception: r.report.perception, targets })
+        Ok(Self {
+            scenario: scenario.clone(),
+            bed,
+            steps: r.log.ground_steps,
+            perception: r.report.perception,
+            targets,
+            rig_path: r.outcome.rig_path,
+        })
     }
 
     /// Memory the kept steps' ground images take, bytes.
@@ -98,7 +107,7 @@ impl KeptRun {
             );
         }
         let mut replay = GroundReplay::new(config.clone()).context("[pipeline]")?;
-        let tractor = &self.scenario.tractor;
+        let rig = &self.rig_path;
         let extent = bed_extent_m(&self.scenario);
         let threshold = config.hypotheses.probability_threshold;
         let mut issued: Vec<IssuedTarget> = Vec::new();
@@ -111,15 +120,15 @@ impl KeptRun {
                 failed += 1;
                 continue;
             };
-            trace.observe(&self.bed, replay.grid(), &step, world_by_odometry(tractor, s.t_s, 0.0, 0.0)[0], threshold);
+            trace.observe(&self.bed, replay.grid(), &step, world_by_odometry(rig, s.t_s, 0.0, 0.0)[0], threshold);
             for tg in &step.new_targets {
-                let xy = world_by_odometry(tractor, s.t_s, tg.x_m, tg.y_m);
+                let xy = world_by_odometry(rig, s.t_s, tg.x_m, tg.y_m);
                 if refusal(&issued, extent, tg.track_id, xy, tg.height_m).is_none() {
                     issued.push(IssuedTarget { track_id: tg.track_id, t_s: s.t_s, available_s: s.t_s, xy_m: xy, height_m: tg.height_m });
                 }
             }
             for tr in step.tracks.iter().filter(|tr| tr.valid) {
-                if let Some(record) = world_track(tractor, s.t_s, tr) {
+                if let Some(record) = world_track(rig, s.t_s, tr) {
                     tracks.insert(tr.track_id, record);
                 }
             }

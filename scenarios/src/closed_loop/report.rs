@@ -75,6 +75,15 @@ pub struct HarvestReport {
     pub in_tray_damaged: usize,
     /// Harvested spears per second of the harvesting window.
     pub throughput_spears_per_s: f64,
+    /// The rig's mean ground speed over the bed (bed length / the time its origin took
+    /// from the bed's start to its end), m/s.
+    pub mean_speed_m_per_s: f64,
+    /// Bed length covered per hour at that mean speed, m/h.
+    pub bed_m_per_hour: f64,
+    /// The time the rig origin took from the bed's start to its end, s.
+    pub over_bed_s: f64,
+    /// Harvested spears per hour of travel over the bed.
+    pub spears_per_hour: f64,
     /// Mean swing duration (decision to release), s.
     pub mean_cycle_time_s: f64,
     /// RMS cut-height error of cut targets, mm.

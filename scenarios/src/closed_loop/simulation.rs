@@ -130,7 +130,7 @@ fn simulate_with(
     report.timing.breakdown_s.insert("scoring".into(), scoring.elapsed().as_secs_f64());
     if scenario.run.optimum {
         let searching = Instant::now();
-        let o = sim::cut_order::bed_optimum(&bed, &scenario.tractor, &scenario.robot, sim::cut_order::OPTIMUM_BUDGET)
+        let o = sim::cut_order::bed_optimum(&bed, &perceived.outcome.rig_path, &scenario.robot, sim::cut_order::OPTIMUM_BUDGET)
             .context("the offline optimum")?;
         let wall_s = searching.elapsed().as_secs_f64();
         report.timing.breakdown_s.insert("optimum".into(), wall_s);
@@ -184,12 +184,12 @@ pub(crate) fn score_perception<'a>(
 
 /// The run with ground-truth targets (the scenario's `[oracle]` noise and latency).
 fn run_oracle(scenario: &Scenario, config: &RunConfig<'_>, on_progress: &mut dyn FnMut(f64)) -> Result<Perceived> {
-    let mut source = OracleTargets::new(config.bed, &scenario.tractor, &scenario.oracle, scenario.run.seed);
+    let mut source = OracleTargets::new(config.bed, &scenario.oracle, scenario.run.seed);
     let t = Instant::now();
     let (outcome, run_timing) = sim::runner::run_timed(config, &mut source, on_progress).context("running the harvester")?;
     let run_s = t.elapsed().as_secs_f64();
     let targets: Vec<Estimate> = source
-        .targets()
+        .targets_on(&outcome.rig_path)
         .iter()
         .map(|t| Estimate { xy_m: [f64::from(t.cut_point_m.x), f64::from(t.cut_point_m.y)], height_m: f64::from(t.height_m) })
         .collect();
@@ -336,6 +336,28 @@ fn stage_medians(log: &PerceptionLog) -> BTreeMap<String, f64> {
     stage_ms
 }
 
+/// How fast a pass went over the bed.
+struct Pace {
+    /// Bed length / the time the rig origin took from x = 0 to x = `length_m`, m/s.
+    mean_speed_m_per_s: f64,
+    /// `harvested` per hour of that time.
+    spears_per_hour: f64,
+    /// That time, s.
+    over_bed_s: f64,
+}
+
+impl Pace {
+    /// The pace of `rig` over a bed of `length_m` (m) that gave `harvested` spears.
+    fn of(rig: &scenes::RigPath, length_m: f64, harvested: usize) -> Self {
+        let over_bed_s = rig.time_at_x(length_m) - rig.time_at_x(0.0);
+        if over_bed_s.is_finite() && over_bed_s > 0.0 {
+            Self { mean_speed_m_per_s: length_m / over_bed_s, spears_per_hour: harvested as f64 * 3600.0 / over_bed_s, over_bed_s }
+        } else {
+            Self { mean_speed_m_per_s: rig.last_speed_m_per_s(), spears_per_hour: 0.0, over_bed_s: 0.0 }
+        }
+    }
+}
+
 /// The report of a run, its gates not yet checked.
 fn build_report(
     scenario: &Scenario,
@@ -351,6 +373,7 @@ fn build_report(
     let in_tray = p.outcome.spears.iter().filter(|o| o.fate == sim::outcome::Fate::InTray).count();
     let in_tray_damaged = p.outcome.spears.iter().filter(|o| o.fate == sim::outcome::Fate::InTray && o.damaged).count();
     let ci = crate::stats::wilson95;
+    let pace = Pace::of(&p.outcome.rig_path, f64::from(scenario.bed.length_m), s.harvested);
     Report {
         scenario: scenario.name.clone(),
         seed: scenario.run.seed,
@@ -369,6 +392,10 @@ fn build_report(
             in_tray,
             in_tray_damaged,
             throughput_spears_per_s: s.throughput_spears_per_s,
+            mean_speed_m_per_s: pace.mean_speed_m_per_s,
+            bed_m_per_hour: pace.mean_speed_m_per_s * 3600.0,
+            over_bed_s: pace.over_bed_s,
+            spears_per_hour: pace.spears_per_hour,
             mean_cycle_time_s: s.mean_cycle_time_s,
             cut_height_error_mm_rmse: s.cut_height_error_mm_rmse,
             losses: breakdown.losses,

@@ -22,9 +22,12 @@ use glam::{Affine3A, Vec3};
 use image::RgbImage;
 use pipeline::track_report::TrackRecord;
 use pipeline::{HarvestTarget, Pipeline, PipelineConfig, StageTimings};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, Normal};
 use render::{Outputs, Renderer, SpearInstance};
 use sim::SimError;
-use sim::oracle::TargetSource;
+use sim::oracle::{TargetSource, ViewHorizon};
 use sim::target::{Obstacle, Target};
 use sim::world::WorldView;
 
@@ -158,7 +161,10 @@ pub struct PipelineTargets<'b> {
     period_s: f64,
     fixed_latency_s: Option<f64>,
     seed: u64,
-    tractor: scenes::TractorParams,
+    /// The rig's nominal travel as of the last frame.
+    rig_path: scenes::RigPath,
+    /// The wheel encoder the pipeline gets its travel from.
+    encoder: WheelEncoder,
     cut_height_m: f64,
     pending: Vec<Target>,
     obstacles: Vec<Obstacle>,
@@ -209,15 +215,17 @@ pub(crate) fn refusal(issued: &[IssuedTarget], extent_m: [f64; 3], track_id: u64
     None
 }
 
-/// World position of a rig-ground-frame point at `t_s` by odometry (nominal travel), m.
-pub(crate) fn world_by_odometry(tractor: &scenes::TractorParams, t_s: f64, x_m: f64, y_m: f64) -> [f64; 2] {
-    [x_m + f64::from(tractor.start_x_m) + f64::from(tractor.speed_m_per_s) * t_s, y_m]
+/// World position of a rig-ground-frame point at `t_s` on the rig's nominal travel
+/// `rig` (what the robot's controller knows from the wheel encoder between the frame
+/// and the cut), m.
+pub(crate) fn world_by_odometry(rig: &scenes::RigPath, t_s: f64, x_m: f64, y_m: f64) -> [f64; 2] {
+    if rig.is_constant() { [x_m + rig.start_x_m() + rig.last_speed_m_per_s() * t_s, y_m] } else { [x_m + rig.x_at(t_s), y_m] }
 }
 
 /// A valid track's record in the world frame by odometry at `t_s` (`None` when its
 /// position or height is not finite): what [`PerceptionLog::tracks`] keeps.
-pub(crate) fn world_track(tractor: &scenes::TractorParams, t_s: f64, tr: &pipeline::TrackReport) -> Option<TrackRecord> {
-    let xy = world_by_odometry(tractor, t_s, tr.state[0], tr.state[1]);
+pub(crate) fn world_track(rig: &scenes::RigPath, t_s: f64, tr: &pipeline::TrackReport) -> Option<TrackRecord> {
+    let xy = world_by_odometry(rig, t_s, tr.state[0], tr.state[1]);
     let h = tr.state[2];
     (xy[0].is_finite() && xy[1].is_finite() && h.is_finite()).then(|| TrackRecord { state: [xy[0], xy[1], h], ..tr.record.clone() })
 }
@@ -248,7 +256,8 @@ impl<'b> PipelineTargets<'b> {
             period_s: 1.0 / f64::from(scenario.run.camera_rate_hz),
             fixed_latency_s: scenario.run.pipeline_latency_s,
             seed: scenario.run.seed,
-            tractor: scenario.tractor,
+            rig_path: scenario.tractor.initial_path(),
+            encoder: WheelEncoder::new(f64::from(scenario.tractor.encoder_noise_m_per_m), scenario.run.seed),
             cut_height_m,
             pending: Vec::new(),
             obstacles: Vec::new(),
@@ -397,7 +406,7 @@ impl<'b> PipelineTargets<'b> {
 
     /// World position of a rig-ground-frame point at `t_s` by odometry, m.
     fn to_world(&self, t_s: f64, x_m: f64, y_m: f64) -> [f64; 2] {
-        world_by_odometry(&self.tractor, t_s, x_m, y_m)
+        world_by_odometry(&self.rig_path, t_s, x_m, y_m)
     }
 
     fn instances(&self, view: &WorldView<'_>) -> Vec<SpearInstance> {
@@ -420,6 +429,7 @@ impl PipelineTargets<'_> {
     fn observe_frame(&mut self, view: &WorldView<'_>) -> Result<(), SimError> {
         let frame = self.log.frames;
         self.log.frames += 1;
+        self.rig_path.clone_from(view.rig_path);
         let mut mark = std::time::Instant::now();
         let instances = self.instances(view);
         self.renderer.set_spears(&instances);
@@ -458,7 +468,8 @@ impl PipelineTargets<'_> {
         // The time stamp the machine knows (the frame's time, or a jittered one), used by
         // the pipeline and by the odometry alike.
         let t = self.faults.stamp(view.t_s);
-        let step = self.pipeline.step(&refs, t);
+        let odometry = self.encoder.measure(view.rig_path.x_at(view.t_s));
+        let step = self.pipeline.step_with_odometry(&refs, t, odometry);
         self.log.cost.pipeline_s += lap(&mut mark);
         let step = match step {
             Ok(s) => s,
@@ -505,7 +516,7 @@ impl PipelineTargets<'_> {
             }
         }
         for tr in step.tracks.iter().filter(|tr| tr.valid) {
-            let Some(record) = world_track(&self.tractor, t, tr) else { continue };
+            let Some(record) = world_track(&self.rig_path, t, tr) else { continue };
             let [x, y, h] = record.state;
             let xy = [x, y];
             // The odometry is a translation, so the lean is the same in both frames.
@@ -553,7 +564,7 @@ impl TargetSource for PipelineTargets<'_> {
         r
     }
 
-    fn poll(&mut self, t_s: f64) -> Vec<Target> {
+    fn poll(&mut self, t_s: f64, _rig: &scenes::RigPath) -> Vec<Target> {
         if self.pending.is_empty() {
             return Vec::new();
         }
@@ -564,5 +575,41 @@ impl TargetSource for PipelineTargets<'_> {
 
     fn obstacles(&self) -> &[Obstacle] {
         &self.obstacles
+    }
+
+    /// A spear is seen once it enters the ground region's far edge; its target follows
+    /// `min_track_length` frames later (one more for the association), plus the
+    /// pipeline's latency (the fixed one, else 50 ms).
+    fn view_horizon(&self) -> ViewHorizon {
+        let c = self.pipeline.config();
+        let frames = f64::from(c.tracking.min_track_length + 1);
+        ViewHorizon { rig_x_m: c.ground.x_max_m, latency_s: frames * self.period_s + self.fixed_latency_s.unwrap_or(0.05) }
+    }
+}
+
+/// The harvester's wheel encoder: the rig's travel since the previous pipeline step,
+/// with a Gaussian error of `noise_m_per_m` times the travel (standard deviation).
+#[derive(Debug, Clone)]
+pub(crate) struct WheelEncoder {
+    noise_m_per_m: f64,
+    rng: ChaCha8Rng,
+    /// The true rig x at the previous measurement, m.
+    last_x_m: Option<f64>,
+}
+
+impl WheelEncoder {
+    /// An encoder with relative error `noise_m_per_m`, its noise seeded by `seed`.
+    pub(crate) fn new(noise_m_per_m: f64, seed: u64) -> Self {
+        Self { noise_m_per_m: noise_m_per_m.max(0.0), rng: ChaCha8Rng::seed_from_u64(seed ^ 0x0e4c_0de5), last_x_m: None }
+    }
+
+    /// The travel measured from the previous call to the rig at true x `x_m` (m);
+    /// `None` at the first call.
+    pub(crate) fn measure(&mut self, x_m: f64) -> Option<pipeline::Odometry> {
+        let last = self.last_x_m.replace(x_m)?;
+        let travel = x_m - last;
+        let sigma_m = self.noise_m_per_m * travel.abs();
+        let noise = Normal::new(0.0, 1.0).map_or(0.0, |n| n.sample(&mut self.rng));
+        Some(pipeline::Odometry { travel_m: travel + sigma_m * noise, sigma_m })
     }
 }

@@ -114,6 +114,10 @@ fn harvest(s: &mut String, r: &Report) {
     }
     s.push_str(&row("damage to harvested spears", rate(h.in_tray_damaged, h.in_tray, h.harvested_damage_rate, h.harvested_damage_ci95)));
     s.push_str(&row("throughput", format!("{:.2} spears/s", h.throughput_spears_per_s)));
+    s.push_str(&row(
+        "mean ground speed",
+        format!("{:.2} m/s ({:.0} m of bed and {:.0} spears per hour)", h.mean_speed_m_per_s, h.bed_m_per_hour, h.spears_per_hour),
+    ));
     s.push_str(&row("mean cycle time", format!("{:.0} ms", 1e3 * h.mean_cycle_time_s)));
     s.push_str(&row("cut-height error (RMS)", format!("{:.1} mm", h.cut_height_error_mm_rmse)));
 }
@@ -205,6 +209,7 @@ fn timing(s: &mut String, r: &Report) {
 fn figures(s: &mut String, latency: bool, overlays: &[(String, u64, f64)]) {
     s.push_str("</table></div></div>\n<h2>Plots</h2>\n<div class=\"grid\">\n");
     s.push_str("<figure><img src=\"success_along_bed.svg\" alt=\"success and recall along the bed\"><figcaption>Share of the harvestable spears in each half metre of bed that ended in a tray undamaged (success), and that a target matched within 15 mm (recall).</figcaption></figure>\n");
+    s.push_str("<figure><img src=\"speed_along_bed.svg\" alt=\"ground speed along the bed\"><figcaption>The harvester's ground speed against the bed position under the robot (constant, or chosen by the adaptive speed control); ticks: the harvestable spears, green if harvested, red if not.</figcaption></figure>\n");
     s.push_str("<figure><img src=\"height_estimates.svg\" alt=\"estimated vs true height\"><figcaption>Height of each matched target against the spear's true height; blue: harvestable, red: not; red lines: the harvest window.</figcaption></figure>\n");
     if latency {
         s.push_str("<figure><img src=\"latency_histogram.svg\" alt=\"latency histogram\"><figcaption>Wall time of each pipeline timestep (three cameras).</figcaption></figure>\n");

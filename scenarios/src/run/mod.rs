@@ -59,6 +59,16 @@ pub fn write_outputs(scenario: &Scenario, result: &RunResult, out: &Path) -> Res
         writeln!(f, "{}", serde_json::to_string(e)?).with_context(|| format!("cannot write {}", path.display()))?;
     }
     f.flush().with_context(|| format!("cannot write {}", path.display()))?;
+    let path = out.join("speed_profile.csv");
+    let mut csv = String::from("t_s,rig_x_m,speed_m_per_s\n");
+    for (t, x, v) in outcome.rig_path.knots().take_while(|k| k.0 <= outcome.sim_s + 1e-9) {
+        csv.push_str(&format!("{t:.3},{x:.4},{v:.4}\n"));
+    }
+    if outcome.rig_path.is_constant() {
+        let (t, x, v) = (outcome.sim_s, outcome.rig_path.x_at(outcome.sim_s), outcome.rig_path.last_speed_m_per_s());
+        csv.push_str(&format!("{t:.3},{x:.4},{v:.4}\n"));
+    }
+    std::fs::write(&path, csv).with_context(|| format!("cannot write {}", path.display()))?;
     if result.log.frames > 0 {
         let path = out.join("perception.json");
         let doc = serde_json::json!({
@@ -102,6 +112,10 @@ pub fn write_report(scenario: &Scenario, result: &RunResult, out: &Path) -> Resu
     let report = &result.report;
     let path = out.join("success_along_bed.svg");
     plots::along_bed(report, f64::from(scenario.bed.length_m), &path).with_context(|| format!("cannot write {}", path.display()))?;
+    let path = out.join("speed_along_bed.svg");
+    let robot_x_m = scenario.robot.mount_m[0];
+    plots::speed_along_bed(report, &result.outcome.rig_path, robot_x_m, f64::from(scenario.bed.length_m), &path)
+        .with_context(|| format!("cannot write {}", path.display()))?;
     let path = out.join("height_estimates.svg");
     plots::heights(report, scenario, &path).with_context(|| format!("cannot write {}", path.display()))?;
     let latency = !result.log.step_ms.is_empty();

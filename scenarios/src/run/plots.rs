@@ -1,5 +1,6 @@
-//! The plots of a run (SVG): harvest success and recall along the bed, estimated
-//! against true spear heights, and the pipeline's latency per timestep.
+//! The plots of a run (SVG): harvest success and recall along the bed, the ground
+//! speed along the bed, estimated against true spear heights, and the pipeline's
+//! latency per timestep.
 
 use std::path::Path;
 
@@ -63,6 +64,42 @@ pub fn along_bed(report: &Report, length_m: f64, path: &Path) -> Result<()> {
         chart.draw_series(pts.iter().map(|&p| Circle::new(p, radius, colour.filled()))).map_err(pe)?;
     }
     chart.configure_series_labels().background_style(WHITE.mix(0.8)).border_style(BLACK).draw().map_err(pe)?;
+    root.present().map_err(pe)?;
+    Ok(())
+}
+
+/// The rig's ground speed against the bed x under the robot (rig x + the robot's
+/// mount x, `robot_x_m`), with a tick per harvestable spear at its base x (green and
+/// thick: harvested; red: not).
+///
+/// # Errors
+/// The SVG cannot be drawn or written.
+pub fn speed_along_bed(report: &Report, rig: &scenes::RigPath, robot_x_m: f64, length_m: f64, path: &Path) -> Result<()> {
+    let (x0, x1) = (-0.5, length_m + 0.5);
+    let mut pts: Vec<(f64, f64)> = rig.knots().map(|(_, x, v)| (x + robot_x_m, v)).filter(|&(x, _)| (x0..=x1).contains(&x)).collect();
+    if pts.len() < 2 {
+        let v = rig.last_speed_m_per_s();
+        pts = vec![(x0, v), (x1, v)];
+    }
+    let top = pts.iter().map(|p| p.1).fold(0.5_f64, f64::max) * 1.15;
+    let root = SVGBackend::new(path, (900, 340)).into_drawing_area();
+    root.fill(&WHITE).map_err(pe)?;
+    let mut chart = ChartBuilder::on(&root)
+        .caption("ground speed along the bed", ("sans-serif", 20))
+        .margin(10)
+        .x_label_area_size(35)
+        .y_label_area_size(45)
+        .build_cartesian_2d(x0..x1, 0.0..top)
+        .map_err(pe)?;
+    chart.configure_mesh().x_desc("bed x under the robot (m)").y_desc("speed (m/s)").draw().map_err(pe)?;
+    chart.draw_series(LineSeries::new(pts, BLUE.stroke_width(2))).map_err(pe)?;
+    let tick = 0.06 * top;
+    let ticks = report.fates.iter().filter(|s| s.harvestable).map(|s| {
+        let ok = s.fate == sim::outcome::Fate::InTray && !s.damaged;
+        let style = if ok { RGBColor(30, 140, 60).stroke_width(3) } else { RED.stroke_width(1) };
+        PathElement::new(vec![(s.base_m[0], 0.0), (s.base_m[0], tick)], style)
+    });
+    chart.draw_series(ticks).map_err(pe)?;
     root.present().map_err(pe)?;
     Ok(())
 }

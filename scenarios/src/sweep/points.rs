@@ -67,6 +67,13 @@ pub struct PooledHarvest {
     pub harvested_damage_ci95: [f64; 2],
     /// Mean of the runs' throughputs, spears/s.
     pub throughput_spears_per_s: f64,
+    /// Bed length over the time the rig took over the beds, summed over the runs, m/s
+    /// (`null` for runs recorded before the figure existed).
+    #[serde(default)]
+    pub mean_speed_m_per_s: Option<f64>,
+    /// Harvested spears per hour of that time.
+    #[serde(default)]
+    pub spears_per_hour: Option<f64>,
     /// The loss breakdown, summed.
     pub losses: Losses,
     /// Harvestable spears the offline optimum could cut, summed (`null` unless every
@@ -162,6 +169,8 @@ struct Sums {
     in_tray: usize,
     in_tray_damaged: usize,
     throughput: f64,
+    /// Bed metres and seconds over the beds, of the runs that report them.
+    over_bed: (f64, f64, usize),
     p_harvestable: usize,
     matched: usize,
     targets: usize,
@@ -215,6 +224,11 @@ pub fn pool_point(key: String, params: serde_json::Map<String, Value>, runs_fail
         s.in_tray += count(r, "harvest.in_tray");
         s.in_tray_damaged += count(r, "harvest.in_tray_damaged");
         s.throughput += number(r, "harvest.throughput_spears_per_s").unwrap_or(0.0);
+        if let (Some(v), Some(t)) = (number(r, "harvest.mean_speed_m_per_s"), number(r, "harvest.over_bed_s")) {
+            s.over_bed.0 += v * t;
+            s.over_bed.1 += t;
+            s.over_bed.2 += 1;
+        }
         s.p_harvestable += count(r, "perception.harvestable");
         s.matched += count(r, "perception.matched");
         s.targets += count(r, "perception.targets");
@@ -250,6 +264,8 @@ pub fn pool_point(key: String, params: serde_json::Map<String, Value>, runs_fail
         harvested_damage_rate: ratio(s.in_tray_damaged, s.in_tray, 0.0),
         harvested_damage_ci95: wilson95(s.in_tray_damaged, s.in_tray),
         throughput_spears_per_s: if reports.is_empty() { 0.0 } else { s.throughput / reports.len() as f64 },
+        mean_speed_m_per_s: (s.over_bed.2 == reports.len() && s.over_bed.1 > 0.0).then(|| s.over_bed.0 / s.over_bed.1),
+        spears_per_hour: (s.over_bed.2 == reports.len() && s.over_bed.1 > 0.0).then(|| 3600.0 * s.harvested as f64 / s.over_bed.1),
         losses,
         optimum_cuttable,
         optimum_exact: optimum_cuttable.map(|_| optima.iter().all(|o| o.1)),
@@ -412,5 +428,18 @@ mod tests {
         let c = run(6, None);
         let h = pool_point("k".into(), serde_json::Map::new(), 0, &[&a, &c]).harvest;
         assert_eq!((h.optimum_cuttable, h.optimum_exact, h.scheduler_efficiency), (None, None, None));
+    }
+
+    #[test]
+    fn the_mean_speed_pools_bed_length_over_travel_time() {
+        // 5 m in 5 s and 5 m in 10 s: 10 m in 15 s, not the mean of 1 and 0.5 m/s.
+        let run = |harvested: u64, v: f64, t: f64| serde_json::json!({"harvest": {"harvested": harvested, "mean_speed_m_per_s": v, "over_bed_s": t}});
+        let (a, b) = (run(6, 1.0, 5.0), run(9, 0.5, 10.0));
+        let h = pool_point("k".into(), serde_json::Map::new(), 0, &[&a, &b]).harvest;
+        assert!(h.mean_speed_m_per_s.is_some_and(|v| (v - 10.0 / 15.0).abs() < 1e-12), "{:?}", h.mean_speed_m_per_s);
+        assert!(h.spears_per_hour.is_some_and(|r| (r - 15.0 * 3600.0 / 15.0).abs() < 1e-9), "{:?}", h.spears_per_hour);
+        let old = serde_json::json!({"harvest": {"harvested": 3}});
+        let h = pool_point("k".into(), serde_json::Map::new(), 0, &[&a, &old]).harvest;
+        assert_eq!((h.mean_speed_m_per_s, h.spears_per_hour), (None, None));
     }
 }

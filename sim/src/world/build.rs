@@ -51,6 +51,7 @@ impl HarvesterWorld {
             physics,
             robot: *robot,
             tractor: *tractor,
+            rig_path: tractor.initial_path(),
             platform: tool.platform,
             blade: tool.blade,
             glove: tool.glove,

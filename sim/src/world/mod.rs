@@ -174,6 +174,8 @@ pub struct WorldView<'a> {
     pub spears: &'a [SpearSim],
     /// The robot platform's commanded position, rig frame, m.
     pub platform_rig_m: DVec3,
+    /// The rig's nominal travel (what the wheel encoder measures, without its error).
+    pub rig_path: &'a scenes::RigPath,
 }
 
 /// The harvester's physics world.
@@ -182,6 +184,9 @@ pub struct HarvesterWorld {
     pub physics: PhysicsWorld,
     robot: Robot,
     tractor: scenes::TractorParams,
+    /// The rig's travel: the whole pass at constant speed, or extended by the speed
+    /// control as the run goes ([`HarvesterWorld::rig_path_mut`]).
+    rig_path: scenes::RigPath,
     platform: RigidBodyHandle,
     blade: ColliderHandle,
     glove: ColliderHandle,
@@ -228,7 +233,19 @@ impl HarvesterWorld {
     /// The rig's pose at `t_s` including vibration.
     #[must_use]
     pub fn world_from_rig(&self, t_s: f64) -> Affine3A {
-        self.tractor.world_from_rig(t_s as f32)
+        self.tractor.world_from_rig_on(&self.rig_path, t_s)
+    }
+
+    /// The rig's nominal travel.
+    #[must_use]
+    pub fn rig_path(&self) -> &scenes::RigPath {
+        &self.rig_path
+    }
+
+    /// The rig's travel, for the speed control to add knots to (it must only ever
+    /// append beyond the present: the physics has already followed the past).
+    pub fn rig_path_mut(&mut self) -> &mut scenes::RigPath {
+        &mut self.rig_path
     }
 
     /// World velocity of a rig-frame point moving with `v_rig` at `t_s` (finite
@@ -309,7 +326,14 @@ impl HarvesterWorld {
                 _ => pieces.push(SpearPiece { index, s_range: [0.0, 1.0], world_from_shape: Affine3A::IDENTITY }),
             }
         }
-        WorldView { t_s: self.time_s, world_from_rig: self.world_from_rig(self.time_s), pieces, spears: &self.spears, platform_rig_m }
+        WorldView {
+            t_s: self.time_s,
+            world_from_rig: self.world_from_rig(self.time_s),
+            pieces,
+            spears: &self.spears,
+            platform_rig_m,
+            rig_path: &self.rig_path,
+        }
     }
 
     /// Whether any part is still carried.

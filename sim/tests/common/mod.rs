@@ -47,6 +47,6 @@ pub fn run_oracle_with(bed: &scenes::Bed, speed: f32, robot: &RobotParams) -> Ru
     let tractor = scenes::TractorParams { speed_m_per_s: speed, ..scenes::TractorParams::default() };
     let robot = *robot;
     let physics = PhysicsParams::default();
-    let mut source = OracleTargets::new(bed, &tractor, &OracleParams::default(), 1);
+    let mut source = OracleTargets::new(bed, &OracleParams::default(), 1);
     run(&RunConfig { bed, tractor: &tractor, robot: &robot, physics: &physics, duration_s: None }, &mut source, &mut |_| {}).expect("run")
 }
