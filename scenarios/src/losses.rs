@@ -449,11 +449,11 @@ mod tests {
     }
 
     fn swing(t_s: f64, target_id: u32) -> Event {
-        Event::Swing { t_s, target_id, side: 1.0, cut_s: t_s + 0.1, release_s: t_s + 0.3, predicted_contacts: 0 }
+        Event::Swing { t_s, target_id, side: 1.0, cut_s: t_s + 0.1, release_s: t_s + 0.3, predicted_contacts: 0, robot: 0 }
     }
 
     fn cut(t_s: f64, spear_id: u32, caught: bool) -> Event {
-        Event::Cut { t_s, spear_id, caught, height_m: 0.02, blade_speed_m_per_s: 3.0 }
+        Event::Cut { t_s, spear_id, caught, height_m: 0.02, blade_speed_m_per_s: 3.0, robot: 0 }
     }
 
     /// One spear per cause, built by hand, each classified as its story says.

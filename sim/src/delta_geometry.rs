@@ -113,6 +113,23 @@ impl DeltaGeometry {
         theta.is_finite().then_some(theta)
     }
 
+    /// The three arms as line segments for a platform at `p` with joint angles
+    /// `theta` (base frame, metres): per arm, (motor axis point, elbow, forearm's lower
+    /// end). Arm 1 lies along -y, arms 2 and 3 at +120° and -120° about z.
+    #[must_use]
+    pub fn arm_points(&self, theta: [f64; 3], p: DVec3) -> [[DVec3; 3]; 3] {
+        let rb = 0.5 * TAN30 * self.base_side_m;
+        let re = 0.5 * TAN30 * self.effector_side_m;
+        let rf = self.upper_arm_m;
+        let dirs = [DVec3::new(0.0, -1.0, 0.0), DVec3::new(SIN120, -COS120, 0.0), DVec3::new(-SIN120, -COS120, 0.0)];
+        std::array::from_fn(|i| {
+            let d = dirs[i];
+            let motor = d * rb;
+            let elbow = d * (rb + rf * theta[i].cos()) - DVec3::Z * (rf * theta[i].sin());
+            [motor, elbow, p + d * re]
+        })
+    }
+
     /// Forward kinematics: joint angles (radians) to the effector centre (base frame, metres).
     /// Of the two assemblies, the one below the base is returned.
     ///
@@ -275,6 +292,18 @@ mod tests {
         let p0 = g.forward(theta).unwrap_or_else(|e| panic!("{e}"));
         let p1 = g.forward([theta[0] + rate[0] * dt, theta[1] + rate[1] * dt, theta[2] + rate[2] * dt]).unwrap_or_else(|e| panic!("{e}"));
         assert!(((p1 - p0) / dt - v).length() < 1e-5);
+    }
+
+    #[test]
+    fn the_arm_points_keep_the_arm_lengths() {
+        let g = DeltaGeometry::default();
+        for p in [DVec3::new(0.0, 0.0, -1.0), DVec3::new(0.3, -0.2, -0.95), DVec3::new(-0.25, 0.3, -1.1)] {
+            let theta = g.inverse(p).unwrap_or_else(|e| panic!("{e}"));
+            for [motor, elbow, wrist] in g.arm_points(theta, p) {
+                assert!(((elbow - motor).length() - g.upper_arm_m).abs() < 1e-9);
+                assert!(((wrist - elbow).length() - g.forearm_m).abs() < 1e-9, "forearm {} at {p}", (wrist - elbow).length());
+            }
+        }
     }
 
     #[test]

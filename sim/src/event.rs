@@ -32,6 +32,8 @@ pub enum Event {
         release_s: f64,
         /// Known neighbours the planned path touches.
         predicted_contacts: usize,
+        /// The robot that swings (0: the first of `robot.mounts_m`).
+        robot: usize,
     },
     /// A blade contact severed a spear.
     Cut {
@@ -46,6 +48,8 @@ pub enum Event {
         height_m: f64,
         /// Blade speed relative to the spear, m/s.
         blade_speed_m_per_s: f64,
+        /// The robot whose blade cut it.
+        robot: usize,
     },
     /// A blade contact too slow to sever: the spear is bent and stays.
     Damage {

@@ -39,6 +39,8 @@ pub struct SpearOutcome {
     pub damaged: bool,
     /// The blade touched the soil during the swing that cut it.
     pub tool_soil_contact: bool,
+    /// The robot whose blade severed it (0: the first of `robot.mounts_m`), if any.
+    pub robot: Option<usize>,
 }
 
 /// Aggregate harvest scores (docs/design.md §6).

@@ -77,6 +77,42 @@ fn joint_rates(angles: &[[f64; 3]; 3]) -> [f64; 3] {
 /// sampled ones stay inside too.
 pub const PLANNING_MARGIN: f64 = 0.97;
 
+/// Radius of an upper arm's capsule, m (a carbon tube with its motor flange).
+const ARM_RADIUS_M: f64 = 0.04;
+
+/// The shortest distance between segments [p0, p1] and [q0, q1], m (the closest points
+/// by the clamped closed form of Ericson, Real-Time Collision Detection §5.1.9).
+#[must_use]
+pub fn segment_distance(p0: DVec3, p1: DVec3, q0: DVec3, q1: DVec3) -> f64 {
+    let (d1, d2, r) = (p1 - p0, q1 - q0, p0 - q0);
+    let (a, e, f) = (d1.length_squared(), d2.length_squared(), d2.dot(r));
+    let eps = 1e-18;
+    let (s, t) = if a <= eps && e <= eps {
+        (0.0, 0.0)
+    } else if a <= eps {
+        (0.0, (f / e).clamp(0.0, 1.0))
+    } else {
+        let c = d1.dot(r);
+        if e <= eps {
+            ((-c / a).clamp(0.0, 1.0), 0.0)
+        } else {
+            let b = d1.dot(d2);
+            let denom = a * e - b * b;
+            let mut s = if denom > eps { ((b * f - c * e) / denom).clamp(0.0, 1.0) } else { 0.0 };
+            let mut t = (b * s + f) / e;
+            if t < 0.0 {
+                t = 0.0;
+                s = (-c / a).clamp(0.0, 1.0);
+            } else if t > 1.0 {
+                t = 1.0;
+                s = ((b - c) / a).clamp(0.0, 1.0);
+            }
+            (s, t)
+        }
+    };
+    ((p0 + d1 * s) - (q0 + d2 * t)).length()
+}
+
 impl Robot {
     /// A robot from validated parameters.
     ///
@@ -103,6 +139,39 @@ impl Robot {
     #[must_use]
     pub fn blade_from_platform(&self, platform_m: DVec3) -> DVec3 {
         platform_m - DVec3::Z * self.params.tool.length_m
+    }
+
+    /// The robot's moving parts with the platform at `platform_rig_m` (rig frame) as
+    /// capsules (start, end, radius, metres): three upper arms, three forearms (each
+    /// parallelogram as one capsule as wide as it) and the tool from the platform to
+    /// the blade; `None` where the IK has no solution.
+    #[must_use]
+    pub fn capsules(&self, platform_rig_m: DVec3) -> Option<Vec<(DVec3, DVec3, f64)>> {
+        let theta = self.angles(platform_rig_m).ok()?;
+        let g = &self.params.geometry;
+        let mut out = Vec::with_capacity(7);
+        for [motor, elbow, wrist] in g.arm_points(theta, platform_rig_m - self.mount) {
+            out.push((self.mount + motor, self.mount + elbow, ARM_RADIUS_M));
+            out.push((self.mount + elbow, self.mount + wrist, 0.5 * g.effector_side_m.min(0.1)));
+        }
+        let tool_r = self.params.tool_extent_m();
+        out.push((platform_rig_m, self.blade_from_platform(platform_rig_m), tool_r));
+        Some(out)
+    }
+
+    /// The smallest gap between this robot's parts with its platform at `a` and
+    /// `other`'s with its platform at `b` (rig frame), m (negative: they overlap);
+    /// `None` where either IK has no solution.
+    #[must_use]
+    pub fn clearance_to(&self, a: DVec3, other: &Robot, b: DVec3) -> Option<f64> {
+        let (pa, pb) = (self.capsules(a)?, other.capsules(b)?);
+        let mut gap = f64::INFINITY;
+        for &(a0, a1, ra) in &pa {
+            for &(b0, b1, rb) in &pb {
+                gap = gap.min(segment_distance(a0, a1, b0, b1) - ra - rb);
+            }
+        }
+        Some(gap)
     }
 
     fn angles(&self, platform_rig_m: DVec3) -> Result<[f64; 3], SimError> {
@@ -232,6 +301,51 @@ mod tests {
 
     fn robot() -> Robot {
         Robot::new(RobotParams::default()).unwrap_or_else(|e| panic!("{e}"))
+    }
+
+    #[test]
+    fn segment_distance_matches_dense_sampling() {
+        // Pairs in general position, parallel, crossing, touching and degenerate.
+        let v = |x, y, z| DVec3::new(x, y, z);
+        let cases = [
+            (v(0.0, 0.0, 0.0), v(1.0, 0.0, 0.0), v(0.5, 1.0, -1.0), v(0.5, 1.0, 1.0)),
+            (v(0.0, 0.0, 0.0), v(1.0, 0.0, 0.0), v(2.0, 0.3, 0.0), v(3.0, 0.3, 0.0)),
+            (v(0.0, 0.0, 0.0), v(1.0, 1.0, 0.0), v(1.0, 0.0, 0.0), v(0.0, 1.0, 0.0)),
+            (v(0.1, 0.2, 0.3), v(0.1, 0.2, 0.3), v(-1.0, 0.0, 0.5), v(1.0, 0.5, 0.0)),
+            (v(0.0, 0.0, 0.0), v(0.0, 0.0, 1.0), v(0.3, 0.4, 0.2), v(0.3, 0.4, 0.9)),
+            (v(-0.2, 0.1, 0.0), v(0.7, -0.4, 0.3), v(0.2, 0.5, -0.6), v(0.9, 0.1, 0.4)),
+        ];
+        for (p0, p1, q0, q1) in cases {
+            let n = 400;
+            let mut brute = f64::INFINITY;
+            for i in 0..=n {
+                let a = p0 + (p1 - p0) * (f64::from(i) / f64::from(n));
+                for j in 0..=n {
+                    let b = q0 + (q1 - q0) * (f64::from(j) / f64::from(n));
+                    brute = brute.min((a - b).length());
+                }
+            }
+            let d = segment_distance(p0, p1, q0, q1);
+            assert!(d <= brute + 1e-12 && brute - d < 5e-3, "{d} vs sampled {brute}");
+            assert!((segment_distance(q0, q1, p0, p1) - d).abs() < 1e-12);
+        }
+    }
+
+    #[test]
+    fn two_robots_overlap_only_when_their_parts_meet() {
+        let a = robot();
+        let far = Robot::new(RobotParams { mount_m: [-2.6, 0.0, 1.15], ..RobotParams::default() }).unwrap_or_else(|e| panic!("{e}"));
+        let near = Robot::new(RobotParams { mount_m: [-0.9, 0.0, 1.15], ..RobotParams::default() }).unwrap_or_else(|e| panic!("{e}"));
+        let pa = a.mount_m() - DVec3::Z * 1.0;
+        let gap_far = a.clearance_to(pa, &far, far.mount_m() - DVec3::Z * 1.0).unwrap_or(f64::NAN);
+        let gap_near = a.clearance_to(pa, &near, near.mount_m() - DVec3::Z * 1.0).unwrap_or(f64::NAN);
+        // 2 m apart they are clear by about 2 m minus the two arm spans; 0.3 m apart the
+        // motor axes themselves overlap.
+        assert!(gap_far > 0.5 && gap_far < 2.0, "{gap_far}");
+        assert!(gap_near < 0.0, "{gap_near}");
+        // Symmetric.
+        let back = far.clearance_to(far.mount_m() - DVec3::Z * 1.0, &a, pa).unwrap_or(f64::NAN);
+        assert!((back - gap_far).abs() < 1e-12);
     }
 
     /// Potential energy (J) of the lumped masses of the model in the module docs at joint

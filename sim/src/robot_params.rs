@@ -135,7 +135,8 @@ pub struct TrayParams {
     pub rim_z_m: f64,
     /// Water surface height, m. Default 0.12.
     pub water_z_m: f64,
-    /// Linear damping of a spear in the water, 1/s. Default 12.
+    /// Damping of a spear in the water, 1/s: its velocity relative to the tray (linear)
+    /// and its rotation decay at this rate. Default 12.
     pub water_damping_per_s: f64,
 }
 
@@ -215,6 +216,52 @@ pub struct RobotParams {
     pub cut: CutParams,
     /// How the next cut is chosen: `"edf"` (earliest deadline first) or `"lookahead"`.
     pub scheduler: crate::scheduler::SchedulerKind,
+    /// How many robots the rig carries, 1 to 4. Default 1.
+    pub count: usize,
+    /// Each robot's base frame origin in the rig frame, m, one `[x, y, z]` per robot;
+    /// empty (the default): robot k at `mount_m` moved back along the direction of
+    /// travel by k times [`RobotParams::default_spacing_m`] (1.25 m: the arms cannot
+    /// meet, each robot over its own pair of trays). With one entry, that entry is the
+    /// robot's mount.
+    pub mounts_m: Mounts,
+}
+
+/// Up to four robot mounts in the rig frame, m (`robot.mounts_m`): written as a list of
+/// `[x, y, z]`, held in a fixed array so that [`RobotParams`] stays `Copy`.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[serde(try_from = "Vec<[f64; 3]>", into = "Vec<[f64; 3]>")]
+pub struct Mounts {
+    len: usize,
+    mounts_m: [[f64; 3]; MAX_ROBOTS],
+}
+
+/// The most robots a rig carries.
+pub const MAX_ROBOTS: usize = 4;
+
+impl TryFrom<Vec<[f64; 3]>> for Mounts {
+    type Error = String;
+    fn try_from(v: Vec<[f64; 3]>) -> Result<Self, String> {
+        if v.len() > MAX_ROBOTS {
+            return Err(format!("robot.mounts_m: {} mounts given, at most {MAX_ROBOTS}", v.len()));
+        }
+        let mut mounts_m = [[0.0; 3]; MAX_ROBOTS];
+        mounts_m[..v.len()].copy_from_slice(&v);
+        Ok(Self { len: v.len(), mounts_m })
+    }
+}
+
+impl From<Mounts> for Vec<[f64; 3]> {
+    fn from(m: Mounts) -> Self {
+        m.as_slice().to_vec()
+    }
+}
+
+impl Mounts {
+    /// The mounts given, m.
+    #[must_use]
+    pub fn as_slice(&self) -> &[[f64; 3]] {
+        &self.mounts_m[..self.len]
+    }
 }
 
 impl Default for RobotParams {
@@ -229,6 +276,8 @@ impl Default for RobotParams {
             trays: TrayParams::default(),
             cut: CutParams::default(),
             scheduler: crate::scheduler::SchedulerKind::default(),
+            count: 1,
+            mounts_m: Mounts::default(),
         }
     }
 }
@@ -299,6 +348,90 @@ impl RobotParams {
         if self.mount_m.iter().any(|v| !v.is_finite()) {
             return Err(SimError::InvalidParameter { name: "robot.mount_m", value: f64::NAN, reason: "must be finite" });
         }
+        if !(1..=MAX_ROBOTS).contains(&self.count) {
+            return Err(SimError::InvalidParameter { name: "robot.count", value: self.count as f64, reason: "must be 1 to 4" });
+        }
+        let given = self.mounts_m.as_slice();
+        if !given.is_empty() && given.len() != self.count {
+            return Err(SimError::InvalidParameter {
+                name: "robot.mounts_m",
+                value: given.len() as f64,
+                reason: "must give one [x, y, z] per robot (robot.count), or none",
+            });
+        }
+        if given.iter().flatten().any(|v| !v.is_finite()) {
+            return Err(SimError::InvalidParameter { name: "robot.mounts_m", value: f64::NAN, reason: "must be finite" });
+        }
+        self.check_robots_apart()
+    }
+
+    /// Robot `k`'s mount in the rig frame, m (see [`RobotParams::mounts_m`]).
+    #[must_use]
+    pub fn mount_of(&self, k: usize) -> [f64; 3] {
+        match self.mounts_m.as_slice().get(k) {
+            Some(m) => *m,
+            None => {
+                let back = k as f64 * self.default_spacing_m();
+                [self.mount_m[0] - back, self.mount_m[1], self.mount_m[2]]
+            }
+        }
+    }
+
+    /// How far apart the default mounts are along the rig, m: the arms' full
+    /// horizontal span (twice the base triangle's inner radius plus the upper arm) and
+    /// 0.1 m, so that no two robots' arms can meet whatever they do, and at least a
+    /// tray length (each robot over its own trays). 1.25 m for the default geometry.
+    #[must_use]
+    pub fn default_spacing_m(&self) -> f64 {
+        let g = &self.geometry;
+        let span = 2.0 * (0.5 * g.base_side_m / 3.0_f64.sqrt() + g.upper_arm_m) + 0.1;
+        span.max(self.trays.x_range_m[1] - self.trays.x_range_m[0])
+    }
+
+    /// The parameters of robot `k` alone: its mount, and its trays moved along x with
+    /// it from where `mount_m`'s robot has them.
+    #[must_use]
+    pub fn robot(&self, k: usize) -> Self {
+        let m = self.mount_of(k);
+        let dx = m[0] - self.mount_m[0];
+        let mut trays = self.trays;
+        trays.x_range_m = [trays.x_range_m[0] + dx, trays.x_range_m[1] + dx];
+        Self { mount_m: m, trays, count: 1, mounts_m: Mounts::default(), ..*self }
+    }
+
+    /// Each robot's parameters ([`RobotParams::robot`]), front to back as given.
+    #[must_use]
+    pub fn robots(&self) -> Vec<Self> {
+        (0..self.count.clamp(1, MAX_ROBOTS)).map(|k| self.robot(k)).collect()
+    }
+
+    /// Robots whose trays overlap along the rig are refused (each robot throws into
+    /// its own pair). Their workspaces may overlap: the runner checks every swing
+    /// against the other robots' committed motion before it starts (`sim::runner`),
+    /// and their waiting poses when the run starts.
+    fn check_robots_apart(&self) -> Result<(), SimError> {
+        let robots = self.robots();
+        for (a, ra) in robots.iter().enumerate() {
+            for rb in &robots[a + 1..] {
+                let (ta, tb) = (ra.trays.x_range_m, rb.trays.x_range_m);
+                if ta[0] < tb[1] - 1e-9 && tb[0] < ta[1] - 1e-9 {
+                    return Err(SimError::InvalidParameter {
+                        name: "robot.mounts_m",
+                        value: (ra.mount_m[0] - rb.mount_m[0]).abs(),
+                        reason: "two robots' trays overlap along the rig: mount them at least a tray length apart",
+                    });
+                }
+            }
+        }
         Ok(())
+    }
+
+    /// The tool's largest half extent from the platform's axis, m (blade or glove).
+    #[must_use]
+    pub fn tool_extent_m(&self) -> f64 {
+        let t = &self.tool;
+        let b = t.blade_half_extents_m[0].hypot(t.blade_half_extents_m[1]);
+        let g = t.glove_half_extents_m[0].hypot(t.glove_half_extents_m[1]);
+        b.max(g)
     }
 }

@@ -13,12 +13,13 @@ use crate::oracle::TargetSource;
 use crate::outcome::{Fate, HarvestScores, SpearOutcome};
 use crate::robot::Robot;
 use crate::robot_params::{RobotParams, TrayParams};
+use crate::scheduler::MissReason;
 use crate::scheduler::Scheduler;
 use crate::speed::SpeedLimits;
 use crate::swing::{PlanCache, SwingPlan, SwingPlanner};
 use crate::target::Target;
 use crate::trajectory::{MotionState, Trajectory};
-use crate::world::{HarvesterWorld, PhysicsParams, SpearStatus};
+use crate::world::{HarvesterWorld, PhysicsParams, SpearStatus, ToolStep};
 
 /// Time after the last target's deadline for thrown spears to land, s.
 pub const SETTLE_S: f64 = 1.0;
@@ -73,6 +74,9 @@ pub struct RunOutcome {
     /// The rig's travel over the run (one knot at constant speed; the speed control's
     /// knots with adaptive speed).
     pub rig_path: scenes::RigPath,
+    /// Swings not started because they would have come within
+    /// [`ROBOT_CLEARANCE_M`] of another robot (0 with one robot).
+    pub swings_refused_for_clearance: usize,
 }
 
 /// What to run.
@@ -155,18 +159,21 @@ fn run_loop(
     timing: &mut RunTiming,
 ) -> Result<RunOutcome, SimError> {
     use std::time::Instant;
-    let robot = Robot::new(*config.robot)?;
-    let limits = checked_tractor(config.tractor)?;
-    let cache = PlanCache::default();
-    let mut run = RunLoop::new(config, &robot, &cache, limits);
+    config.robot.validate()?;
+    let robots: Vec<Robot> = config.robot.robots().into_iter().map(Robot::new).collect::<Result<_, _>>()?;
+    let limits = checked_tractor(config.tractor)?.map(|l| l.for_robots(robots.len()));
+    let caches: Vec<PlanCache> = robots.iter().map(|_| PlanCache::default()).collect();
+    let mut run = RunLoop::new(config, &robots, &caches, limits)?;
     run.control_speed(0.0, source);
+    // The rearmost robot decides when the bed has passed.
+    let rearmost = robots.iter().min_by(|a, b| a.mount_m().x.total_cmp(&b.mount_m().x)).unwrap_or(&robots[0]);
     let frame_period = source.frame_period_s().filter(|p| p.is_finite() && *p > 0.0);
     let mut frame = 0_u64;
     let mut last_progress = 0;
     let mut step = 0_usize;
     loop {
         // The end moves with the speed control's knots (fixed at constant speed).
-        let steps = (end_time_s(config, &robot, run.world.rig_path()) / run.dt).ceil() as usize;
+        let steps = (end_time_s(config, rearmost, run.world.rig_path()) / run.dt).ceil() as usize;
         if step >= steps {
             break;
         }
@@ -175,7 +182,7 @@ fn run_loop(
         if let Some(p) = frame_period
             && t + 0.5 * run.dt >= frame as f64 * p
         {
-            source.observe(&run.world.view(run.traj.state_at(t).position_m))?;
+            source.observe(&run.world.view(run.arms[0].traj.state_at(t).position_m))?;
             frame += 1;
         }
         let polled = source.poll(t, run.world.rig_path());
@@ -184,7 +191,7 @@ fn run_loop(
         run.drop_severed_targets();
         run.control_speed(t, source);
         run.decide_swing(t, source);
-        run.report_misses();
+        run.report_misses(t);
         let w2 = Instant::now();
         run.advance(t);
         let w3 = Instant::now();
@@ -275,25 +282,40 @@ struct ActiveSwing {
     released: bool,
 }
 
-/// What the tool does during one physics step.
-struct ToolCommand {
-    /// The spear the current swing aims at (its contacts are not collateral).
-    target_index: Option<usize>,
-    /// Whether the glove may pick up a cut spear.
-    carrying: bool,
-    /// Whether the carried spear is let go at the start of the step.
-    release_now: bool,
-}
+/// Closest the robots' parts may come to each other's, m (checked along every swing
+/// before it starts against the other robots' committed motion).
+pub const ROBOT_CLEARANCE_M: f64 = 0.05;
+/// Sample period of that check, s (at 3 m/s the tool moves 1.5 cm between samples,
+/// well inside the clearance and the parts' radii).
+const CLEARANCE_SAMPLE_S: f64 = 0.005;
 
-/// The state of a run between physics steps: the world, the commanded trajectory, the
-/// scheduler and the bookkeeping of targets, swings and limits.
-struct RunLoop<'r> {
+/// One robot of the run: its scheduler, commanded trajectory and swing under way.
+struct Arm<'r> {
     robot: &'r Robot,
     cache: &'r PlanCache,
-    /// The adaptive speed control's settings (`None`: constant speed).
-    speed: Option<SpeedLimits>,
     scheduler: Scheduler,
     traj: Trajectory,
+    active: Option<ActiveSwing>,
+    /// Earliest time of the scheduler's next decision, s.
+    next_decision: f64,
+    /// Misses of the scheduler already handed on or turned into events.
+    misses_handled: usize,
+}
+
+/// The state of a run between physics steps: the world, each robot's commanded
+/// trajectory and scheduler, and the bookkeeping of targets, swings and limits.
+///
+/// **Several robots** share the targets by a cascade: a new target goes to the first
+/// robot (the front one with the default mounts); a target a robot gives up (its
+/// deadline passed, or never in its reach) goes on to the next robot, whose workspace
+/// the bed reaches later; only the last robot's misses are misses of the run. A
+/// target is pending at one robot at a time, so no two robots swing at the same spear,
+/// and a swing starts only if every sample of it keeps [`ROBOT_CLEARANCE_M`] from the
+/// other robots' committed motion (arms, forearms and tools as capsules).
+struct RunLoop<'r> {
+    arms: Vec<Arm<'r>>,
+    /// The adaptive speed control's settings (`None`: constant speed).
+    speed: Option<SpeedLimits>,
     world: HarvesterWorld,
     /// Physics step, s.
     dt: f64,
@@ -301,81 +323,119 @@ struct RunLoop<'r> {
     targeted: Vec<bool>,
     /// Target id to the spear it matched.
     target_spear: BTreeMap<u32, usize>,
+    /// Every target the source issued, by id (to hand one on to the next robot).
+    issued: BTreeMap<u32, Target>,
     /// Targets swung at or severed by another swing.
     done_targets: Vec<u32>,
-    active: Option<ActiveSwing>,
     /// Time from each swing's start to its release, s.
     cycle_times: Vec<f64>,
     /// Earliest entry and latest deadline of the scheduled targets, s.
     window: (f64, f64),
     limits: LimitsLog,
-    /// Earliest time of the scheduler's next decision, s.
-    next_decision: f64,
     swings: usize,
-    /// Misses of the scheduler already turned into events.
-    misses_reported: usize,
+    /// Swings refused because they would come too close to another robot.
+    refused_for_clearance: usize,
 }
 
 impl<'r> RunLoop<'r> {
-    /// The robot hovering at rest over its first throw's side, the world built around it.
-    fn new(config: &RunConfig<'_>, robot: &'r Robot, cache: &'r PlanCache, speed: Option<SpeedLimits>) -> Self {
-        let scheduler = Scheduler::new(config.robot.scheduler);
+    /// The robots hovering at rest over their first throws' sides, the world built
+    /// around them.
+    ///
+    /// # Errors
+    /// [`SimError::InvalidParameter`] (`robot.mounts_m`) when two robots' waiting poses
+    /// come closer than [`ROBOT_CLEARANCE_M`].
+    fn new(config: &RunConfig<'_>, robots: &'r [Robot], caches: &'r [PlanCache], speed: Option<SpeedLimits>) -> Result<Self, SimError> {
         let path = config.tractor.initial_path();
-        let start = SwingPlanner { robot, rig: &path, cache }.hover_state(-scheduler.next_side());
-        let traj = Trajectory::resting(start.position_m);
-        let world = HarvesterWorld::new(config.bed, config.tractor, robot, config.physics, &start);
+        let arms: Vec<Arm<'r>> = robots
+            .iter()
+            .zip(caches)
+            .map(|(robot, cache)| {
+                let scheduler = Scheduler::new(config.robot.scheduler);
+                let start = SwingPlanner { robot, rig: &path, cache }.hover_state(-scheduler.next_side());
+                Arm {
+                    robot,
+                    cache,
+                    scheduler,
+                    traj: Trajectory::resting(start.position_m),
+                    active: None,
+                    next_decision: 0.0,
+                    misses_handled: 0,
+                }
+            })
+            .collect();
+        for (a, arm) in arms.iter().enumerate() {
+            for other in &arms[a + 1..] {
+                let gap = arm.robot.clearance_to(arm.traj.state_at(0.0).position_m, other.robot, other.traj.state_at(0.0).position_m);
+                if gap.is_none_or(|g| g < ROBOT_CLEARANCE_M) {
+                    return Err(SimError::InvalidParameter {
+                        name: "robot.mounts_m",
+                        value: gap.unwrap_or(f64::NAN),
+                        reason: "two robots' waiting poses come closer than 5 cm: mount them further apart",
+                    });
+                }
+            }
+        }
+        let starts: Vec<(Robot, MotionState)> = arms.iter().map(|a| (*a.robot, a.traj.state_at(0.0))).collect();
+        let world = HarvesterWorld::with_robots(config.bed, config.tractor, &starts, config.physics);
         let dt = world.dt_s();
         let targeted = vec![false; world.spears.len()];
-        Self {
-            robot,
-            cache,
+        Ok(Self {
+            arms,
             speed,
-            scheduler,
-            traj,
             world,
             dt,
             targeted,
             target_spear: BTreeMap::new(),
+            issued: BTreeMap::new(),
             done_targets: Vec::new(),
-            active: None,
             cycle_times: Vec::new(),
             window: (f64::INFINITY, f64::NEG_INFINITY),
             limits: LimitsLog { min_joint_rad: f64::INFINITY, max_joint_rad: f64::NEG_INFINITY, ..LimitsLog::default() },
-            next_decision: 0.0,
             swings: 0,
-            misses_reported: 0,
-        }
+            refused_for_clearance: 0,
+        })
     }
 
     /// With adaptive speed: extends the rig's travel to [`crate::speed::COMMIT_S`] ahead
-    /// of `t` from the targets pending and what the source has not seen yet, and moves
-    /// the pending targets' windows with it.
+    /// of `t` from the targets pending at every robot and what the source has not seen
+    /// yet, and moves the pending targets' windows with it.
     fn control_speed(&mut self, t: f64, source: &dyn TargetSource) {
         let Some(limits) = self.speed else { return };
-        let pending = self.scheduler.pending().to_vec();
-        if crate::speed::extend(self.world.rig_path_mut(), self.robot, &limits, &pending, source.view_horizon(), t) {
-            let planner = SwingPlanner { robot: self.robot, rig: self.world.rig_path(), cache: self.cache };
-            self.scheduler.refresh_windows(&planner);
+        let pending: Vec<_> = self.arms.iter().flat_map(|a| a.scheduler.pending().iter().copied()).collect();
+        // The front robot's reach decides how far ahead the unseen bed matters.
+        if crate::speed::extend(self.world.rig_path_mut(), self.arms[0].robot, &limits, &pending, source.view_horizon(), t) {
+            let rig = self.world.rig_path();
+            for arm in &mut self.arms {
+                let planner = SwingPlanner { robot: arm.robot, rig, cache: arm.cache };
+                arm.scheduler.refresh_windows(&planner);
+            }
         }
     }
 
-    /// Matches new targets with spears and hands them to the scheduler; widens the
-    /// harvest window by those it accepted.
+    /// Gives `target` to robot `k`'s scheduler; widens the harvest window if it took it.
+    fn hand_to(&mut self, k: usize, target: Target, t: f64) {
+        let rig = self.world.rig_path();
+        let arm = &mut self.arms[k];
+        let before = arm.scheduler.pending().len();
+        let planner = SwingPlanner { robot: arm.robot, rig, cache: arm.cache };
+        arm.scheduler.add(target, &planner, t);
+        if arm.scheduler.pending().len() > before
+            && let Some(p) = arm.scheduler.pending().iter().find(|p| p.target.id == target.id)
+        {
+            self.window.0 = self.window.0.min(target.available_s.max(p.enters_s));
+            self.window.1 = self.window.1.max(p.deadline_s);
+        }
+    }
+
+    /// Matches new targets with spears and hands them to the first robot.
     fn add_targets(&mut self, targets: Vec<Target>, t: f64) {
         for target in targets {
             if let Some(i) = spear_at(target.cut_point_m.as_dvec3(), &self.world) {
                 self.targeted[i] = true;
                 self.target_spear.insert(target.id, i);
             }
-            let before = self.scheduler.pending().len();
-            let planner = SwingPlanner { robot: self.robot, rig: self.world.rig_path(), cache: self.cache };
-            self.scheduler.add(target, &planner, t);
-            if let Some(p) =
-                self.scheduler.pending().iter().find(|p| p.target.id == target.id).filter(|_| self.scheduler.pending().len() > before)
-            {
-                self.window.0 = self.window.0.min(target.available_s.max(p.enters_s));
-                self.window.1 = self.window.1.max(p.deadline_s);
-            }
+            self.issued.insert(target.id, target);
+            self.hand_to(0, target, t);
         }
     }
 
@@ -384,38 +444,60 @@ impl<'r> RunLoop<'r> {
         for (&id, &i) in &self.target_spear {
             if self.world.spears[i].status == SpearStatus::Severed && !self.done_targets.contains(&id) {
                 self.done_targets.push(id);
-                self.scheduler.remove(id);
+                for arm in &mut self.arms {
+                    arm.scheduler.remove(id);
+                }
             }
         }
     }
 
-    /// Asks the scheduler for a swing when the robot is free and a decision is due.
+    /// Asks each free robot's scheduler for a swing when a decision is due.
     fn decide_swing(&mut self, t: f64, source: &dyn TargetSource) {
-        // Free once the carried spear has been let go (never before the release).
-        let free = self.active.as_ref().is_none_or(|a| a.released && t >= a.plan.release_s);
-        if free && t >= self.next_decision && !self.scheduler.pending().is_empty() {
-            self.next_decision = t + DECISION_PERIOD_S;
+        for k in 0..self.arms.len() {
+            let arm = &self.arms[k];
+            // Free once the carried spear has been let go (never before the release).
+            let free = arm.active.as_ref().is_none_or(|a| a.released && t >= a.plan.release_s);
+            if !(free && t >= arm.next_decision && !arm.scheduler.pending().is_empty()) {
+                continue;
+            }
             let obstacles: Vec<_> = source.obstacles().iter().filter(|o| !self.done_targets.contains(&o.id)).copied().collect();
-            let planner = SwingPlanner { robot: self.robot, rig: self.world.rig_path(), cache: self.cache };
-            let decided = self.scheduler.decide(t, &self.traj, &planner, &obstacles);
+            let others: Vec<(Robot, Trajectory)> =
+                self.arms.iter().enumerate().filter(|(j, _)| *j != k).map(|(_, a)| (*a.robot, a.traj.clone())).collect();
+            let refused = std::cell::Cell::new(0_usize);
+            let robot = *self.arms[k].robot;
+            let accept = |plan: &SwingPlan| {
+                let ok = clear_of(&robot, plan, &others);
+                if !ok {
+                    refused.set(refused.get() + 1);
+                }
+                ok
+            };
+            let rig = self.world.rig_path();
+            let arm = &mut self.arms[k];
+            arm.next_decision = t + DECISION_PERIOD_S;
+            let planner = SwingPlanner { robot: arm.robot, rig, cache: arm.cache };
+            let decided = arm.scheduler.decide_with(t, &arm.traj, &planner, &obstacles, &accept);
+            self.refused_for_clearance += refused.get();
+            let arm = &mut self.arms[k];
             if decided.is_none() {
                 // Nothing to start (or only swings worth waiting for): look again a
                 // little later rather than at every step.
-                self.next_decision = t + RETRY_PERIOD_S;
+                arm.next_decision = t + RETRY_PERIOD_S;
             }
             if let Some(plan) = decided {
-                self.start_swing(t, plan);
+                self.start_swing(k, t, plan);
                 // What was planned for targets no longer pending (this one, those given
                 // up) is not asked for again.
-                let pending = self.scheduler.pending();
-                self.cache.retain_targets(|id| pending.iter().any(|p| p.target.id == id));
+                let arm = &self.arms[k];
+                let pending = arm.scheduler.pending();
+                arm.cache.retain_targets(|id| pending.iter().any(|p| p.target.id == id));
             }
         }
     }
 
-    /// Replaces the trajectory from `t` on by the swing's and records it.
-    fn start_swing(&mut self, t: f64, plan: SwingPlan) {
-        self.traj.replace_from(t, &plan.segments);
+    /// Replaces robot `k`'s trajectory from `t` on by the swing's and records it.
+    fn start_swing(&mut self, k: usize, t: f64, plan: SwingPlan) {
+        self.arms[k].traj.replace_from(t, &plan.segments);
         self.world.events.push(Event::Swing {
             t_s: t,
             target_id: plan.target_id,
@@ -423,41 +505,56 @@ impl<'r> RunLoop<'r> {
             cut_s: plan.cut_s,
             release_s: plan.release_s,
             predicted_contacts: plan.predicted_contacts,
+            robot: k,
         });
         self.cycle_times.push(plan.release_s - t);
         self.swings += 1;
         self.done_targets.push(plan.target_id);
         let spear_index = self.target_spear.get(&plan.target_id).copied();
-        self.active = Some(ActiveSwing { plan, spear_index, released: false });
+        self.arms[k].active = Some(ActiveSwing { plan, spear_index, released: false });
     }
 
-    /// Turns the scheduler's new misses into events.
-    fn report_misses(&mut self) {
-        for &(id, t_miss, reason) in &self.scheduler.missed()[self.misses_reported..] {
-            self.world.events.push(Event::Miss { t_s: t_miss, target_id: id, reason });
+    /// Hands each robot's new misses on to the next robot; the last robot's become
+    /// miss events (robots in order, so that a target handed on and refused at once
+    /// goes on in the same step).
+    fn report_misses(&mut self, t: f64) {
+        for k in 0..self.arms.len() {
+            let new: Vec<(u32, f64, MissReason)> = self.arms[k].scheduler.missed()[self.arms[k].misses_handled..].to_vec();
+            self.arms[k].misses_handled += new.len();
+            for (id, t_miss, reason) in new {
+                let next = self.issued.get(&id).copied().filter(|_| k + 1 < self.arms.len() && !self.done_targets.contains(&id));
+                match next {
+                    Some(target) => self.hand_to(k + 1, target, t),
+                    None => self.world.events.push(Event::Miss { t_s: t_miss, target_id: id, reason }),
+                }
+            }
         }
-        self.misses_reported = self.scheduler.missed().len();
     }
 
-    /// Checks the commanded state at the end of the step against the limits, then
-    /// steps the physics to it.
+    /// Checks each robot's commanded state at the end of the step against the limits,
+    /// then steps the physics to them.
     fn advance(&mut self, t: f64) {
         let t_next = t + self.dt;
-        let next = self.traj.state_at(t_next);
-        let jerk = self.traj.jerk_at(t_next).length();
-        self.limits.record(self.robot, &next, jerk);
-        let command = self.tool_command(t, t_next);
-        self.world.step(&next, command.target_index, command.carrying, command.release_now);
-        self.traj.forget_before(t - 1.0);
+        let mut steps = Vec::with_capacity(self.arms.len());
+        for k in 0..self.arms.len() {
+            let next = self.arms[k].traj.state_at(t_next);
+            let jerk = self.arms[k].traj.jerk_at(t_next).length();
+            self.limits.record(self.arms[k].robot, &next, jerk);
+            steps.push(self.tool_command(k, t, t_next, next));
+        }
+        self.world.step_robots(&steps);
+        for arm in &mut self.arms {
+            arm.traj.forget_before(t - 1.0);
+        }
     }
 
-    /// What the tool does in the step from `t` to `t_next`; marks the active swing's
-    /// spear released at its release time.
-    fn tool_command(&mut self, t: f64, t_next: f64) -> ToolCommand {
+    /// What robot `k`'s tool does in the step from `t` to `t_next`, its platform
+    /// commanded to `next`; marks its active swing's spear released at its release time.
+    fn tool_command(&mut self, k: usize, t: f64, t_next: f64, next: MotionState) -> ToolStep {
         let dt = self.dt;
         let mut release_now = false;
         let (mut target_index, mut carrying) = (None, false);
-        if let Some(ActiveSwing { plan, spear_index, released }) = self.active.as_mut() {
+        if let Some(ActiveSwing { plan, spear_index, released }) = self.arms[k].active.as_mut() {
             let pass_start = plan.segments.get(2).map_or(plan.cut_s, |s| s.start_s);
             if !*released && plan.release_s <= t + 0.5 * dt {
                 release_now = true;
@@ -468,18 +565,22 @@ impl<'r> RunLoop<'r> {
                 carrying = t_next >= pass_start - 0.05 && !*released;
             }
         }
-        ToolCommand { target_index, carrying, release_now }
+        ToolStep { next, target_index, carrying, release_now }
     }
 
     /// Gives up on what is still pending and gathers the outcome.
     fn finish(mut self) -> RunOutcome {
-        self.scheduler.expire(f64::INFINITY, 0.0);
-        for &(id, t_miss, reason) in &self.scheduler.missed()[self.misses_reported..] {
-            self.world.events.push(Event::Miss { t_s: t_miss.min(self.world.time_s()), target_id: id, reason });
+        let end = self.world.time_s();
+        for arm in &mut self.arms {
+            arm.scheduler.expire(f64::INFINITY, 0.0);
+            for &(id, t_miss, reason) in &arm.scheduler.missed()[arm.misses_handled..] {
+                self.world.events.push(Event::Miss { t_s: t_miss.min(end), target_id: id, reason });
+            }
         }
-        let outcomes = spear_outcomes(&self.world, &self.robot.params, &self.targeted);
+        let params: Vec<RobotParams> = self.arms.iter().map(|a| a.robot.params).collect();
+        let outcomes = spear_outcomes(&self.world, &params, &self.targeted);
         let window_s = if self.window.1 > self.window.0 { self.window.1 - self.window.0 } else { 0.0 };
-        let scores = HarvestScores::from_outcomes(&outcomes, self.robot.params.swing.cut_height_m, window_s, &self.cycle_times);
+        let scores = HarvestScores::from_outcomes(&outcomes, params[0].swing.cut_height_m, window_s, &self.cycle_times);
         let mut events = std::mem::take(&mut self.world.events);
         events.sort_by(|a, b| event_time(a).total_cmp(&event_time(b)));
         let target_spears = self.target_spear.iter().map(|(&t, &i)| (t, self.world.spears[i].spear.id)).collect();
@@ -492,8 +593,29 @@ impl<'r> RunLoop<'r> {
             swings: self.swings,
             target_spears,
             rig_path: self.world.rig_path().clone(),
+            swings_refused_for_clearance: self.refused_for_clearance,
         }
     }
+}
+
+/// Whether every sample of `plan` (robot `robot`) keeps [`ROBOT_CLEARANCE_M`] from each
+/// of `others` (a robot and its committed trajectory) at the same instant.
+fn clear_of(robot: &Robot, plan: &SwingPlan, others: &[(Robot, Trajectory)]) -> bool {
+    if others.is_empty() {
+        return true;
+    }
+    let (Some(first), Some(last)) = (plan.segments.first(), plan.segments.last()) else { return true };
+    let (t0, t1) = (first.start_s, last.end_s());
+    let n = ((t1 - t0) / CLEARANCE_SAMPLE_S).ceil().max(1.0) as usize;
+    let mut k = 0;
+    (0..=n).all(|i| {
+        let t = t0 + (t1 - t0) * i as f64 / n as f64;
+        while k + 1 < plan.segments.len() && plan.segments[k].end_s() < t {
+            k += 1;
+        }
+        let p = plan.segments[k].state_at(t).position_m;
+        others.iter().all(|(r, traj)| robot.clearance_to(p, r, traj.state_at(t).position_m).is_some_and(|g| g >= ROBOT_CLEARANCE_M))
+    })
 }
 
 impl LimitsLog {
@@ -522,13 +644,14 @@ impl LimitsLog {
 
 /// Each spear's outcome at the end of the run; `targeted` says per spear whether a
 /// target matched it.
-fn spear_outcomes(world: &HarvesterWorld, params: &RobotParams, targeted: &[bool]) -> Vec<SpearOutcome> {
-    let cut = params.cut;
+fn spear_outcomes(world: &HarvesterWorld, robots: &[RobotParams], targeted: &[bool]) -> Vec<SpearOutcome> {
+    let cut = robots[0].cut;
+    let trays: Vec<TrayParams> = robots.iter().map(|r| r.trays).collect();
     let bent: BTreeSet<u32> =
         world.events.iter().filter_map(|e| if let Event::Damage { spear_id, .. } = e { Some(*spear_id) } else { None }).collect();
     let mut outcomes = Vec::with_capacity(world.spears.len());
     for (i, s) in world.spears.iter().enumerate() {
-        let fate = spear_fate(world, i, &params.trays);
+        let fate = spear_fate(world, i, &trays);
         let landing_speed = s.landing.map(|l| l.2);
         let bruised =
             s.max_impact_m_per_s > cut.bruise_speed_m_per_s || s.landing.is_some_and(|l| l.1 && l.2 > cut.water_entry_damage_speed_m_per_s);
@@ -544,22 +667,21 @@ fn spear_outcomes(world: &HarvesterWorld, params: &RobotParams, targeted: &[bool
             collateral_contact: s.touched,
             damaged: bent.contains(&s.spear.id) || (s.part.is_some() && bruised),
             tool_soil_contact: s.soil_contact,
+            robot: s.cut_by,
         });
     }
     outcomes
 }
 
-/// Where spear `i` of the world ended: standing, in a tray or on the bed (a part
-/// still carried at the end counts as on the bed).
-fn spear_fate(world: &HarvesterWorld, i: usize, trays: &TrayParams) -> Fate {
+/// Where spear `i` of the world ended: standing, in a tray (of any robot) or on the bed
+/// (a part still carried at the end counts as on the bed).
+fn spear_fate(world: &HarvesterWorld, i: usize, trays: &[TrayParams]) -> Fate {
     let s = &world.spears[i];
     match (s.part, s.carry) {
         (None, _) => Fate::Standing,
         (Some(_), Some(_)) => Fate::OnBed,
-        (Some(_), None) => match world.part_position_rig(i) {
-            Some(p) if trays.contains(p.to_array()) => Fate::InTray,
-            _ => Fate::OnBed,
-        },
+        (Some(_), None) if world.part_in_tray(i, trays) => Fate::InTray,
+        (Some(_), None) => Fate::OnBed,
     }
 }
 

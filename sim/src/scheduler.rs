@@ -175,10 +175,24 @@ impl Scheduler {
     /// `now_s` is where the swing starts), or `None` when nothing should start now.
     /// The committed target leaves the pending list.
     pub fn decide(&mut self, now_s: f64, traj: &Trajectory, planner: &SwingPlanner<'_>, obstacles: &[Obstacle]) -> Option<SwingPlan> {
+        self.decide_with(now_s, traj, planner, obstacles, &|_| true)
+    }
+
+    /// [`Scheduler::decide`], committing only to a swing that `accept` approves (e.g.
+    /// one clear of the other robots' motion); a refused swing waits like one that
+    /// would touch a neighbour.
+    pub fn decide_with(
+        &mut self,
+        now_s: f64,
+        traj: &Trajectory,
+        planner: &SwingPlanner<'_>,
+        obstacles: &[Obstacle],
+        accept: &dyn Fn(&SwingPlan) -> bool,
+    ) -> Option<SwingPlan> {
         self.expire(now_s, min_lead_s(planner));
         let plan = match self.kind {
-            SchedulerKind::Edf => self.decide_edf(now_s, &traj.state_at(now_s), planner, obstacles),
-            SchedulerKind::Lookahead => self.decide_lookahead(now_s, traj, planner, obstacles),
+            SchedulerKind::Edf => self.decide_edf(now_s, &traj.state_at(now_s), planner, obstacles, accept),
+            SchedulerKind::Lookahead => self.decide_lookahead(now_s, traj, planner, obstacles).filter(|p| accept(p)),
         }?;
         self.pending.retain(|p| p.target.id != plan.target_id);
         self.next_side = -plan.side;
@@ -187,9 +201,16 @@ impl Scheduler {
 
     /// Earliest deadline first: the first of the pending targets, by deadline, with a
     /// swing to commit to now.
-    fn decide_edf(&self, now_s: f64, start: &MotionState, planner: &SwingPlanner<'_>, obstacles: &[Obstacle]) -> Option<SwingPlan> {
+    fn decide_edf(
+        &self,
+        now_s: f64,
+        start: &MotionState,
+        planner: &SwingPlanner<'_>,
+        obstacles: &[Obstacle],
+        accept: &dyn Fn(&SwingPlan) -> bool,
+    ) -> Option<SwingPlan> {
         self.pending.iter().take(CANDIDATES).find_map(|p| match choose_swing(planner, now_s, start, p, self.next_side, obstacles) {
-            Choice::Commit(plan) => Some(plan),
+            Choice::Commit(plan) => accept(&plan).then_some(plan),
             Choice::Wait | Choice::Infeasible => None,
         })
     }

@@ -65,6 +65,16 @@ impl SpeedLimits {
             unseen_m_per_s: f64::from(tractor.speed_unseen_m_per_s.max(tractor.speed_min_m_per_s)),
         }
     }
+
+    /// The settings for `robots` robots one behind the other: every group of targets
+    /// crosses each robot's workspace in turn, so together they cut it in
+    /// `cycle_s / robots` per target. The unseen bed's speed stays the setting's: a
+    /// crown first seen late is a crown the front robot sees late, and raising it with
+    /// the robots lost spears on the seeds it was tried on (docs/capacity.md).
+    #[must_use]
+    pub fn for_robots(self, robots: usize) -> Self {
+        Self { cycle_s: self.cycle_s / robots.max(1) as f64, ..self }
+    }
 }
 
 /// A speed cap over a stretch of rig x: at most `cap_m_per_s` while the rig origin is

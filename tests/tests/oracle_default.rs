@@ -76,6 +76,7 @@ fn the_run_command_writes_the_report_the_events_and_the_plot() {
             "missed",
             "optimum",
             "over_bed_s",
+            "robots",
             "scheduler_efficiency",
             "spears_per_hour",
             "success_ci95",
@@ -88,6 +89,8 @@ fn the_run_command_writes_the_report_the_events_and_the_plot() {
     let h = &report.harvest;
     assert!((h.mean_speed_m_per_s - 1.0).abs() < 1e-9 && (h.over_bed_s - 5.0).abs() < 1e-9, "{h:?}");
     assert!((h.bed_m_per_hour - 3600.0).abs() < 1e-6 && (h.spears_per_hour - h.harvested as f64 * 720.0).abs() < 1e-6);
+    // One robot, which cut every harvested spear.
+    assert_eq!((h.robots.count, h.robots.harvested_by_robot.clone(), h.robots.swings_refused_for_clearance), (1, vec![h.harvested], 0));
     let profile = std::fs::read_to_string(out.join("speed_profile.csv")).expect("speed_profile.csv");
     assert!(profile.starts_with("t_s,rig_x_m,speed_m_per_s\n") && profile.lines().count() == 3, "{profile}");
     // Every rate's interval holds the rate, and the losses add up to the missed spears.

@@ -13,6 +13,6 @@ pub mod simulation;
 pub mod targets;
 
 pub use perception::Perception;
-pub use report::{HarvestReport, Report, SpearCounts, SpearFate, Timing};
+pub use report::{HarvestReport, Report, RobotsReport, SpearCounts, SpearFate, Timing};
 pub use simulation::{RunResult, simulate, simulate_full, simulate_keeping_ground_steps, simulate_recorded};
 pub use targets::{IssuedTarget, OverlayFrame, PerceptionLog, PipelineTargets};

@@ -93,11 +93,27 @@ pub struct HarvestReport {
     pub losses: crate::losses::Losses,
     /// The non-target spears and the swings that hit them.
     pub collateral: crate::losses::Collateral,
+    /// The robots: how many, what each harvested, and the swings the clearance
+    /// check between them refused.
+    pub robots: RobotsReport,
     /// The offline optimum of the pass (`run.optimum`; `null` when not searched).
     pub optimum: Option<OptimumReport>,
     /// `harvested` / `optimum.harvestable_cuttable` (`null` without the optimum; 1 when
     /// nothing is cuttable).
     pub scheduler_efficiency: Option<f64>,
+}
+
+/// The robots of a run (`robot.count`, `robot.mounts_m`).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct RobotsReport {
+    /// How many robots the rig carries.
+    pub count: usize,
+    /// Each robot's mount in the rig frame, m, front to back as configured.
+    pub mounts_m: Vec<[f64; 3]>,
+    /// Harvestable spears each robot cut that ended in a tray undamaged.
+    pub harvested_by_robot: Vec<usize>,
+    /// Swings not started because they would have come within 5 cm of another robot.
+    pub swings_refused_for_clearance: usize,
 }
 
 /// The most harvestable spears any cut order could cut over the pass, every spear known
@@ -180,6 +196,9 @@ pub struct SpearFate {
     pub cut_height_m: Option<f64>,
     /// Touched by the tool while not the target.
     pub collateral_contact: bool,
+    /// The robot whose blade severed it (0: the first of `robot.mounts_m`); null when
+    /// no blade did.
+    pub robot: Option<usize>,
     /// Why a harvestable spear was not harvested (`crate::losses::Loss`); null when it
     /// was, or when it was not harvestable.
     pub loss: Option<crate::losses::Loss>,

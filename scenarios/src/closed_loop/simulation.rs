@@ -13,7 +13,7 @@ use sim::runner::{RunConfig, RunOutcome, RunTiming};
 use crate::Scenario;
 use crate::closed_loop::online_calibration::CalibrationSummary;
 use crate::closed_loop::perception::Perception;
-use crate::closed_loop::report::{HarvestReport, OptimumReport, Report, SpearCounts, SpearFate, Timing};
+use crate::closed_loop::report::{HarvestReport, OptimumReport, Report, RobotsReport, SpearCounts, SpearFate, Timing};
 use crate::closed_loop::targets::{PerceptionLog, PipelineTargets};
 use crate::losses::{Breakdown, Loss};
 use crate::perception_score::{Estimate, PerceptionReport, percentile};
@@ -262,6 +262,7 @@ fn spear_fates(bed: &scenes::Bed, p: &Perceived, matched: &[Option<usize>], loss
             estimated_height_m: m.and_then(|j| p.targets.get(j)).map(|t| t.height_m),
             cut_height_m: o.cut_height_m,
             collateral_contact: o.collateral_contact,
+            robot: o.robot,
             loss: *loss,
         })
         .collect()
@@ -336,6 +337,23 @@ fn stage_medians(log: &PerceptionLog) -> BTreeMap<String, f64> {
     stage_ms
 }
 
+/// What each robot harvested, and the swings refused to keep them apart.
+fn robots_report(scenario: &Scenario, outcome: &sim::runner::RunOutcome) -> RobotsReport {
+    let robots = scenario.robot.robots();
+    let mut harvested_by_robot = vec![0; robots.len()];
+    for o in outcome.spears.iter().filter(|o| o.harvestable && o.fate == sim::outcome::Fate::InTray && !o.damaged) {
+        if let Some(n) = o.robot.and_then(|k| harvested_by_robot.get_mut(k)) {
+            *n += 1;
+        }
+    }
+    RobotsReport {
+        count: robots.len(),
+        mounts_m: robots.iter().map(|r| r.mount_m).collect(),
+        harvested_by_robot,
+        swings_refused_for_clearance: outcome.swings_refused_for_clearance,
+    }
+}
+
 /// How fast a pass went over the bed.
 struct Pace {
     /// Bed length / the time the rig origin took from x = 0 to x = `length_m`, m/s.
@@ -400,6 +418,7 @@ fn build_report(
             cut_height_error_mm_rmse: s.cut_height_error_mm_rmse,
             losses: breakdown.losses,
             collateral: breakdown.collateral,
+            robots: robots_report(scenario, &p.outcome),
             optimum: None,
             scheduler_efficiency: None,
         },

@@ -92,13 +92,23 @@ impl Sweep {
         let mut set = Vec::new();
         flatten("", &file.set, &mut set);
         let reserved = |k: &str| k == "run.seed" || k == "run" || k == "name";
-        for (k, v) in &set {
+        for (k, _) in &set {
             if reserved(k) {
                 bail!("{p}: [set] key `{k}`: set seeds with the sweep's `seeds` key, the name with its `name`");
             }
-            apply(&base, &base_path, &[(k.clone(), v.clone())]).map_err(|e| anyhow!("{p}: [set] key `{k}` = {}: {e}", value_text(v)))?;
         }
-        let with_set = apply(&base, &base_path, &set).map_err(|e| anyhow!("{p}: [set]: {e}"))?;
+        // The keys together (some only make sense together, e.g. `robot.count` and
+        // `robot.mounts_m`); when they fail, the first key that fails alone is named.
+        let with_set = match apply(&base, &base_path, &set) {
+            Ok(s) => s,
+            Err(all) => {
+                for (k, v) in &set {
+                    apply(&base, &base_path, &[(k.clone(), v.clone())])
+                        .map_err(|e| anyhow!("{p}: [set] key `{k}` = {}: {e}", value_text(v)))?;
+                }
+                bail!("{p}: [set]: {all}");
+            }
+        };
         let mut axes: Vec<Vec<toml::Value>> = Vec::new();
         let mut varied: Vec<String> = Vec::new();
         let mut bases: BTreeMap<String, (toml::Table, PathBuf)> = BTreeMap::new();

@@ -8,7 +8,7 @@ use rapier3d::prelude::*;
 
 use super::{
     G_GROUND, G_PART, G_RIG, G_STANDING, G_TOOL, HarvesterWorld, KIND_BLADE, KIND_GLOVE, KIND_GROUND, KIND_RIG, KIND_SPEAR, PhysicsParams,
-    SpearSim, SpearStatus, capsule, groups, pose_of, tag,
+    SpearSim, SpearStatus, Tool, capsule, groups, pose_of, tag,
 };
 use crate::robot::Robot;
 use crate::robot_params::{ToolParams, TrayParams};
@@ -24,8 +24,8 @@ struct ToolHandles {
 }
 
 impl HarvesterWorld {
-    /// Builds the world for a bed. The robot starts at rest at `start` (platform,
-    /// rig frame).
+    /// Builds the world for a bed with one robot, at rest at `start` (platform, rig
+    /// frame).
     #[must_use]
     pub fn new(
         bed: &scenes::Bed,
@@ -34,6 +34,18 @@ impl HarvesterWorld {
         physics_params: &PhysicsParams,
         start: &MotionState,
     ) -> Self {
+        Self::with_robots(bed, tractor, &[(*robot, *start)], physics_params)
+    }
+
+    /// Builds the world for a bed with `robots`, each at rest at its start (platform,
+    /// rig frame), each over its own trays.
+    #[must_use]
+    pub fn with_robots(
+        bed: &scenes::Bed,
+        tractor: &scenes::TractorParams,
+        robots: &[(Robot, MotionState)],
+        physics_params: &PhysicsParams,
+    ) -> Self {
         let (mut physics, rate) = physics_world(physics_params);
 
         // Soil and standing spears on one fixed body.
@@ -41,27 +53,37 @@ impl HarvesterWorld {
         insert_soil(&mut physics, bed_body, &bed.soil);
         let spears = insert_standing_spears(&mut physics, bed_body, &bed.spears);
 
-        // The enclosure with trays and side walls (rig frame geometry).
+        // The enclosure with every robot's trays and the side walls (rig frame geometry).
         let world_from_rig = tractor.world_from_rig(0.0);
-        let rig = insert_enclosure(&mut physics, &world_from_rig, &robot.params.trays);
+        let trays: Vec<TrayParams> = robots.iter().map(|(r, _)| r.params.trays).collect();
+        let rig = insert_enclosure(&mut physics, &world_from_rig, &trays);
 
-        // The robot's platform with the blade and glove sensors.
-        let tool = insert_tool(&mut physics, &world_from_rig, start, &robot.params.tool);
+        // Each robot's platform with the blade and glove sensors.
+        let tools = robots
+            .iter()
+            .enumerate()
+            .map(|(k, (robot, start))| {
+                let h = insert_tool(&mut physics, &world_from_rig, start, &robot.params.tool, k);
+                Tool {
+                    robot: *robot,
+                    platform: h.platform,
+                    blade: h.blade,
+                    glove: h.glove,
+                    prev_blade_world: h.blade_world,
+                    blade_on_soil: false,
+                }
+            })
+            .collect();
         Self {
             physics,
-            robot: *robot,
+            tools,
             tractor: *tractor,
             rig_path: tractor.initial_path(),
-            platform: tool.platform,
-            blade: tool.blade,
-            glove: tool.glove,
             rig,
             spears,
             time_s: 0.0,
             steps: 0,
             dt_s: 1.0 / rate,
-            prev_blade_world: tool.blade_world,
-            blade_on_soil: false,
             events: Vec::new(),
         }
     }
@@ -116,6 +138,7 @@ fn insert_standing_spears(physics: &mut PhysicsWorld, bed_body: RigidBodyHandle,
             cut: None,
             part: None,
             carry: None,
+            cut_by: None,
             released_s: None,
             landing: None,
             max_impact_m_per_s: 0.0,
@@ -129,10 +152,21 @@ fn insert_standing_spears(physics: &mut PhysicsWorld, bed_body: RigidBodyHandle,
     spears
 }
 
-/// The enclosure's kinematic body at `world_from_rig` with both trays (floor and four
-/// walls each) and the side wall above each tray.
-fn insert_enclosure(physics: &mut PhysicsWorld, world_from_rig: &Affine3A, t: &TrayParams) -> RigidBodyHandle {
+/// The enclosure's kinematic body at `world_from_rig` with each robot's two trays
+/// (floor and four walls each) and the side wall above the trays.
+fn insert_enclosure(physics: &mut PhysicsWorld, world_from_rig: &Affine3A, trays: &[TrayParams]) -> RigidBodyHandle {
     let rig = physics.insert_body(RigidBodyBuilder::kinematic_position_based().pose(pose_of(world_from_rig)));
+    // The side walls reach from the front of the enclosure to behind the last trays.
+    let rear = trays.iter().map(|t| t.x_range_m[0] as f32).fold(-1.2_f32, f32::min);
+    for (k, t) in trays.iter().enumerate() {
+        insert_trays(physics, rig, t, (k == 0).then_some(rear));
+    }
+    rig
+}
+
+/// One robot's pair of trays on the enclosure's body `rig`, and with `walls_rear_x`
+/// the enclosure's side walls from x = 1.2 m back to it.
+fn insert_trays(physics: &mut PhysicsWorld, rig: RigidBodyHandle, t: &TrayParams, walls_rear_x: Option<f32>) {
     let (x0, x1) = (t.x_range_m[0] as f32, t.x_range_m[1] as f32);
     let wall = 0.005_f32;
     let cx = 0.5 * (x0 + x1);
@@ -143,15 +177,18 @@ fn insert_enclosure(physics: &mut PhysicsWorld, world_from_rig: &Affine3A, t: &T
         let hy = 0.5 * (yo - yi);
         let (zf, zr) = (t.floor_z_m as f32, t.rim_z_m as f32);
         let hz = 0.5 * (zr - zf);
-        let boxes = [
+        let mut boxes = vec![
             (Vec3::new(cx, cy, zf - wall), Vec3::new(hx, hy, wall)),
             (Vec3::new(cx, side * yi, zf + hz), Vec3::new(hx, wall, hz)),
             (Vec3::new(cx, side * yo, zf + hz), Vec3::new(hx, wall, hz)),
             (Vec3::new(x0, cy, zf + hz), Vec3::new(wall, hy, hz)),
             (Vec3::new(x1, cy, zf + hz), Vec3::new(wall, hy, hz)),
-            // Enclosure side wall above the tray.
-            (Vec3::new(0.0, side * 0.71, 0.6), Vec3::new(1.2, wall, 0.6)),
         ];
+        // Enclosure side wall above the trays (centred at 0 with a 1.2 m half length
+        // for one robot).
+        if let Some(rear) = walls_rear_x {
+            boxes.push((Vec3::new(0.5 * (1.2 + rear), side * 0.71, 0.6), Vec3::new(0.5 * (1.2 - rear), wall, 0.6)));
+        }
         for (c, h) in boxes {
             physics.insert_collider(
                 ColliderBuilder::cuboid(h.x, h.y, h.z).translation(c).collision_groups(groups(G_RIG, G_PART)).user_data(tag(KIND_RIG, 0)),
@@ -159,12 +196,11 @@ fn insert_enclosure(physics: &mut PhysicsWorld, world_from_rig: &Affine3A, t: &T
             );
         }
     }
-    rig
 }
 
 /// The platform's kinematic body at `start` with the blade and the glove above it as
 /// sensors that see standing spears and the soil.
-fn insert_tool(physics: &mut PhysicsWorld, world_from_rig: &Affine3A, start: &MotionState, tool: &ToolParams) -> ToolHandles {
+fn insert_tool(physics: &mut PhysicsWorld, world_from_rig: &Affine3A, start: &MotionState, tool: &ToolParams, k: usize) -> ToolHandles {
     let platform_world = HarvesterWorld::platform_pose(world_from_rig, start.position_m);
     let platform = physics.insert_body(RigidBodyBuilder::kinematic_position_based().pose(platform_world));
     let b = tool.blade_half_extents_m.map(|v| v as f32);
@@ -176,7 +212,7 @@ fn insert_tool(physics: &mut PhysicsWorld, world_from_rig: &Affine3A, start: &Mo
             .sensor(true)
             .active_collision_types(ActiveCollisionTypes::default() | ActiveCollisionTypes::KINEMATIC_FIXED)
             .collision_groups(groups(G_TOOL, G_STANDING | G_GROUND))
-            .user_data(tag(kind, 0))
+            .user_data(tag(kind, k))
     };
     let blade = physics.insert_collider(sensor(b[0], b[1], b[2], -len, KIND_BLADE), Some(platform));
     let glove = physics.insert_collider(sensor(g[0], g[1], g[2], -len + b[2] + g[2], KIND_GLOVE), Some(platform));

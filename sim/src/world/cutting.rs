@@ -12,15 +12,15 @@ use crate::swing::SPEAR_DENSITY_KG_PER_M3;
 use crate::trajectory::MotionState;
 
 impl HarvesterWorld {
-    /// Lets go of every carried part with the platform's velocity and records the
-    /// predicted landing.
-    pub(super) fn release_all(&mut self, state: &MotionState) {
+    /// Lets go of every part robot `k` carries with its platform's velocity and records
+    /// the predicted landing.
+    pub(super) fn release_all(&mut self, k: usize, state: &MotionState) {
         let t = self.time_s;
         let v_world = self.world_velocity(t, state.position_m, state.velocity_m_per_s);
         let rig_from_world = self.world_from_rig(t).inverse();
         for i in 0..self.spears.len() {
             let Some((body, _)) = self.spears[i].part else { continue };
-            if self.spears[i].carry.take().is_none() {
+            if self.spears[i].cut_by != Some(k) || self.spears[i].carry.take().is_none() {
                 continue;
             }
             let mut com = Vec3::ZERO;
@@ -36,27 +36,29 @@ impl HarvesterWorld {
             let com_rig = rig_from_world.transform_point3(com).as_dvec3();
             let half = 0.5 * self.spears[i].spear.height_m as f64 - 0.5 * self.spears[i].cut.map_or(0.0, |c| c.0);
             let v_rig = state.velocity_m_per_s;
-            let z_land = self.robot.params.trays.water_z_m + half;
+            let z_land = self.tools[k].robot.params.trays.water_z_m + half;
             let predicted = crate::ballistics::landing(com_rig, v_rig, z_land).map_or(com_rig, |l| l.1);
             self.events.push(Event::Release { t_s: t, spear_id: self.spears[i].spear.id, predicted_landing_m: predicted.to_array() });
         }
     }
 
-    /// Handles the tool's contacts after a step: soil contact, collateral contacts,
-    /// severing or bending what the blade meets; then follows the free parts.
-    pub(super) fn after_step(&mut self, target_index: Option<usize>, carrying: bool) {
+    /// Handles robot `k`'s tool contacts after a step: soil contact, collateral
+    /// contacts, severing or bending what the blade meets.
+    pub(super) fn tool_contacts(&mut self, k: usize, target_index: Option<usize>, carrying: bool) {
         let t = self.time_s;
-        let blade_world = self.physics.colliders.get(self.blade).map_or(self.prev_blade_world, |c| c.translation());
-        let blade_v = (blade_world - self.prev_blade_world) / self.dt_s as f32;
-        self.prev_blade_world = blade_world;
-        let (touches, soil) = self.tool_touches();
-        if soil && !self.blade_on_soil {
+        let tool = &self.tools[k];
+        let blade_world = self.physics.colliders.get(tool.blade).map_or(tool.prev_blade_world, |c| c.translation());
+        let blade_v = (blade_world - tool.prev_blade_world) / self.dt_s as f32;
+        let (touches, soil) = self.tool_touches(k);
+        let threshold = self.tools[k].robot.params.cut.speed_threshold_m_per_s;
+        let was_on_soil = std::mem::replace(&mut self.tools[k].blade_on_soil, soil);
+        self.tools[k].prev_blade_world = blade_world;
+        if soil && !was_on_soil {
             self.events.push(Event::SoilContact { t_s: t, target_id: target_index.map(|i| self.spears[i].spear.id) });
             if let Some(i) = target_index {
                 self.spears[i].soil_contact = true;
             }
         }
-        self.blade_on_soil = soil;
         for (i, part) in touches {
             let is_target = Some(i) == target_index;
             let status = self.spears[i].status;
@@ -71,23 +73,23 @@ impl HarvesterWorld {
                 let speed = f64::from(blade_v.length());
                 let base_z = f64::from(self.spears[i].spear.base_m.z);
                 let height = f64::from(blade_world.z) - base_z;
-                if speed >= self.robot.params.cut.speed_threshold_m_per_s {
-                    self.sever(i, height, speed, is_target && carrying);
+                if speed >= threshold {
+                    self.sever(i, height, speed, is_target && carrying, k);
                 } else if status == SpearStatus::Standing {
                     self.spears[i].status = SpearStatus::Bent;
                     self.events.push(Event::Damage { t_s: t, spear_id: self.spears[i].spear.id, blade_speed_m_per_s: speed });
                 }
             }
         }
-        self.track_parts();
     }
 
-    /// The standing spears the tool intersects, each once (by spear index, the blade
-    /// before the glove), and whether the blade intersects the soil.
-    fn tool_touches(&self) -> (Vec<(usize, ToolPart)>, bool) {
+    /// The standing spears robot `k`'s tool intersects, each once (by spear index, the
+    /// blade before the glove), and whether the blade intersects the soil.
+    fn tool_touches(&self, k: usize) -> (Vec<(usize, ToolPart)>, bool) {
         let mut touches: Vec<(usize, ToolPart)> = Vec::new();
         let mut soil = false;
-        for (tool, part) in [(self.blade, ToolPart::Blade), (self.glove, ToolPart::Glove)] {
+        let t = &self.tools[k];
+        for (tool, part) in [(t.blade, ToolPart::Blade), (t.glove, ToolPart::Glove)] {
             for (c1, c2, hit) in self.physics.narrow_phase.intersection_pairs_with(tool) {
                 if !hit {
                     continue;
@@ -106,9 +108,10 @@ impl HarvesterWorld {
         (touches, soil)
     }
 
-    /// Severs spear `i` at `height_m` above its base: shortens its collider to the stump
-    /// and makes its upper part a body of its own, kinematic if the glove `carry`s it.
-    fn sever(&mut self, i: usize, height_m: f64, speed: f64, carry: bool) {
+    /// Severs spear `i` at `height_m` above its base with robot `k`'s blade: shortens its
+    /// collider to the stump and makes its upper part a body of its own, kinematic if
+    /// the glove `carry`s it.
+    fn sever(&mut self, i: usize, height_m: f64, speed: f64, carry: bool, k: usize) {
         let t = self.time_s;
         let s = self.spears[i].spear.clone();
         // Centreline parameter at the cut height (bisection; heights grow along s).
@@ -141,10 +144,11 @@ impl HarvesterWorld {
         rec.cut = Some((height_m, speed));
         rec.part = Some((body, collider));
         rec.piece = Some((sc, mid));
+        rec.cut_by = Some(k);
         if carry {
-            let platform = self.physics.bodies.get(self.platform).map_or(Pose::IDENTITY, |b| *b.position());
+            let platform = self.physics.bodies.get(self.tools[k].platform).map_or(Pose::IDENTITY, |b| *b.position());
             rec.carry = Some(platform.inverse() * Pose::from_translation(mid));
         }
-        self.events.push(Event::Cut { t_s: t, spear_id: s.id, caught: carry, height_m, blade_speed_m_per_s: speed });
+        self.events.push(Event::Cut { t_s: t, spear_id: s.id, caught: carry, height_m, blade_speed_m_per_s: speed, robot: k });
     }
 }

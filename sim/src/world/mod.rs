@@ -1,5 +1,5 @@
 //! The rapier3d world of the harvester: soil, spears, the towed enclosure with its
-//! trays, and the robot's tool.
+//! trays, and the robots' tools (one per robot of `robot.count`, each over its own trays).
 //!
 //! - The soil is a heightfield collider built from the scene's grid; standing spears are
 //!   capsule colliders on the same fixed body (fixed until cut: 5–9x cheaper than jointed
@@ -126,8 +126,11 @@ pub struct SpearSim {
     pub cut: Option<(f64, f64)>,
     /// The severed upper part.
     pub part: Option<(RigidBodyHandle, ColliderHandle)>,
-    /// Pose of the part relative to the platform while carried.
+    /// Pose of the part relative to the carrying robot's platform while carried.
     pub carry: Option<Pose>,
+    /// The robot whose blade severed it (index into the run's robots), if severed by
+    /// a tool.
+    pub cut_by: Option<usize>,
     /// Release time, if released.
     pub released_s: Option<f64>,
     /// Landing: (time, in tray, speed, rig-frame COM).
@@ -178,26 +181,46 @@ pub struct WorldView<'a> {
     pub rig_path: &'a scenes::RigPath,
 }
 
+/// One robot's tool in the world: the robot, its platform body, the blade and glove
+/// sensors, and what the blade did at the last step.
+struct Tool {
+    robot: Robot,
+    platform: RigidBodyHandle,
+    blade: ColliderHandle,
+    glove: ColliderHandle,
+    prev_blade_world: Vec3,
+    blade_on_soil: bool,
+}
+
+/// What one robot's tool does during a physics step ([`HarvesterWorld::step_robots`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ToolStep {
+    /// The platform's commanded state at the end of the step, rig frame.
+    pub next: MotionState,
+    /// The spear the robot's current swing aims at (its contacts are not collateral).
+    pub target_index: Option<usize>,
+    /// Whether the glove may pick up a cut spear (from the pass until the release).
+    pub carrying: bool,
+    /// Whether the robot lets go of what it carries at the start of the step.
+    pub release_now: bool,
+}
+
 /// The harvester's physics world.
 pub struct HarvesterWorld {
     /// The rapier world.
     pub physics: PhysicsWorld,
-    robot: Robot,
+    /// The robots' tools, front to back as configured.
+    tools: Vec<Tool>,
     tractor: scenes::TractorParams,
     /// The rig's travel: the whole pass at constant speed, or extended by the speed
     /// control as the run goes ([`HarvesterWorld::rig_path_mut`]).
     rig_path: scenes::RigPath,
-    platform: RigidBodyHandle,
-    blade: ColliderHandle,
-    glove: ColliderHandle,
     rig: RigidBodyHandle,
     /// Spears, in the bed's order.
     pub spears: Vec<SpearSim>,
     time_s: f64,
     steps: u64,
     dt_s: f64,
-    prev_blade_world: Vec3,
-    blade_on_soil: bool,
     /// Events so far.
     pub events: Vec<Event>,
 }
@@ -258,36 +281,69 @@ impl HarvesterWorld {
         (b - a) / (2.0 * h as f32) + rot * v_rig.as_vec3()
     }
 
-    /// Advances one physics step with the platform commanded to `next` (rig frame) at
-    /// the end of the step. `target_index` is the spear the current swing aims at (its
-    /// contacts are not collateral) and `carrying` whether the glove may pick up a cut
-    /// spear (from the pass until the release).
+    /// Advances one physics step with the (only) robot's platform commanded to `next`
+    /// (rig frame) at the end of the step. `target_index` is the spear the current
+    /// swing aims at (its contacts are not collateral) and `carrying` whether the glove
+    /// may pick up a cut spear (from the pass until the release).
     pub fn step(&mut self, next: &MotionState, target_index: Option<usize>, carrying: bool, release_now: bool) {
+        self.step_robots(&[ToolStep { next: *next, target_index, carrying, release_now }]);
+    }
+
+    /// Advances one physics step, robot k's tool doing `tools[k]` (one entry per robot
+    /// of the world; missing entries keep their platforms where they are).
+    pub fn step_robots(&mut self, tools: &[ToolStep]) {
         // Time from the step count: no drift from summing the step.
         let t_next = (self.steps + 1) as f64 * self.dt_s;
         let world_from_rig = self.world_from_rig(t_next);
-        let platform_pose = Self::platform_pose(&world_from_rig, next.position_m);
-        if let Some(b) = self.physics.bodies.get_mut(self.platform) {
-            b.set_next_kinematic_position(platform_pose);
+        let poses: Vec<Pose> = tools.iter().map(|c| Self::platform_pose(&world_from_rig, c.next.position_m)).collect();
+        for (tool, pose) in self.tools.iter().zip(&poses) {
+            if let Some(b) = self.physics.bodies.get_mut(tool.platform) {
+                b.set_next_kinematic_position(*pose);
+            }
         }
         if let Some(b) = self.physics.bodies.get_mut(self.rig) {
             b.set_next_kinematic_position(pose_of(&world_from_rig));
         }
         // Release first (at the start of the step), then move what is still carried.
-        if release_now {
-            self.release_all(next);
+        for (k, c) in tools.iter().enumerate() {
+            if c.release_now {
+                self.release_all(k, &c.next);
+            }
         }
         for s in &self.spears {
-            if let (Some(offset), Some((body, _))) = (s.carry, s.part)
+            if let (Some(offset), Some((body, _)), Some(pose)) = (s.carry, s.part, s.cut_by.and_then(|k| poses.get(k)))
                 && let Some(b) = self.physics.bodies.get_mut(body)
             {
-                b.set_next_kinematic_position(platform_pose * offset);
+                b.set_next_kinematic_position(*pose * offset);
             }
         }
         self.physics.step();
         self.steps += 1;
         self.time_s = t_next;
-        self.after_step(target_index, carrying);
+        for (k, c) in tools.iter().enumerate().take(self.tools.len()) {
+            self.tool_contacts(k, c.target_index, c.carrying);
+        }
+        self.track_parts();
+    }
+
+    /// How many robots the world holds.
+    #[must_use]
+    pub fn robot_count(&self) -> usize {
+        self.tools.len()
+    }
+
+    /// Whether spear `i`'s severed part rests in one of `trays`: its centre of mass over
+    /// the tray's floor (between its walls) and its lowest point below the rim. A part
+    /// longer than the tray is wide may lean against the outer wall with its centre of
+    /// mass above the rim; it is still in the tray.
+    #[must_use]
+    pub fn part_in_tray(&self, i: usize, trays: &[crate::robot_params::TrayParams]) -> bool {
+        let Some((body, collider)) = self.spears.get(i).and_then(|s| s.part) else { return false };
+        let (Some(b), Some(c)) = (self.physics.bodies.get(body), self.physics.colliders.get(collider)) else { return false };
+        let rig_from_world = self.world_from_rig(self.time_s).inverse();
+        let com = rig_from_world.transform_point3(b.translation()).as_dvec3();
+        let lowest = rig_from_world.transform_point3(Vec3::new(b.translation().x, b.translation().y, c.compute_aabb().mins.z)).as_dvec3().z;
+        trays.iter().any(|t| t.contains([com.x, com.y, t.water_z_m]) && lowest <= t.rim_z_m && com.z >= t.floor_z_m - 0.01)
     }
 
     /// Rig-frame centre of mass of a severed spear's part.
@@ -303,7 +359,13 @@ impl HarvesterWorld {
     /// from the `f32` poses). `None` only if the body is missing.
     #[must_use]
     pub fn platform_body_rig_m(&self) -> Option<DVec3> {
-        let b = self.physics.bodies.get(self.platform)?;
+        self.platform_body_rig_m_of(0)
+    }
+
+    /// [`HarvesterWorld::platform_body_rig_m`] of robot `k`.
+    #[must_use]
+    pub fn platform_body_rig_m_of(&self, k: usize) -> Option<DVec3> {
+        let b = self.physics.bodies.get(self.tools.get(k)?.platform)?;
         let rig = self.world_from_rig(self.time_s).as_daffine3();
         Some(rig.inverse().transform_point3(b.translation().as_dvec3()))
     }

@@ -15,7 +15,7 @@ impl HarvesterWorld {
         let world_from_rig = self.world_from_rig(t);
         let rig_from_world = world_from_rig.inverse();
         let rig_v = self.world_velocity(t, DVec3::ZERO, DVec3::ZERO);
-        let trays = self.robot.params.trays;
+        let all_trays: Vec<crate::robot_params::TrayParams> = self.tools.iter().map(|tool| tool.robot.params.trays).collect();
         for i in 0..self.spears.len() {
             let Some((body, collider)) = self.spears[i].part else { continue };
             if self.spears[i].carry.is_some() {
@@ -28,12 +28,13 @@ impl HarvesterWorld {
             let Some(co) = self.physics.colliders.get(collider) else { continue };
             let aabb = co.compute_aabb();
             let bottom = rig_from_world.transform_point3(Vec3::new(com_world.x, com_world.y, aabb.mins.z)).as_dvec3().z;
+            // The tray (of any robot) the part is over, else the first robot's.
+            let trays = *all_trays.iter().find(|tr| tr.contains([com.x, com.y, tr.water_z_m])).unwrap_or(&all_trays[0]);
             let in_tray_xy = trays.contains([com.x, com.y, trays.water_z_m]);
             let rel_speed = f64::from((v - rig_v).length());
             if !self.spears[i].in_water && in_tray_xy && bottom <= trays.water_z_m {
                 self.spears[i].in_water = true;
                 if let Some(bm) = self.physics.bodies.get_mut(body) {
-                    bm.set_linear_damping(trays.water_damping_per_s as f32);
                     bm.set_angular_damping(trays.water_damping_per_s as f32);
                 }
                 if self.spears[i].landing.is_none() {
@@ -46,6 +47,15 @@ impl HarvesterWorld {
                         position_m: com.to_array(),
                     });
                 }
+            }
+            // The water moves with the tray: it drags the part towards the rig's
+            // velocity, not towards rest in the world (rapier's damping would, and at
+            // 2 m/s press every floating spear against the tray's rear wall).
+            if self.spears[i].in_water
+                && let Some(bm) = self.physics.bodies.get_mut(body)
+            {
+                let keep = (-trays.water_damping_per_s * self.dt_s).exp() as f32;
+                bm.set_linvel(rig_v + (v - rig_v) * keep, true);
             }
             // Hard contacts (tray, walls, soil, other spears).
             // Impact speed relative to what was hit: the rig (trays, walls) moves, the
