@@ -353,7 +353,10 @@ fn every_shipped_sweep_expands_and_validates() {
         }
     }
     names.sort();
-    assert_eq!(names, ["adaptive", "ci", "failures", "faults", "lighting", "scheduler", "speed", "thresholds", "tune"]);
+    assert_eq!(
+        names,
+        ["adaptive", "capacity", "capacity_pipeline", "ci", "failures", "faults", "lighting", "scheduler", "speed", "thresholds", "tune"]
+    );
     let ci = Sweep::load(&dir.join("ci.toml")).unwrap();
     assert!(ci.perception().is_ok() && !ci.file.gate.is_empty());
     let speed = Sweep::load(&dir.join("speed.toml")).unwrap();
@@ -377,4 +380,28 @@ fn every_shipped_sweep_expands_and_validates() {
     assert_eq!(adaptive.runs.len(), 2 * 3 * 16);
     assert!(adaptive.runs.iter().all(|r| (30..=45).contains(&r.seed)));
     assert_eq!(adaptive.runs.iter().filter(|r| r.scenario.tractor.speed_control == scenes::SpeedControl::Adaptive).count(), 3 * 16);
+    // docs/capacity.md's design study: 1-3 robots x (5 constant speeds and the adaptive
+    // control) on 17 seeds never used to set a default, oracle; its leading designs
+    // with the pipeline on some of those seeds. The tractor axis's inline tables set
+    // one key each and keep the base scenario's others.
+    let capacity = Sweep::load(&dir.join("capacity.toml")).unwrap();
+    assert_eq!(capacity.runs.len(), 3 * 7 * 2 * 17);
+    let adaptive: Vec<_> = capacity.runs.iter().filter(|r| r.scenario.tractor.speed_control == scenes::SpeedControl::Adaptive).collect();
+    assert_eq!(adaptive.len(), 2 * 3 * 2 * 17);
+    assert!(adaptive.iter().all(|r| r.scenario.tractor.speed_m_per_s == 1.0 && r.scenario.tractor.speed_max_m_per_s == 2.5));
+    let mut speeds: Vec<f32> = capacity.runs.iter().map(|r| r.scenario.tractor.speed_m_per_s).collect();
+    speeds.sort_by(f32::total_cmp);
+    speeds.dedup();
+    assert_eq!(speeds, [0.5, 1.0, 1.5, 2.0, 2.5]);
+    assert!(capacity.runs.iter().all(|r| (50..=66).contains(&r.seed)));
+    let counts: std::collections::BTreeSet<usize> = capacity.runs.iter().map(|r| r.scenario.robot.count).collect();
+    assert_eq!(counts.into_iter().collect::<Vec<_>>(), [1, 2, 3]);
+    assert!(scenarios::sweep::capacity::is_design_study(&capacity.plan().varied));
+    let pipeline = Sweep::load(&dir.join("capacity_pipeline.toml")).unwrap();
+    assert!(pipeline.perception().is_ok() && pipeline.runs.iter().all(|r| (50..=66).contains(&r.seed)));
+    // Its nested inline table merges into [robot] and [robot.swing].
+    let touches: Vec<(usize, usize)> =
+        pipeline.runs.iter().map(|r| (r.scenario.robot.count, r.scenario.robot.swing.max_predicted_contacts)).collect();
+    assert_eq!(touches, [[(1, 0); 17], [(3, 0); 17], [(3, 1); 17]].concat());
+    assert!(pipeline.runs.iter().all(|r| r.scenario.robot.swing.cut_height_m == sim::robot_params::SwingParams::default().cut_height_m));
 }

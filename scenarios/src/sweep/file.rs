@@ -137,7 +137,9 @@ fn default_sweep_seed() -> u64 {
 pub struct Vary {
     /// Dotted scenario key, e.g. `tractor.speed_m_per_s`.
     pub key: String,
-    /// Grid values (floats, integers, booleans, strings or arrays).
+    /// Grid values (floats, integers, booleans, strings or arrays; an inline table
+    /// under a table key sets several keys at once: `key = "tractor"`, `values =
+    /// [{ speed_m_per_s = 2.0 }, { speed_control = "adaptive" }]`).
     #[serde(default)]
     pub values: Option<Vec<toml::Value>>,
     /// Closed range `[start, end]` for `step` or `samples`.
@@ -214,7 +216,18 @@ pub fn set_dotted(table: &mut toml::Table, key: &str, value: toml::Value) -> Res
             _ => return Err(format!("`{}` is a value, not a table", parts[..=i].join("."))),
         };
     }
-    t.insert((*last).to_owned(), value);
+    match (t.get_mut(*last), value) {
+        // A table merges into the table there (an inline table of a `[[vary]]` value
+        // sets several keys at once and keeps the others).
+        (Some(toml::Value::Table(there)), toml::Value::Table(add)) => {
+            for (k, v) in add {
+                set_dotted(there, &k, v).map_err(|e| format!("`{key}`: {e}"))?;
+            }
+        }
+        (_, value) => {
+            t.insert((*last).to_owned(), value);
+        }
+    }
     Ok(())
 }
 
@@ -337,5 +350,9 @@ mod tests {
         assert_eq!(t["a"]["b"]["c"].as_integer(), Some(3));
         assert!(set_dotted(&mut t, "a.b.c.d", toml::Value::Integer(1)).unwrap_err().contains("`a.b.c`"));
         assert!(set_dotted(&mut t, "a..b", toml::Value::Integer(1)).is_err());
+        // A table merges: `a.b` keeps `c` and gains `e`.
+        let add: toml::Table = toml::from_str("e = 1").unwrap();
+        set_dotted(&mut t, "a.b", toml::Value::Table(add)).unwrap();
+        assert_eq!((t["a"]["b"]["c"].as_integer(), t["a"]["b"]["e"].as_integer()), (Some(3), Some(1)));
     }
 }

@@ -45,6 +45,7 @@ use crate::gate::Gate;
 use crate::io::jsonl::JsonlLog;
 use crate::io::write_atomic;
 
+pub mod capacity;
 pub mod file;
 pub mod pareto;
 pub mod plan;

@@ -10,6 +10,9 @@
 //!   with the best setting named (highest recall x precision on the front; highest
 //!   success rate on the front with collateral damage <=
 //!   [`COLLATERAL_LIMIT`](super::pareto::COLLATERAL_LIMIT)), of [`super::pareto`];
+//! - `capacity.svg` (when the sweep varies the robots or the ground speed): the design
+//!   study of [`super::capacity`], spears per hour against success, the designs that
+//!   clear the economic bar filled and the fastest at 95 % named;
 //! - `report.html`: one self-contained page (the SVGs inlined) with the sweep, the
 //!   gate results, the Pareto fronts, the plots and a table of the runs.
 
@@ -19,6 +22,7 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, Result};
 
 use crate::io::write_atomic;
+use crate::sweep::capacity::{self, Design};
 use crate::sweep::pareto::{Pareto, draw_pareto, pareto_recall_precision, pareto_success_damage};
 use crate::sweep::plan::Plan;
 use crate::sweep::plots::metric_plots;
@@ -86,9 +90,17 @@ pub fn write(out: &Path, plan: &Plan, records: &[RunRecord]) -> Result<PathBuf> 
         let path = out.join(p.spec.file);
         draw_pareto(p, &path).with_context(|| format!("cannot write {}", path.display()))?;
     }
+    let designs = if capacity::is_design_study(&plan.varied) { capacity::designs(&points) } else { Vec::new() };
+    if !designs.is_empty() {
+        let path = out.join("capacity.svg");
+        capacity::draw(&designs, &path).with_context(|| format!("cannot write {}", path.display()))?;
+    }
     let mut h = String::new();
     html_head(&mut h, plan, records);
     html_gates(&mut h, plan, records);
+    if !designs.is_empty() {
+        html_capacity(&mut h, out, &designs)?;
+    }
     html_paretos(&mut h, out, &paretos)?;
     html_plots(&mut h, &plots)?;
     pooled_table(&mut h, &points);
@@ -246,6 +258,42 @@ fn html_paretos(h: &mut String, out: &Path, paretos: &[Pareto]) -> Result<()> {
             inline_svg(&out.join(p.spec.file))?
         );
     }
+    Ok(())
+}
+
+/// The design study: the answer, the plot and every design by spears per hour.
+fn html_capacity(h: &mut String, out: &Path, designs: &[Design]) -> Result<()> {
+    let _ = writeln!(
+        h,
+        "<h2>Design study</h2>\n<p><b>{}</b>.</p>\n<p>The economic bar: success &gt; {:.0} %, collateral and harvested damage each \
+         &le; {:.0} %. Spears per hour: harvested spears per hour of the rig's time over the beds.</p>\n<figure>{}</figure>",
+        html(&capacity::verdict(designs)),
+        100.0 * sim::outcome::BAR_SUCCESS,
+        100.0 * sim::outcome::BAR_COLLATERAL,
+        inline_svg(&out.join("capacity.svg"))?
+    );
+    h.push_str(
+        "<table><tr><th>design</th><th>harvestable</th><th>success</th><th>spears/h</th><th>mean speed (m/s)</th>\
+         <th>collateral</th><th>harvested damage</th><th>economic bar</th></tr>\n",
+    );
+    let mut order: Vec<&Design> = designs.iter().collect();
+    order.sort_by(|a, b| b.spears_per_hour.total_cmp(&a.spears_per_hour));
+    for d in order {
+        let bar = if d.bar { "<span class=\"ok\">cleared</span>" } else { "<span class=\"fail\">not cleared</span>" };
+        let _ = writeln!(
+            h,
+            "<tr><td style=\"text-align:left\" title=\"{}\">{}</td><td>{}</td><td>{}</td><td>{:.0}</td><td>{:.2}</td><td>{:.1} %</td><td>{:.1} %</td><td>{bar}</td></tr>",
+            html(&d.key),
+            html(&d.label),
+            d.harvestable,
+            rate_ci(d.success, d.success_ci95),
+            d.spears_per_hour,
+            d.mean_speed_m_per_s,
+            100.0 * d.collateral,
+            100.0 * d.harvested_damage,
+        );
+    }
+    h.push_str("</table>\n");
     Ok(())
 }
 
