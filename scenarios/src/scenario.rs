@@ -212,33 +212,12 @@ impl Scenario {
         self.lighting.validate().map_err(|e| e.to_string())?;
         let t = &self.tractor;
         let v = &t.vibration;
-        let checks: [(&str, f32, bool, &str); 13] = [
-            ("tractor.speed_m_per_s", t.speed_m_per_s, t.speed_m_per_s > 0.0 && t.speed_m_per_s <= 10.0, "must be in (0, 10] m/s"),
-            (
-                "tractor.speed_min_m_per_s",
-                t.speed_min_m_per_s,
-                t.speed_min_m_per_s > 0.0 && t.speed_min_m_per_s <= 10.0,
-                "must be in (0, 10] m/s",
-            ),
-            (
-                "tractor.speed_max_m_per_s",
-                t.speed_max_m_per_s,
-                t.speed_max_m_per_s >= t.speed_min_m_per_s && t.speed_max_m_per_s <= 10.0,
-                "must be in [tractor.speed_min_m_per_s, 10] m/s",
-            ),
-            (
-                "tractor.speed_accel_max_m_per_s2",
-                t.speed_accel_max_m_per_s2,
-                t.speed_accel_max_m_per_s2 > 0.0 && t.speed_accel_max_m_per_s2 <= 10.0,
-                "must be in (0, 10] m/s²",
-            ),
-            ("tractor.speed_cycle_s", t.speed_cycle_s, t.speed_cycle_s > 0.0 && t.speed_cycle_s <= 10.0, "must be in (0, 10] s"),
-            (
-                "tractor.speed_unseen_m_per_s",
-                t.speed_unseen_m_per_s,
-                (0.0..=10.0).contains(&t.speed_unseen_m_per_s),
-                "must be in [0, 10] m/s",
-            ),
+        for (key, value, ok, reason) in t.speed_checks() {
+            if !ok {
+                return Err(format!("invalid value for `{key}`: {value} ({reason})"));
+            }
+        }
+        let checks: [(&str, f32, bool, &str); 7] = [
             (
                 "tractor.encoder_noise_m_per_m",
                 t.encoder_noise_m_per_m,

@@ -104,6 +104,29 @@ fn wobble(amplitude: f32, f_hz: f32, t_s: f32, phase: f32) -> f32 {
 }
 
 impl TractorParams {
+    /// The ground speed settings' range checks, one per key: (dotted key, value,
+    /// whether it is in range, the range). Shared by the scenario's validation and the
+    /// simulation's, so that both refuse the same values with the same words.
+    #[must_use]
+    pub fn speed_checks(&self) -> [(&'static str, f64, bool, &'static str); 6] {
+        let (v, lo, hi) = (self.speed_m_per_s, self.speed_min_m_per_s, self.speed_max_m_per_s);
+        let (a, c, u) = (self.speed_accel_max_m_per_s2, self.speed_cycle_s, self.speed_unseen_m_per_s);
+        let finite = |x: f32| x.is_finite();
+        [
+            ("tractor.speed_m_per_s", f64::from(v), finite(v) && v > 0.0 && v <= 10.0, "must be in (0, 10] m/s"),
+            ("tractor.speed_min_m_per_s", f64::from(lo), finite(lo) && lo > 0.0 && lo <= 10.0, "must be in (0, 10] m/s"),
+            (
+                "tractor.speed_max_m_per_s",
+                f64::from(hi),
+                finite(hi) && hi >= lo && hi <= 10.0,
+                "must be in [tractor.speed_min_m_per_s, 10] m/s",
+            ),
+            ("tractor.speed_accel_max_m_per_s2", f64::from(a), finite(a) && a > 0.0 && a <= 10.0, "must be in (0, 10] m/s²"),
+            ("tractor.speed_cycle_s", f64::from(c), finite(c) && c > 0.0 && c <= 10.0, "must be in (0, 10] s"),
+            ("tractor.speed_unseen_m_per_s", f64::from(u), finite(u) && (0.0..=10.0).contains(&u), "must be in [0, 10] m/s"),
+        ]
+    }
+
     /// Rig pose in the world at time `t_s` (seconds) at the constant `speed_m_per_s`,
     /// including vibration (what open-loop passes use; a closed-loop run follows its
     /// [`RigPath`] through [`TractorParams::world_from_rig_on`]).

@@ -215,37 +215,13 @@ fn run_loop(
 /// m/s and, for adaptive speed, its band, acceleration and cycle; the adaptive
 /// control's settings (`None` at constant speed).
 fn checked_tractor(tractor: &scenes::TractorParams) -> Result<Option<SpeedLimits>, SimError> {
-    let speed = f64::from(tractor.speed_m_per_s);
-    if !(speed.is_finite() && speed > 0.0 && speed <= 10.0) {
-        return Err(SimError::InvalidParameter { name: "tractor.speed_m_per_s", value: speed, reason: "must be in (0, 10] m/s" });
+    // The speed settings matter only to the adaptive control; the speed always does.
+    let checks = tractor.speed_checks();
+    let used = if tractor.speed_control == scenes::SpeedControl::Constant { &checks[..1] } else { &checks[..] };
+    if let Some(&(name, value, _, reason)) = used.iter().find(|c| !c.2) {
+        return Err(SimError::InvalidParameter { name, value, reason });
     }
-    if tractor.speed_control == scenes::SpeedControl::Constant {
-        return Ok(None);
-    }
-    let l = SpeedLimits::of(tractor);
-    let checks = [
-        ("tractor.speed_min_m_per_s", l.min_m_per_s, l.min_m_per_s > 0.0 && l.min_m_per_s <= 10.0, "must be in (0, 10] m/s"),
-        (
-            "tractor.speed_max_m_per_s",
-            l.max_m_per_s,
-            l.max_m_per_s >= l.min_m_per_s && l.max_m_per_s <= 10.0,
-            "must be in [speed_min_m_per_s, 10] m/s",
-        ),
-        (
-            "tractor.speed_accel_max_m_per_s2",
-            l.accel_max_m_per_s2,
-            l.accel_max_m_per_s2 > 0.0 && l.accel_max_m_per_s2 <= 10.0,
-            "must be in (0, 10] m/s²",
-        ),
-        ("tractor.speed_cycle_s", l.cycle_s, l.cycle_s > 0.0 && l.cycle_s <= 10.0, "must be in (0, 10] s"),
-        ("tractor.speed_unseen_m_per_s", l.unseen_m_per_s, l.unseen_m_per_s <= 10.0, "must be in [0, 10] m/s"),
-    ];
-    for (name, value, ok, reason) in checks {
-        if !ok {
-            return Err(SimError::InvalidParameter { name, value, reason });
-        }
-    }
-    Ok(Some(l))
+    Ok((tractor.speed_control == scenes::SpeedControl::Adaptive).then(|| SpeedLimits::of(tractor)))
 }
 
 /// When the run stops, s: once the last spear has left the workspace, plus time to
