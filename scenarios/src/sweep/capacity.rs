@@ -116,7 +116,7 @@ pub fn designs(points: &[Point]) -> Vec<Design> {
             let label = match (robots, speed_label(&params)) {
                 (Some(r), Some(s)) => format!("{r} × {s}"),
                 (None, Some(s)) => s,
-                (Some(r), None) => format!("{r} robots"),
+                (Some(r), None) => format!("{r} robot{}", if r == 1 { "" } else { "s" }),
                 (None, None) => p.key.clone(),
             };
             // A swing allowed to touch neighbours is another design.
@@ -148,11 +148,20 @@ pub fn answer(designs: &[Design]) -> Option<usize> {
     fastest(designs, |d| d.bar && d.success >= TARGET_SUCCESS)
 }
 
-fn fastest(designs: &[Design], keep: impl Fn(&Design) -> bool) -> Option<usize> {
+/// The first kept design with the largest `score`.
+fn first_max(designs: &[Design], keep: impl Fn(&Design) -> bool, score: impl Fn(&Design) -> f64) -> Option<usize> {
     designs.iter().enumerate().filter(|(_, d)| keep(d)).fold(None, |best: Option<usize>, (i, d)| match best {
-        Some(b) if designs[b].spears_per_hour >= d.spears_per_hour => Some(b),
+        Some(b) if score(&designs[b]) >= score(d) => Some(b),
         _ => Some(i),
     })
+}
+
+fn fastest(designs: &[Design], keep: impl Fn(&Design) -> bool) -> Option<usize> {
+    first_max(designs, keep, |d| d.spears_per_hour)
+}
+
+fn most_successful(designs: &[Design], keep: impl Fn(&Design) -> bool) -> Option<usize> {
+    first_max(designs, keep, |d| d.success)
 }
 
 /// Whether a design's damage rates are within the economic bar's limits.
@@ -202,12 +211,20 @@ pub fn verdict(designs: &[Design]) -> String {
             pct(d.harvested_damage)
         ));
     }
-    let best = designs.iter().enumerate().filter(|(_, d)| within_damage_limits(d)).fold(None, |best: Option<usize>, (i, d)| match best {
-        Some(b) if designs[b].success >= d.success => Some(b),
-        _ => Some(i),
-    });
+    let best = most_successful(designs, within_damage_limits);
     match best {
-        None => parts.push("no design keeps both damage rates within the limits".into()),
+        None => {
+            parts.push("no design keeps both damage rates within the limits".into());
+            if let Some(d) = most_successful(designs, |_| true).map(|m| &designs[m]) {
+                parts.push(format!(
+                    "the most successful is {} (success {}, {:.0} spears/h, {:.1} % collateral)",
+                    d.label,
+                    d.success_text(),
+                    d.spears_per_hour,
+                    pct(d.collateral)
+                ));
+            }
+        }
         Some(b) => {
             let d = &designs[b];
             parts.push(format!(
@@ -399,7 +416,8 @@ mod tests {
         assert!(!v.contains("3 × 2.5"), "60 % is not within 90 %'s interval: {v}");
         let low = verdict(&designs(&[point(1, 1.0.into(), 70, 100, 0, 5.0)]));
         assert!(low.contains("below the economic bar"), "{low}");
-        assert!(verdict(&d[2..3]).ends_with("no design keeps both damage rates within the limits"), "{}", verdict(&d[2..3]));
+        let v = verdict(&d[2..3]);
+        assert!(v.contains("no design keeps both damage rates within the limits; the most successful is 3 × 2.5 m/s"), "{v}");
     }
 
     #[test]
