@@ -377,6 +377,11 @@ impl<'r> RunLoop<'r> {
     /// yet, and moves the pending targets' windows with it.
     fn control_speed(&mut self, t: f64, source: &dyn TargetSource) {
         let Some(limits) = self.speed else { return };
+        // A knot is due only every `KNOT_S` (the other steps would collect the pending
+        // targets for nothing).
+        if self.world.rig_path().committed_s() >= t + crate::speed::COMMIT_S {
+            return;
+        }
         let pending: Vec<_> = self.arms.iter().flat_map(|a| a.scheduler.pending().iter().copied()).collect();
         // The front robot's reach decides how far ahead the unseen bed matters.
         if crate::speed::extend(self.world.rig_path_mut(), self.arms[0].robot, &limits, &pending, source.view_horizon(), t) {
@@ -437,19 +442,20 @@ impl<'r> RunLoop<'r> {
                 continue;
             }
             let obstacles: Vec<_> = source.obstacles().iter().filter(|o| !self.done_targets.contains(&o.id)).copied().collect();
-            let others: Vec<(Robot, Trajectory)> =
-                self.arms.iter().enumerate().filter(|(j, _)| *j != k).map(|(_, a)| (*a.robot, a.traj.clone())).collect();
             let refused = std::cell::Cell::new(0_usize);
-            let robot = *self.arms[k].robot;
+            let rig = self.world.rig_path();
+            // This robot mutably, the others' committed motion by reference.
+            let (before, rest) = self.arms.split_at_mut(k);
+            let Some((arm, after)) = rest.split_first_mut() else { continue };
+            let others: Vec<(&Robot, &Trajectory)> = before.iter().chain(after.iter()).map(|a| (a.robot, &a.traj)).collect();
+            let robot = arm.robot;
             let accept = |plan: &SwingPlan| {
-                let ok = clear_of(&robot, plan, &others);
+                let ok = clear_of(robot, plan, &others);
                 if !ok {
                     refused.set(refused.get() + 1);
                 }
                 ok
             };
-            let rig = self.world.rig_path();
-            let arm = &mut self.arms[k];
             arm.next_decision = t + DECISION_PERIOD_S;
             let planner = SwingPlanner { robot: arm.robot, rig, cache: arm.cache };
             let decided = arm.scheduler.decide_with(t, &arm.traj, &planner, &obstacles, &accept);
@@ -576,7 +582,7 @@ impl<'r> RunLoop<'r> {
 
 /// Whether every sample of `plan` (robot `robot`) keeps [`ROBOT_CLEARANCE_M`] from each
 /// of `others` (a robot and its committed trajectory) at the same instant.
-fn clear_of(robot: &Robot, plan: &SwingPlan, others: &[(Robot, Trajectory)]) -> bool {
+fn clear_of(robot: &Robot, plan: &SwingPlan, others: &[(&Robot, &Trajectory)]) -> bool {
     if others.is_empty() {
         return true;
     }
