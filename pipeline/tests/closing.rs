@@ -42,9 +42,16 @@ fn closing_equals_imageproc_on_random_images() {
         let (w, h) = match case % 6 {
             0 => (1, rng.random_range(1..40)),
             1 => (rng.random_range(1..40), 1),
+            // Wide enough for the 64-pixel blocks of the interior and their remainder.
+            2 => (rng.random_range(130..700), rng.random_range(2..60)),
             _ => (rng.random_range(2..160), rng.random_range(2..120)),
         };
-        let len = if case % 5 == 0 { rng.random_range(30..80) } else { rng.random_range(1..20) };
+        let len = match case % 10 {
+            0 | 5 => rng.random_range(30..80),
+            // Reaching past a 64-pixel word of the packed rows.
+            8 => rng.random_range(130..=255),
+            _ => rng.random_range(1..20),
+        };
         let angle = rng.random_range(-std::f64::consts::PI..std::f64::consts::PI);
         let threshold = rng.random_range(0.3..0.7);
         let img = random_image(&mut rng, w, h);
