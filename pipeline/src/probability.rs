@@ -53,14 +53,14 @@ pub fn ycbcr_u8(r: u8, g: u8, b: u8) -> [u8; 3] {
     [y.clamp(0, 255) as u8, cb.clamp(0, 255) as u8, cr.clamp(0, 255) as u8]
 }
 
-/// The conversion loops below are written once (`#[inline(always)]` bodies) and
-/// compiled twice: for the baseline x86-64 target (SSE2, which has no byte shuffle, so
-/// the three-channel de-interleave stays scalar) and with AVX2, chosen at run time when
-/// the CPU has it (as OpenCV dispatches its kernels). The arithmetic is integer, so
-/// both give the same bytes; measured at 1024x768 on one thread: 2.4 ms baseline,
-/// 0.7 ms with AVX2 (docs/performance.md). The bodies spell out [`ycbcr_u8`]'s
-/// arithmetic on whole channels rather than calling it per pixel: through its `[u8; 3]`
-/// return LLVM vectorises the loop worse (0.82 against 0.39 ms an image, two threads).
+/// The portable conversion loops below, and [`simd`]'s AVX2 versions of them chosen at
+/// run time when the CPU has AVX2 (as OpenCV dispatches its kernels). The arithmetic is
+/// integer, so both give the same bytes. Measured at 1024x768 on one thread: 2.4 ms for
+/// the portable loop on the baseline x86-64 target (SSE2 has no byte shuffle, so the
+/// de-interleave stays scalar), 0.7 ms for the same loop compiled for AVX2, 0.47 ms for
+/// [`simd`] (docs/performance.md). The bodies spell out [`ycbcr_u8`]'s arithmetic on
+/// whole channels rather than calling it per pixel: through its `[u8; 3]` return LLVM
+/// vectorises the loop worse (0.82 against 0.39 ms an image, two threads).
 #[inline(always)]
 fn ycbcr_interleaved_body(src: &[u8], dst: &mut [u8]) {
     const HALF: i32 = 1 << 13;
@@ -87,13 +87,209 @@ fn ycbcr_planar_body(src: &[u8], yp: &mut [u8], cbp: &mut [u8], crp: &mut [u8]) 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
 fn ycbcr_interleaved_avx2(src: &[u8], dst: &mut [u8]) {
-    ycbcr_interleaved_body(src, dst);
+    simd::interleaved(src, dst);
 }
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
 fn ycbcr_planar_avx2(src: &[u8], yp: &mut [u8], cbp: &mut [u8], crp: &mut [u8]) {
-    ycbcr_planar_body(src, yp, cbp, crp);
+    simd::planar(src, yp, cbp, crp);
+}
+
+/// The conversion with AVX2 instructions, 32 pixels at a time: the three channels
+/// de-interleaved with byte shuffles, widened to 16 bits and multiplied in pairs into
+/// 32-bit sums (`vpmaddwd`), the same integer arithmetic as [`ycbcr_u8`]. LLVM
+/// vectorises the portable loops with AVX2 too, but keeps the de-interleave and the
+/// re-interleave to byte inserts and extracts, which cost more than the arithmetic
+/// (two threads, 1024x768: 0.37 against 0.23 ms an image, docs/performance.md). Checked against [`ycbcr_u8`] in
+/// `tests/probability.rs` on every value of each channel.
+#[cfg(target_arch = "x86_64")]
+mod simd {
+    use std::arch::x86_64::{
+        __m128i, __m256i, _mm_loadu_si128, _mm_storeu_si128, _mm256_add_epi32, _mm256_castsi256_si128, _mm256_cvtepu8_epi16,
+        _mm256_extracti128_si256, _mm256_madd_epi16, _mm256_or_si256, _mm256_packs_epi32, _mm256_packus_epi16, _mm256_permute4x64_epi64,
+        _mm256_set_m128i, _mm256_set1_epi16, _mm256_set1_epi32, _mm256_shuffle_epi8, _mm256_srai_epi32, _mm256_storeu_si256,
+        _mm256_unpackhi_epi16, _mm256_unpacklo_epi16,
+    };
+
+    /// Byte shuffles taking channel `c` of 16 interleaved pixels out of the 16-byte
+    /// block `k` (bytes 16 k .. 16 k + 16 of the 48): -1 (zero) where the block holds none.
+    const fn gather_mask(c: usize, k: usize) -> [i8; 16] {
+        let mut m = [-1i8; 16];
+        let mut p = 0;
+        while p < 16 {
+            let byte = 3 * p + c;
+            if byte / 16 == k {
+                m[p] = (byte % 16) as i8;
+            }
+            p += 1;
+        }
+        m
+    }
+
+    /// The inverse: the bytes of output block `k` that channel `c` (16 pixels) fills.
+    const fn scatter_mask(c: usize, k: usize) -> [i8; 16] {
+        let mut m = [-1i8; 16];
+        let mut p = 0;
+        while p < 16 {
+            let byte = 3 * p + c;
+            if byte / 16 == k {
+                m[byte % 16] = p as i8;
+            }
+            p += 1;
+        }
+        m
+    }
+
+    /// Per channel c, per input block k: [`gather_mask`] (c, k).
+    const GATHER: [[[i8; 16]; 3]; 3] = {
+        let mut g = [[[0i8; 16]; 3]; 3];
+        let mut c = 0;
+        while c < 3 {
+            let mut k = 0;
+            while k < 3 {
+                g[c][k] = gather_mask(c, k);
+                k += 1;
+            }
+            c += 1;
+        }
+        g
+    };
+
+    /// Per output block k, per channel c: [`scatter_mask`] (c, k).
+    const SCATTER: [[[i8; 16]; 3]; 3] = {
+        let mut g = [[[0i8; 16]; 3]; 3];
+        let mut c = 0;
+        while c < 3 {
+            let mut k = 0;
+            while k < 3 {
+                g[k][c] = scatter_mask(c, k);
+                k += 1;
+            }
+            c += 1;
+        }
+        g
+    };
+
+    /// A 16-byte shuffle mask in both 128-bit lanes.
+    #[inline]
+    #[target_feature(enable = "avx2")]
+    #[allow(unsafe_code)]
+    fn mask(m: &[i8; 16]) -> __m256i {
+        // SAFETY: a 16-byte array is 16 readable bytes; the load is unaligned.
+        let m = unsafe { _mm_loadu_si128(m.as_ptr().cast::<__m128i>()) };
+        _mm256_set_m128i(m, m)
+    }
+
+    /// Y, Cb, Cr of 32 pixels (96 bytes of RGB), each as 32 bytes in pixel order.
+    ///
+    /// Each 128-bit lane de-interleaves 16 pixels (the low lane pixels 0-15, the high
+    /// one 16-31) with the same byte shuffles.
+    #[inline]
+    #[target_feature(enable = "avx2")]
+    #[allow(unsafe_code)]
+    fn convert32(px: &[u8; 96]) -> [__m256i; 3] {
+        let load = |at: usize| {
+            // SAFETY: `at` + 16 <= 96 for the six loads below; the loads are unaligned.
+            unsafe { _mm_loadu_si128(px.as_ptr().add(at).cast::<__m128i>()) }
+        };
+        let blocks: [__m256i; 3] = std::array::from_fn(|k| _mm256_set_m128i(load(48 + 16 * k), load(16 * k)));
+        // Channel c of the 32 pixels as bytes, [pixels 0-15 | 16-31].
+        let channel = |c: usize| {
+            let part = |k: usize| _mm256_shuffle_epi8(blocks[k], mask(&GATHER[c][k]));
+            _mm256_or_si256(_mm256_or_si256(part(0), part(1)), part(2))
+        };
+        let (r8, g8, b8) = (channel(0), channel(1), channel(2));
+        // (r, g) and (b, 128) pairs: the 128 lets one coefficient carry the rounding
+        // half (2^13 = 64 x 128) and the chroma offset (128 x 2^14 = 16384 x 128).
+        let k128 = _mm256_set1_epi16(128);
+        let pair = |a: i16, b: i16| _mm256_set1_epi32(i32::from(a as u16) | (i32::from(b) << 16));
+        let coefficients =
+            [(pair(4899, 9617), pair(1868, 64)), (pair(-2765, -5427), pair(8192, 16448)), (pair(8192, -6860), pair(-1332, 16448))];
+        // Each half of 16 pixels widened to 16 bits, then each channel as 16 i16.
+        let half = |h: usize| {
+            let widen =
+                |v: __m256i| _mm256_cvtepu8_epi16(if h == 0 { _mm256_castsi256_si128(v) } else { _mm256_extracti128_si256::<1>(v) });
+            let (r, g, b) = (widen(r8), widen(g8), widen(b8));
+            let (rg_lo, rg_hi) = (_mm256_unpacklo_epi16(r, g), _mm256_unpackhi_epi16(r, g));
+            let (b_lo, b_hi) = (_mm256_unpacklo_epi16(b, k128), _mm256_unpackhi_epi16(b, k128));
+            coefficients.map(|(c0, c1)| {
+                let sum = |rg, bk| _mm256_srai_epi32::<14>(_mm256_add_epi32(_mm256_madd_epi16(rg, c0), _mm256_madd_epi16(bk, c1)));
+                // Per lane [0-3, 4-7 | 8-11, 12-15]: the 16 pixels in order.
+                _mm256_packs_epi32(sum(rg_lo, b_lo), sum(rg_hi, b_hi))
+            })
+        };
+        let (lo, hi) = (half(0), half(1));
+        // Saturated to bytes: per lane [0-7, 16-23 | 8-15, 24-31]; the quarters put back
+        // in order.
+        std::array::from_fn(|c| _mm256_permute4x64_epi64::<0b11_01_10_00>(_mm256_packus_epi16(lo[c], hi[c])))
+    }
+
+    /// 32 pixels' channels (each [pixels 0-15 | 16-31]) into 96 interleaved bytes.
+    #[inline]
+    #[target_feature(enable = "avx2")]
+    #[allow(unsafe_code)]
+    fn store_interleaved(planes: [__m256i; 3], out: &mut [u8; 96]) {
+        // Each lane interleaves its 16 pixels (the low lane pixels 0-15, the high one 16-31).
+        for (k, block) in SCATTER.iter().enumerate() {
+            let part = |c: usize| _mm256_shuffle_epi8(planes[c], mask(&block[c]));
+            let v = _mm256_or_si256(_mm256_or_si256(part(0), part(1)), part(2));
+            // SAFETY: bytes 16 k .. 16 k + 16 and 48 + 16 k .. 64 + 16 k (k < 3) lie
+            // inside the 96-byte array; the stores are unaligned.
+            unsafe {
+                _mm_storeu_si128(out.as_mut_ptr().add(16 * k).cast::<__m128i>(), _mm256_castsi256_si128(v));
+                _mm_storeu_si128(out.as_mut_ptr().add(48 + 16 * k).cast::<__m128i>(), _mm256_extracti128_si256::<1>(v));
+            }
+        }
+    }
+
+    /// 32 bytes into `out`.
+    #[inline]
+    #[target_feature(enable = "avx2")]
+    #[allow(unsafe_code)]
+    fn store32(v: __m256i, out: &mut [u8; 32]) {
+        // SAFETY: a 32-byte array is 32 writable bytes; the store is unaligned.
+        unsafe { _mm256_storeu_si256(out.as_mut_ptr().cast::<__m256i>(), v) };
+    }
+
+    /// [`super::ycbcr_interleaved_body`]: blocks of 32 pixels, the rest one at a time.
+    #[target_feature(enable = "avx2")]
+    pub(super) fn interleaved(src: &[u8], dst: &mut [u8]) {
+        let n = src.len().min(dst.len()) / 96 * 96;
+        let (head, tail) = src.split_at(n);
+        let (dhead, dtail) = dst.split_at_mut(n);
+        for (s, d) in head.chunks_exact(96).zip(dhead.chunks_exact_mut(96)) {
+            if let (Ok(s), Ok(d)) = (<&[u8; 96]>::try_from(s), <&mut [u8; 96]>::try_from(d)) {
+                store_interleaved(convert32(s), d);
+            }
+        }
+        super::ycbcr_interleaved_body(tail, dtail);
+    }
+
+    /// [`super::ycbcr_planar_body`]: blocks of 32 pixels, the rest one at a time.
+    #[target_feature(enable = "avx2")]
+    pub(super) fn planar(src: &[u8], yp: &mut [u8], cbp: &mut [u8], crp: &mut [u8]) {
+        let px = (src.len() / 3).min(yp.len()).min(cbp.len()).min(crp.len());
+        let n = px / 32 * 32;
+        let (head, tail) = src.split_at(3 * n);
+        let (y_head, y_tail) = yp.split_at_mut(n);
+        let (cb_head, cb_tail) = cbp.split_at_mut(n);
+        let (cr_head, cr_tail) = crp.split_at_mut(n);
+        let blocks =
+            head.chunks_exact(96).zip(y_head.chunks_exact_mut(32)).zip(cb_head.chunks_exact_mut(32)).zip(cr_head.chunks_exact_mut(32));
+        for (((s, y), cb), cr) in blocks {
+            let (Ok(s), Ok(y), Ok(cb), Ok(cr)) =
+                (<&[u8; 96]>::try_from(s), <&mut [u8; 32]>::try_from(y), <&mut [u8; 32]>::try_from(cb), <&mut [u8; 32]>::try_from(cr))
+            else {
+                continue;
+            };
+            let [vy, vcb, vcr] = convert32(s);
+            store32(vy, y);
+            store32(vcb, cb);
+            store32(vcr, cr);
+        }
+        super::ycbcr_planar_body(tail, y_tail, cb_tail, cr_tail);
+    }
 }
 
 /// [`ycbcr_interleaved_body`] with the fastest code the CPU runs.

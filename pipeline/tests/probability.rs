@@ -132,6 +132,37 @@ fn block_conversions_equal_the_per_pixel_one() {
 }
 
 #[test]
+fn block_conversions_equal_the_per_pixel_one_at_the_extremes() {
+    // Every combination of 0, 1, 127, 128, 254, 255 and a lattice of 17 steps in the three
+    // channels, where the chroma saturates (Cb of pure blue rounds to 256) and the
+    // rounding halves matter, in a row 2 px off the 16-pixel block.
+    let levels: Vec<u8> = [0u8, 1, 127, 128, 254, 255].into_iter().chain((0..=255).step_by(17)).collect();
+    let mut px = Vec::new();
+    for &r in &levels {
+        for &g in &levels {
+            for &b in &levels {
+                px.extend([r, g, b]);
+            }
+        }
+    }
+    let n = px.len() / 3;
+    let w = 16 * 9 + 2;
+    let h = n.div_ceil(w);
+    px.resize(3 * w * h, 255);
+    let img = RgbImage::from_raw(w as u32, h as u32, px).unwrap();
+    let mut inter = Vec::new();
+    ycbcr_image(&img, &mut inter);
+    let mut planes: [Vec<u8>; 3] = Default::default();
+    ycbcr_planes(img.as_raw(), &mut planes);
+    for (i, p) in img.pixels().enumerate() {
+        let want = ycbcr_u8(p[0], p[1], p[2]);
+        assert_eq!(&inter[3 * i..3 * i + 3], &want, "pixel {i} {p:?} interleaved");
+        assert_eq!([planes[0][i], planes[1][i], planes[2][i]], want, "pixel {i} {p:?} planar");
+    }
+    assert_eq!(ycbcr_u8(0, 0, 255)[1], 255, "Cb of pure blue saturates");
+}
+
+#[test]
 fn span_map_equals_the_per_pixel_map() {
     let img = scene();
     let cfg = ProbabilityConfig::default();
