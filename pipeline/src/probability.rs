@@ -101,8 +101,9 @@ fn ycbcr_planar_avx2(src: &[u8], yp: &mut [u8], cbp: &mut [u8], crp: &mut [u8]) 
 /// 32-bit sums (`vpmaddwd`), the same integer arithmetic as [`ycbcr_u8`]. LLVM
 /// vectorises the portable loops with AVX2 too, but keeps the de-interleave and the
 /// re-interleave to byte inserts and extracts, which cost more than the arithmetic
-/// (two threads, 1024x768: 0.37 against 0.23 ms an image, docs/performance.md). Checked against [`ycbcr_u8`] in
-/// `tests/probability.rs` on every value of each channel.
+/// (two threads, 1024x768: 0.37 against 0.23 ms an image, docs/performance.md).
+/// Checked against [`ycbcr_u8`] in `tests/probability.rs` on every value of each
+/// channel and every combination of the extremes.
 #[cfg(target_arch = "x86_64")]
 mod simd {
     use std::arch::x86_64::{
