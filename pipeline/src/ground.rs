@@ -303,19 +303,7 @@ impl GroundWarpMap {
             let start = chunk * gw * rows_per_chunk;
             let idx = &self.index[start..start + out.len()];
             let wts = &self.weights[start..start + out.len()];
-            for ((d, &i), w) in out.iter_mut().zip(idx).zip(wts) {
-                if i == OUTSIDE {
-                    *d = 0;
-                    continue;
-                }
-                let i = i as usize;
-                let (Some(top_row), Some(bot_row)) = (src.get(i..i + 2), src.get(i + cw..i + cw + 2)) else {
-                    *d = 0;
-                    continue;
-                };
-                let quad = [top_row[0], top_row[1], bot_row[0], bot_row[1]].map(u32::from);
-                *d = bilinear(quad, *w) as u8;
-            }
+            warp_cells(src, cw, idx, wts, out);
         });
         Ok(())
     }
@@ -384,5 +372,265 @@ impl GroundWarpMap {
             }
         });
         Ok(())
+    }
+
+    /// [`GroundWarpMap::warp_rgb_with`] with [`luma_u8`], the same bytes: the flow's
+    /// luminance image, with AVX2 gathers when the CPU has them.
+    ///
+    /// # Errors
+    /// As [`GroundWarpMap::warp_rgb_with`].
+    pub fn warp_luma(&self, raw: &[u8], dst: &mut [u8]) -> Result<(), GroundError> {
+        use rayon::prelude::*;
+        let cw = self.crop.2 as usize;
+        if raw.len() < 3 * cw * self.crop.3 as usize || dst.len() != self.index.len() {
+            return Err(GroundError::BadRegion(format!(
+                "rgb warp buffers: src {} (need {}), dst {} (need {})",
+                raw.len(),
+                3 * cw * self.crop.3 as usize,
+                dst.len(),
+                self.index.len()
+            )));
+        }
+        let gw = self.grid.width_px as usize;
+        let rows_per_chunk = 32;
+        dst.par_chunks_mut(gw * rows_per_chunk).enumerate().for_each(|(chunk, out)| {
+            let start = chunk * gw * rows_per_chunk;
+            let idx = &self.index[start..start + out.len()];
+            let wts = &self.weights[start..start + out.len()];
+            warp_luma_cells(raw, cw, idx, wts, out);
+        });
+        Ok(())
+    }
+}
+
+/// 8-bit luma (BT.601, weights 77/150/29 in 1/256) of an sRGB pixel.
+#[inline]
+#[must_use]
+pub fn luma_u8(c: [u8; 3]) -> u8 {
+    ((77 * u32::from(c[0]) + 150 * u32::from(c[1]) + 29 * u32::from(c[2]) + 128) >> 8) as u8
+}
+
+/// The gather of [`GroundWarpMap::warp_into`] for a run of cells: `idx` and `wts` the
+/// cells' source index into the `cw`-wide `src` and weights, `out` their values.
+fn warp_cells(src: &[u8], cw: usize, idx: &[u32], wts: &[[u8; 2]], out: &mut [u8]) {
+    #[cfg(target_arch = "x86_64")]
+    if std::is_x86_feature_detected!("avx2") {
+        #[allow(unsafe_code)]
+        // SAFETY: the CPU supports AVX2 (checked just above).
+        let done = unsafe { simd::warp_cells(src, cw, idx, wts, out) };
+        warp_cells_scalar(src, cw, &idx[done..], &wts[done..], &mut out[done..]);
+        return;
+    }
+    warp_cells_scalar(src, cw, idx, wts, out);
+}
+
+/// [`warp_cells`] one cell at a time.
+fn warp_cells_scalar(src: &[u8], cw: usize, idx: &[u32], wts: &[[u8; 2]], out: &mut [u8]) {
+    for ((d, &i), w) in out.iter_mut().zip(idx).zip(wts) {
+        if i == OUTSIDE {
+            *d = 0;
+            continue;
+        }
+        let i = i as usize;
+        let (Some(top_row), Some(bot_row)) = (src.get(i..i + 2), src.get(i + cw..i + cw + 2)) else {
+            *d = 0;
+            continue;
+        };
+        let quad = [top_row[0], top_row[1], bot_row[0], bot_row[1]].map(u32::from);
+        *d = bilinear(quad, *w) as u8;
+    }
+}
+
+/// The gather of [`GroundWarpMap::warp_luma`] for a run of cells (`raw` RGB8, `cw` px wide).
+fn warp_luma_cells(raw: &[u8], cw: usize, idx: &[u32], wts: &[[u8; 2]], out: &mut [u8]) {
+    #[cfg(target_arch = "x86_64")]
+    if std::is_x86_feature_detected!("avx2") {
+        #[allow(unsafe_code)]
+        // SAFETY: the CPU supports AVX2 (checked just above).
+        let done = unsafe { simd::warp_luma_cells(raw, cw, idx, wts, out) };
+        warp_luma_cells_scalar(raw, cw, &idx[done..], &wts[done..], &mut out[done..]);
+        return;
+    }
+    warp_luma_cells_scalar(raw, cw, idx, wts, out);
+}
+
+/// [`warp_luma_cells`] one cell at a time: the loop of [`GroundWarpMap::warp_rgb_with`].
+fn warp_luma_cells_scalar(raw: &[u8], cw: usize, idx: &[u32], wts: &[[u8; 2]], out: &mut [u8]) {
+    for ((d, &i), w) in out.iter_mut().zip(idx).zip(wts) {
+        if i == OUTSIDE {
+            *d = 0;
+            continue;
+        }
+        let i = 3 * i as usize;
+        let j = i + 3 * cw;
+        let (Some(p0), Some(p1)) = (raw.get(i..i + 6), raw.get(j..j + 6)) else {
+            *d = 0;
+            continue;
+        };
+        let mut rgb = [0u8; 3];
+        for (c, v) in rgb.iter_mut().enumerate() {
+            let quad = [p0[c], p0[3 + c], p1[c], p1[3 + c]].map(u32::from);
+            *v = bilinear(quad, *w).min(255) as u8;
+        }
+        *d = luma_u8(rgb);
+    }
+}
+
+/// The gathers with AVX2, eight cells at a time: the four (for RGB, eight) source bytes
+/// of each cell are fetched with `vpgatherdd` and blended in 32-bit lanes with the same
+/// integer arithmetic as [`bilinear`], so the bytes equal the scalar loops' (checked in
+/// `tests/ground_projection.rs`). Scalar, each cell costs about a dozen dependent loads
+/// and multiplies; this is what dominated stage 2 (docs/performance.md).
+///
+/// A gather reads 4 bytes from each address, up to 2 (RGB: 1) past the ones the blend
+/// uses; a group of eight whose cells are not all either unseen or far enough from the
+/// end of the source for that is left to the scalar loop, as is the run's last partial
+/// group: each function returns how many cells it wrote.
+#[cfg(target_arch = "x86_64")]
+mod simd {
+    use super::OUTSIDE;
+    use std::arch::x86_64::{
+        __m128i, __m256i, _mm_loadu_si128, _mm_packus_epi16, _mm_setr_epi8, _mm_shuffle_epi8, _mm_storel_epi64, _mm256_add_epi32,
+        _mm256_and_si256, _mm256_castsi256_si128, _mm256_cmpeq_epi32, _mm256_cvtepu8_epi32, _mm256_loadu_si256,
+        _mm256_mask_i32gather_epi32, _mm256_min_epu32, _mm256_movemask_epi8, _mm256_mullo_epi32, _mm256_or_si256, _mm256_packus_epi32,
+        _mm256_permute4x64_epi64, _mm256_set1_epi32, _mm256_setzero_si256, _mm256_srli_epi32, _mm256_sub_epi32,
+    };
+
+    /// The 8 cells' indices, and the lanes to gather: `None` when a lane is seen but too
+    /// close to the source's end (`limit` the largest index a gather may start from).
+    #[inline]
+    #[target_feature(enable = "avx2")]
+    #[allow(unsafe_code)]
+    fn lanes(idx: &[u32; 8], limit: u32) -> Option<(__m256i, __m256i)> {
+        // SAFETY: an 8-element u32 array is 32 readable bytes; the load is unaligned.
+        let v = unsafe { _mm256_loadu_si256(idx.as_ptr().cast::<__m256i>()) };
+        let in_range = _mm256_cmpeq_epi32(_mm256_min_epu32(v, _mm256_set1_epi32(limit as i32)), v);
+        let unseen = _mm256_cmpeq_epi32(v, _mm256_set1_epi32(OUTSIDE as i32));
+        (_mm256_movemask_epi8(_mm256_or_si256(in_range, unseen)) == -1).then_some((v, in_range))
+    }
+
+    /// The 8 cells' weights (wx, wy) in 1/256 as 32-bit lanes.
+    #[inline]
+    #[target_feature(enable = "avx2")]
+    #[allow(unsafe_code)]
+    fn weights(wts: &[[u8; 2]; 8]) -> (__m256i, __m256i) {
+        // SAFETY: eight 2-byte arrays are 16 readable bytes; the load is unaligned.
+        let w = unsafe { _mm_loadu_si128(wts.as_ptr().cast::<__m128i>()) };
+        let wx = _mm_shuffle_epi8(w, _mm_setr_epi8(0, 2, 4, 6, 8, 10, 12, 14, -1, -1, -1, -1, -1, -1, -1, -1));
+        let wy = _mm_shuffle_epi8(w, _mm_setr_epi8(1, 3, 5, 7, 9, 11, 13, 15, -1, -1, -1, -1, -1, -1, -1, -1));
+        (_mm256_cvtepu8_epi32(wx), _mm256_cvtepu8_epi32(wy))
+    }
+
+    /// [`super::bilinear`] in 32-bit lanes: samples top-left, top-right, bottom-left,
+    /// bottom-right and the weights.
+    #[inline]
+    #[target_feature(enable = "avx2")]
+    fn blend(q: [__m256i; 4], wx: __m256i, wy: __m256i) -> __m256i {
+        let k256 = _mm256_set1_epi32(256);
+        let (ax, ay) = (_mm256_sub_epi32(k256, wx), _mm256_sub_epi32(k256, wy));
+        let top = _mm256_add_epi32(_mm256_mullo_epi32(q[0], ax), _mm256_mullo_epi32(q[1], wx));
+        let bot = _mm256_add_epi32(_mm256_mullo_epi32(q[2], ax), _mm256_mullo_epi32(q[3], wx));
+        let sum = _mm256_add_epi32(_mm256_add_epi32(_mm256_mullo_epi32(top, ay), _mm256_mullo_epi32(bot, wy)), _mm256_set1_epi32(1 << 15));
+        _mm256_srli_epi32::<16>(sum)
+    }
+
+    /// Byte `k` of each 32-bit lane.
+    #[inline]
+    #[target_feature(enable = "avx2")]
+    fn byte<const SHIFT: i32>(v: __m256i) -> __m256i {
+        _mm256_and_si256(_mm256_srli_epi32::<SHIFT>(v), _mm256_set1_epi32(0xFF))
+    }
+
+    /// Eight lanes of 0..=255 into eight bytes of `out`.
+    #[inline]
+    #[target_feature(enable = "avx2")]
+    #[allow(unsafe_code)]
+    fn store8(v: __m256i, out: &mut [u8; 8]) {
+        // Per 128-bit lane [v0-3, 0 | v4-7, 0] as u16; the quarters reordered to
+        // [v0-3, v4-7, 0, 0]; then to bytes.
+        let p16 = _mm256_permute4x64_epi64::<0b11_01_10_00>(_mm256_packus_epi32(v, _mm256_setzero_si256()));
+        let p8 = _mm_packus_epi16(_mm256_castsi256_si128(p16), _mm256_castsi256_si128(p16));
+        // SAFETY: an 8-byte array is 8 writable bytes; the store is unaligned.
+        unsafe { _mm_storel_epi64(out.as_mut_ptr().cast::<__m128i>(), p8) };
+    }
+
+    /// Gathers the 32-bit words at byte offsets `offset` + `v` of `base` in the lanes of
+    /// `mask` (0 elsewhere).
+    ///
+    /// # Safety
+    /// Every masked lane's 4 bytes from `offset` + its index lie inside `base`.
+    #[inline]
+    #[target_feature(enable = "avx2")]
+    #[allow(unsafe_code)]
+    unsafe fn gather(base: &[u8], offset: usize, v: __m256i, mask: __m256i) -> __m256i {
+        // SAFETY: the caller's; masked-off lanes are not read.
+        unsafe { _mm256_mask_i32gather_epi32::<1>(_mm256_setzero_si256(), base.as_ptr().add(offset).cast::<i32>(), v, mask) }
+    }
+
+    /// [`super::warp_cells_scalar`] on the leading groups of eight cells that can be
+    /// gathered; returns how many cells were written.
+    #[target_feature(enable = "avx2")]
+    #[allow(unsafe_code)]
+    pub(super) fn warp_cells(src: &[u8], cw: usize, idx: &[u32], wts: &[[u8; 2]], out: &mut [u8]) -> usize {
+        // A gather from i + cw reads bytes up to i + cw + 3.
+        let Some(limit) = src.len().checked_sub(cw + 4).map(|l| l.min(OUTSIDE as usize - 1) as u32) else { return 0 };
+        if src.len() > i32::MAX as usize {
+            return 0;
+        }
+        let mut done = 0;
+        for ((i8s, w8s), o8s) in idx.chunks_exact(8).zip(wts.chunks_exact(8)).zip(out.chunks_exact_mut(8)) {
+            let (Ok(i8s), Ok(w8s), Ok(o8s)) = (<&[u32; 8]>::try_from(i8s), <&[[u8; 2]; 8]>::try_from(w8s), <&mut [u8; 8]>::try_from(o8s))
+            else {
+                break;
+            };
+            let Some((v, mask)) = lanes(i8s, limit) else { break };
+            // SAFETY: the masked lanes' indices are at most `limit`, so their 4 bytes
+            // from i and from i + cw lie inside `src`.
+            let (top, bot) = unsafe { (gather(src, 0, v, mask), gather(src, cw, v, mask)) };
+            let (wx, wy) = weights(w8s);
+            store8(blend([byte::<0>(top), byte::<8>(top), byte::<0>(bot), byte::<8>(bot)], wx, wy), o8s);
+            done += 8;
+        }
+        done
+    }
+
+    /// [`super::warp_luma_cells_scalar`] on the leading groups of eight cells that can be
+    /// gathered; returns how many cells were written.
+    #[target_feature(enable = "avx2")]
+    #[allow(unsafe_code)]
+    pub(super) fn warp_luma_cells(raw: &[u8], cw: usize, idx: &[u32], wts: &[[u8; 2]], out: &mut [u8]) -> usize {
+        // Pixel i's neighbourhood starts at byte 3 i; the gathers read from 3 i, 3 i + 3,
+        // 3 (i + cw) and 3 (i + cw) + 3, up to byte 3 (i + cw) + 6.
+        let Some(limit) = raw.len().checked_sub(3 * cw + 7).map(|l| (l / 3).min(OUTSIDE as usize - 1) as u32) else { return 0 };
+        if raw.len() > i32::MAX as usize {
+            return 0;
+        }
+        let k3 = _mm256_set1_epi32(3);
+        let mut done = 0;
+        for ((i8s, w8s), o8s) in idx.chunks_exact(8).zip(wts.chunks_exact(8)).zip(out.chunks_exact_mut(8)) {
+            let (Ok(i8s), Ok(w8s), Ok(o8s)) = (<&[u32; 8]>::try_from(i8s), <&[[u8; 2]; 8]>::try_from(w8s), <&mut [u8; 8]>::try_from(o8s))
+            else {
+                break;
+            };
+            let Some((v, mask)) = lanes(i8s, limit) else { break };
+            let v3 = _mm256_mullo_epi32(v, k3);
+            let row = 3 * cw;
+            // SAFETY: the masked lanes' indices are at most `limit`, so the 4 bytes from
+            // each of the four offsets lie inside `raw`.
+            let (tl, tr, bl, br) =
+                unsafe { (gather(raw, 0, v3, mask), gather(raw, 3, v3, mask), gather(raw, row, v3, mask), gather(raw, row + 3, v3, mask)) };
+            let (wx, wy) = weights(w8s);
+            let r = blend([byte::<0>(tl), byte::<0>(tr), byte::<0>(bl), byte::<0>(br)], wx, wy);
+            let g = blend([byte::<8>(tl), byte::<8>(tr), byte::<8>(bl), byte::<8>(br)], wx, wy);
+            let b = blend([byte::<16>(tl), byte::<16>(tr), byte::<16>(bl), byte::<16>(br)], wx, wy);
+            // luma_u8: (77 r + 150 g + 29 b + 128) >> 8 (each channel is at most 255).
+            let y = _mm256_add_epi32(
+                _mm256_add_epi32(_mm256_mullo_epi32(r, _mm256_set1_epi32(77)), _mm256_mullo_epi32(g, _mm256_set1_epi32(150))),
+                _mm256_add_epi32(_mm256_mullo_epi32(b, _mm256_set1_epi32(29)), _mm256_set1_epi32(128)),
+            );
+            store8(_mm256_srli_epi32::<8>(y), o8s);
+            done += 8;
+        }
+        done
     }
 }

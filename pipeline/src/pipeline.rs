@@ -166,11 +166,6 @@ pub struct Pipeline {
     frame: u64,
 }
 
-/// 8-bit luma (BT.601) of an sRGB pixel.
-fn luma_u8(c: [u8; 3]) -> u8 {
-    ((77 * u32::from(c[0]) + 150 * u32::from(c[1]) + 29 * u32::from(c[2]) + 128) >> 8) as u8
-}
-
 fn ms(since: Instant) -> f64 {
     since.elapsed().as_secs_f64() * 1e3
 }
@@ -431,7 +426,7 @@ impl Pipeline {
                 let mut g = GrayImage::new(gw, gh);
                 self.warp[i].warp_into(&stage1[i].1, &mut g)?;
                 let mut f = vec![0u8; fsize];
-                self.flow_warp[i].warp_rgb_with(images[i].as_raw(), luma_u8, &mut f)?;
+                self.flow_warp[i].warp_luma(images[i].as_raw(), &mut f)?;
                 Ok((g, f))
             })
             .collect::<Result<Vec<_>, GroundError>>()?;

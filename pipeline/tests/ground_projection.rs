@@ -69,3 +69,36 @@ fn wrong_image_size_and_bad_region_are_errors() {
     let far = GroundGrid::from_bounds(0.25, 0.85, 5.0, 6.0, 0.001).unwrap();
     assert!(GroundWarpMap::new(&calib.cameras[1], &far).is_err());
 }
+
+#[test]
+fn gathered_warps_equal_the_per_cell_blend() {
+    use pipeline::ground::luma_u8;
+    use rand::{Rng, SeedableRng};
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
+    let cfg = GroundConfig::default();
+    let grid = GroundGrid::new(&cfg).unwrap();
+    // The flow's coarser grid, as the pipeline builds it.
+    let flow_grid = GroundGrid::from_bounds(cfg.x_min_m, cfg.x_max_m, cfg.y_min_m, cfg.y_max_m, 0.002).unwrap();
+    for (w, h) in [(1024, 768), (2048, 1536)] {
+        let calib = Calibration::nominal(w, h).unwrap();
+        for cam in &calib.cameras {
+            // The probability map's crop: its last cells sample the crop's last pixels.
+            let wm = GroundWarpMap::new(cam, &grid).unwrap();
+            let crop: Vec<u8> = (0..wm.crop.2 * wm.crop.3).map(|_| rng.random()).collect();
+            let mut ours = vec![0u8; (grid.width_px * grid.height_px) as usize];
+            wm.warp_into(&crop, &mut ours).unwrap();
+            let mut per_cell = vec![0u8; ours.len()];
+            wm.warp_with(|j| u32::from(crop[j]), &mut per_cell);
+            assert_eq!(ours, per_cell, "{w}x{h} camera {}: warp_into", cam.name);
+            // The luminance of the whole RGB image on the flow grid.
+            let fwm = GroundWarpMap::new_full_image(cam, &flow_grid).unwrap();
+            let rgb: Vec<u8> = (0..3 * w * h).map(|_| rng.random()).collect();
+            let mut luma = vec![0u8; (flow_grid.width_px * flow_grid.height_px) as usize];
+            fwm.warp_luma(&rgb, &mut luma).unwrap();
+            let mut reference = vec![0u8; luma.len()];
+            fwm.warp_rgb_with(&rgb, luma_u8, &mut reference).unwrap();
+            assert_eq!(luma, reference, "{w}x{h} camera {}: warp_luma", cam.name);
+            assert!(luma.iter().filter(|&&v| v != 0).count() > luma.len() / 2);
+        }
+    }
+}
