@@ -303,7 +303,7 @@ impl GroundWarpMap {
             let start = chunk * gw * rows_per_chunk;
             let idx = &self.index[start..start + out.len()];
             let wts = &self.weights[start..start + out.len()];
-            warp_cells(src, cw, idx, wts, out);
+            gather_cells(Source::Gray(src), cw, idx, wts, out);
         });
         Ok(())
     }
@@ -334,44 +334,8 @@ impl GroundWarpMap {
     /// # Errors
     /// [`GroundError::BadRegion`] when `raw` is smaller than the crop or `dst` is not the grid's size.
     pub fn warp_rgb_with<F: Fn([u8; 3]) -> u8 + Sync>(&self, raw: &[u8], colour: F, dst: &mut [u8]) -> Result<(), GroundError> {
-        use rayon::prelude::*;
         let cw = self.crop.2 as usize;
-        if raw.len() < 3 * cw * self.crop.3 as usize || dst.len() != self.index.len() {
-            return Err(GroundError::BadRegion(format!(
-                "rgb warp buffers: src {} (need {}), dst {} (need {})",
-                raw.len(),
-                3 * cw * self.crop.3 as usize,
-                dst.len(),
-                self.index.len()
-            )));
-        }
-        let gw = self.grid.width_px as usize;
-        let rows_per_chunk = 32;
-        dst.par_chunks_mut(gw * rows_per_chunk).enumerate().for_each(|(chunk, out)| {
-            let start = chunk * gw * rows_per_chunk;
-            let idx = &self.index[start..start + out.len()];
-            let wts = &self.weights[start..start + out.len()];
-            for ((d, &i), w) in out.iter_mut().zip(idx).zip(wts) {
-                if i == OUTSIDE {
-                    *d = 0;
-                    continue;
-                }
-                let i = 3 * i as usize;
-                let j = i + 3 * cw;
-                // Fixed-length windows: the compiler drops the per-channel bounds checks.
-                let (Some(p0), Some(p1)) = (raw.get(i..i + 6), raw.get(j..j + 6)) else {
-                    *d = 0;
-                    continue;
-                };
-                let mut rgb = [0u8; 3];
-                for (c, v) in rgb.iter_mut().enumerate() {
-                    let quad = [p0[c], p0[3 + c], p1[c], p1[3 + c]].map(u32::from);
-                    *v = bilinear(quad, *w).min(255) as u8;
-                }
-                *d = colour(rgb);
-            }
-        });
-        Ok(())
+        self.rgb_chunks(raw, dst, |idx, wts, out| rgb_cells_scalar(raw, cw, idx, wts, out, &colour))
     }
 
     /// [`GroundWarpMap::warp_rgb_with`] with [`luma_u8`], the same bytes: the flow's
@@ -380,6 +344,13 @@ impl GroundWarpMap {
     /// # Errors
     /// As [`GroundWarpMap::warp_rgb_with`].
     pub fn warp_luma(&self, raw: &[u8], dst: &mut [u8]) -> Result<(), GroundError> {
+        let cw = self.crop.2 as usize;
+        self.rgb_chunks(raw, dst, |idx, wts, out| gather_cells(Source::Luma(raw), cw, idx, wts, out))
+    }
+
+    /// Checks an RGB8 source of the crop's size and a destination of the grid's, then
+    /// runs `cells(index, weights, out)` on bands of 32 grid rows in parallel.
+    fn rgb_chunks<F: Fn(&[u32], &[[u8; 2]], &mut [u8]) + Sync>(&self, raw: &[u8], dst: &mut [u8], cells: F) -> Result<(), GroundError> {
         use rayon::prelude::*;
         let cw = self.crop.2 as usize;
         if raw.len() < 3 * cw * self.crop.3 as usize || dst.len() != self.index.len() {
@@ -395,9 +366,7 @@ impl GroundWarpMap {
         let rows_per_chunk = 32;
         dst.par_chunks_mut(gw * rows_per_chunk).enumerate().for_each(|(chunk, out)| {
             let start = chunk * gw * rows_per_chunk;
-            let idx = &self.index[start..start + out.len()];
-            let wts = &self.weights[start..start + out.len()];
-            warp_luma_cells(raw, cw, idx, wts, out);
+            cells(&self.index[start..start + out.len()], &self.weights[start..start + out.len()], out);
         });
         Ok(())
     }
@@ -410,22 +379,41 @@ pub fn luma_u8(c: [u8; 3]) -> u8 {
     ((77 * u32::from(c[0]) + 150 * u32::from(c[1]) + 29 * u32::from(c[2]) + 128) >> 8) as u8
 }
 
-/// The gather of [`GroundWarpMap::warp_into`] for a run of cells: `idx` and `wts` the
-/// cells' source index into the `cw`-wide `src` and weights, `out` their values.
-fn warp_cells(src: &[u8], cw: usize, idx: &[u32], wts: &[[u8; 2]], out: &mut [u8]) {
+/// What a run of cells samples: a single-channel crop (the blend of its 2x2
+/// neighbourhood) or an RGB8 image (the luma of the blended colour).
+#[derive(Clone, Copy)]
+enum Source<'a> {
+    Gray(&'a [u8]),
+    Luma(&'a [u8]),
+}
+
+/// The gather of [`GroundWarpMap::warp_into`] or [`GroundWarpMap::warp_luma`] for a run
+/// of cells: `idx` and `wts` the cells' source index (into the `cw`-wide source) and
+/// weights, `out` their values. With AVX2, [`simd`] takes the leading cells it can.
+fn gather_cells(src: Source<'_>, cw: usize, idx: &[u32], wts: &[[u8; 2]], out: &mut [u8]) {
+    #[allow(unused_mut)]
+    let mut done = 0;
     #[cfg(target_arch = "x86_64")]
     if std::is_x86_feature_detected!("avx2") {
         #[allow(unsafe_code)]
         // SAFETY: the CPU supports AVX2 (checked just above).
-        let done = unsafe { simd::warp_cells(src, cw, idx, wts, out) };
-        warp_cells_scalar(src, cw, &idx[done..], &wts[done..], &mut out[done..]);
-        return;
+        let gathered = unsafe {
+            match src {
+                Source::Gray(s) => simd::warp_cells(s, cw, idx, wts, out),
+                Source::Luma(raw) => simd::warp_luma_cells(raw, cw, idx, wts, out),
+            }
+        };
+        done = gathered;
     }
-    warp_cells_scalar(src, cw, idx, wts, out);
+    let (idx, wts, out) = (&idx[done..], &wts[done..], &mut out[done..]);
+    match src {
+        Source::Gray(s) => gray_cells_scalar(s, cw, idx, wts, out),
+        Source::Luma(raw) => rgb_cells_scalar(raw, cw, idx, wts, out, &luma_u8),
+    }
 }
 
-/// [`warp_cells`] one cell at a time.
-fn warp_cells_scalar(src: &[u8], cw: usize, idx: &[u32], wts: &[[u8; 2]], out: &mut [u8]) {
+/// [`GroundWarpMap::warp_into`]'s cells one at a time.
+fn gray_cells_scalar(src: &[u8], cw: usize, idx: &[u32], wts: &[[u8; 2]], out: &mut [u8]) {
     for ((d, &i), w) in out.iter_mut().zip(idx).zip(wts) {
         if i == OUTSIDE {
             *d = 0;
@@ -441,21 +429,8 @@ fn warp_cells_scalar(src: &[u8], cw: usize, idx: &[u32], wts: &[[u8; 2]], out: &
     }
 }
 
-/// The gather of [`GroundWarpMap::warp_luma`] for a run of cells (`raw` RGB8, `cw` px wide).
-fn warp_luma_cells(raw: &[u8], cw: usize, idx: &[u32], wts: &[[u8; 2]], out: &mut [u8]) {
-    #[cfg(target_arch = "x86_64")]
-    if std::is_x86_feature_detected!("avx2") {
-        #[allow(unsafe_code)]
-        // SAFETY: the CPU supports AVX2 (checked just above).
-        let done = unsafe { simd::warp_luma_cells(raw, cw, idx, wts, out) };
-        warp_luma_cells_scalar(raw, cw, &idx[done..], &wts[done..], &mut out[done..]);
-        return;
-    }
-    warp_luma_cells_scalar(raw, cw, idx, wts, out);
-}
-
-/// [`warp_luma_cells`] one cell at a time: the loop of [`GroundWarpMap::warp_rgb_with`].
-fn warp_luma_cells_scalar(raw: &[u8], cw: usize, idx: &[u32], wts: &[[u8; 2]], out: &mut [u8]) {
+/// [`GroundWarpMap::warp_rgb_with`]'s cells one at a time: `colour` of the blended RGB.
+fn rgb_cells_scalar<F: Fn([u8; 3]) -> u8>(raw: &[u8], cw: usize, idx: &[u32], wts: &[[u8; 2]], out: &mut [u8], colour: &F) {
     for ((d, &i), w) in out.iter_mut().zip(idx).zip(wts) {
         if i == OUTSIDE {
             *d = 0;
@@ -463,6 +438,7 @@ fn warp_luma_cells_scalar(raw: &[u8], cw: usize, idx: &[u32], wts: &[[u8; 2]], o
         }
         let i = 3 * i as usize;
         let j = i + 3 * cw;
+        // Fixed-length windows: the compiler drops the per-channel bounds checks.
         let (Some(p0), Some(p1)) = (raw.get(i..i + 6), raw.get(j..j + 6)) else {
             *d = 0;
             continue;
@@ -472,7 +448,7 @@ fn warp_luma_cells_scalar(raw: &[u8], cw: usize, idx: &[u32], wts: &[[u8; 2]], o
             let quad = [p0[c], p0[3 + c], p1[c], p1[3 + c]].map(u32::from);
             *v = bilinear(quad, *w).min(255) as u8;
         }
-        *d = luma_u8(rgb);
+        *d = colour(rgb);
     }
 }
 
@@ -567,7 +543,7 @@ mod simd {
         unsafe { _mm256_mask_i32gather_epi32::<1>(_mm256_setzero_si256(), base.as_ptr().add(offset).cast::<i32>(), v, mask) }
     }
 
-    /// [`super::warp_cells_scalar`] on the leading groups of eight cells that can be
+    /// [`super::gray_cells_scalar`] on the leading groups of eight cells that can be
     /// gathered; returns how many cells were written.
     #[target_feature(enable = "avx2")]
     #[allow(unsafe_code)]
@@ -594,7 +570,7 @@ mod simd {
         done
     }
 
-    /// [`super::warp_luma_cells_scalar`] on the leading groups of eight cells that can be
+    /// [`super::rgb_cells_scalar`] with [`super::luma_u8`] on the leading groups of eight cells that can be
     /// gathered; returns how many cells were written.
     #[target_feature(enable = "avx2")]
     #[allow(unsafe_code)]

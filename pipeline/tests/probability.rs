@@ -119,15 +119,20 @@ fn block_conversions_equal_the_per_pixel_one() {
             let i = y * w + x;
             Rgb([(i * 37 % 256) as u8, (i * 91 % 256 + y) as u8, (i * 13 % 256) as u8])
         });
-        let mut inter = Vec::new();
-        ycbcr_image(&img, &mut inter);
-        let mut planes: [Vec<u8>; 3] = Default::default();
-        ycbcr_planes(img.as_raw(), &mut planes);
-        for (i, p) in img.pixels().enumerate() {
-            let want = ycbcr_u8(p[0], p[1], p[2]);
-            assert_eq!(&inter[3 * i..3 * i + 3], &want, "{w}x{h} pixel {i} interleaved");
-            assert_eq!([planes[0][i], planes[1][i], planes[2][i]], want, "{w}x{h} pixel {i} planar");
-        }
+        assert_block_conversions_are_per_pixel(&img);
+    }
+}
+
+/// The interleaved and the planar conversion of `img` against [`ycbcr_u8`] pixel by pixel.
+fn assert_block_conversions_are_per_pixel(img: &RgbImage) {
+    let mut inter = Vec::new();
+    ycbcr_image(img, &mut inter);
+    let mut planes: [Vec<u8>; 3] = Default::default();
+    ycbcr_planes(img.as_raw(), &mut planes);
+    for (i, p) in img.pixels().enumerate() {
+        let want = ycbcr_u8(p[0], p[1], p[2]);
+        assert_eq!(&inter[3 * i..3 * i + 3], &want, "{}x{} pixel {i} {p:?} interleaved", img.width(), img.height());
+        assert_eq!([planes[0][i], planes[1][i], planes[2][i]], want, "{}x{} pixel {i} {p:?} planar", img.width(), img.height());
     }
 }
 
@@ -150,15 +155,7 @@ fn block_conversions_equal_the_per_pixel_one_at_the_extremes() {
     let h = n.div_ceil(w);
     px.resize(3 * w * h, 255);
     let img = RgbImage::from_raw(w as u32, h as u32, px).unwrap();
-    let mut inter = Vec::new();
-    ycbcr_image(&img, &mut inter);
-    let mut planes: [Vec<u8>; 3] = Default::default();
-    ycbcr_planes(img.as_raw(), &mut planes);
-    for (i, p) in img.pixels().enumerate() {
-        let want = ycbcr_u8(p[0], p[1], p[2]);
-        assert_eq!(&inter[3 * i..3 * i + 3], &want, "pixel {i} {p:?} interleaved");
-        assert_eq!([planes[0][i], planes[1][i], planes[2][i]], want, "pixel {i} {p:?} planar");
-    }
+    assert_block_conversions_are_per_pixel(&img);
     assert_eq!(ycbcr_u8(0, 0, 255)[1], 255, "Cb of pure blue saturates");
 }
 
