@@ -530,6 +530,31 @@ mod simd {
         unsafe { _mm_storel_epi64(out.as_mut_ptr().cast::<__m128i>(), p8) };
     }
 
+    /// Runs `cell_values(indices, gather mask, weights)` on the leading groups of eight
+    /// cells whose lanes [`lanes`] accepts and stores its eight values (0..=255 each);
+    /// returns how many cells were written.
+    #[inline]
+    #[target_feature(enable = "avx2")]
+    fn groups<F: FnMut(__m256i, __m256i, (__m256i, __m256i)) -> __m256i>(
+        idx: &[u32],
+        wts: &[[u8; 2]],
+        out: &mut [u8],
+        limit: u32,
+        mut cell_values: F,
+    ) -> usize {
+        let mut done = 0;
+        for ((i8s, w8s), o8s) in idx.chunks_exact(8).zip(wts.chunks_exact(8)).zip(out.chunks_exact_mut(8)) {
+            let (Ok(i8s), Ok(w8s), Ok(o8s)) = (<&[u32; 8]>::try_from(i8s), <&[[u8; 2]; 8]>::try_from(w8s), <&mut [u8; 8]>::try_from(o8s))
+            else {
+                break;
+            };
+            let Some((v, mask)) = lanes(i8s, limit) else { break };
+            store8(cell_values(v, mask, weights(w8s)), o8s);
+            done += 8;
+        }
+        done
+    }
+
     /// Gathers the 32-bit words at byte offsets `offset` + `v` of `base` in the lanes of
     /// `mask` (0 elsewhere).
     ///
@@ -553,25 +578,16 @@ mod simd {
         if src.len() > i32::MAX as usize {
             return 0;
         }
-        let mut done = 0;
-        for ((i8s, w8s), o8s) in idx.chunks_exact(8).zip(wts.chunks_exact(8)).zip(out.chunks_exact_mut(8)) {
-            let (Ok(i8s), Ok(w8s), Ok(o8s)) = (<&[u32; 8]>::try_from(i8s), <&[[u8; 2]; 8]>::try_from(w8s), <&mut [u8; 8]>::try_from(o8s))
-            else {
-                break;
-            };
-            let Some((v, mask)) = lanes(i8s, limit) else { break };
+        groups(idx, wts, out, limit, |v, mask, (wx, wy)| {
             // SAFETY: the masked lanes' indices are at most `limit`, so their 4 bytes
             // from i and from i + cw lie inside `src`.
             let (top, bot) = unsafe { (gather(src, 0, v, mask), gather(src, cw, v, mask)) };
-            let (wx, wy) = weights(w8s);
-            store8(blend([byte::<0>(top), byte::<8>(top), byte::<0>(bot), byte::<8>(bot)], wx, wy), o8s);
-            done += 8;
-        }
-        done
+            blend([byte::<0>(top), byte::<8>(top), byte::<0>(bot), byte::<8>(bot)], wx, wy)
+        })
     }
 
-    /// [`super::rgb_cells_scalar`] with [`super::luma_u8`] on the leading groups of eight cells that can be
-    /// gathered; returns how many cells were written.
+    /// [`super::rgb_cells_scalar`] with [`super::luma_u8`] on the leading groups of
+    /// eight cells that can be gathered; returns how many cells were written.
     #[target_feature(enable = "avx2")]
     #[allow(unsafe_code)]
     pub(super) fn warp_luma_cells(raw: &[u8], cw: usize, idx: &[u32], wts: &[[u8; 2]], out: &mut [u8]) -> usize {
@@ -582,20 +598,13 @@ mod simd {
             return 0;
         }
         let k3 = _mm256_set1_epi32(3);
-        let mut done = 0;
-        for ((i8s, w8s), o8s) in idx.chunks_exact(8).zip(wts.chunks_exact(8)).zip(out.chunks_exact_mut(8)) {
-            let (Ok(i8s), Ok(w8s), Ok(o8s)) = (<&[u32; 8]>::try_from(i8s), <&[[u8; 2]; 8]>::try_from(w8s), <&mut [u8; 8]>::try_from(o8s))
-            else {
-                break;
-            };
-            let Some((v, mask)) = lanes(i8s, limit) else { break };
+        groups(idx, wts, out, limit, |v, mask, (wx, wy)| {
             let v3 = _mm256_mullo_epi32(v, k3);
             let row = 3 * cw;
             // SAFETY: the masked lanes' indices are at most `limit`, so the 4 bytes from
             // each of the four offsets lie inside `raw`.
             let (tl, tr, bl, br) =
                 unsafe { (gather(raw, 0, v3, mask), gather(raw, 3, v3, mask), gather(raw, row, v3, mask), gather(raw, row + 3, v3, mask)) };
-            let (wx, wy) = weights(w8s);
             let r = blend([byte::<0>(tl), byte::<0>(tr), byte::<0>(bl), byte::<0>(br)], wx, wy);
             let g = blend([byte::<8>(tl), byte::<8>(tr), byte::<8>(bl), byte::<8>(br)], wx, wy);
             let b = blend([byte::<16>(tl), byte::<16>(tr), byte::<16>(bl), byte::<16>(br)], wx, wy);
@@ -604,9 +613,7 @@ mod simd {
                 _mm256_add_epi32(_mm256_mullo_epi32(r, _mm256_set1_epi32(77)), _mm256_mullo_epi32(g, _mm256_set1_epi32(150))),
                 _mm256_add_epi32(_mm256_mullo_epi32(b, _mm256_set1_epi32(29)), _mm256_set1_epi32(128)),
             );
-            store8(_mm256_srli_epi32::<8>(y), o8s);
-            done += 8;
-        }
-        done
+            _mm256_srli_epi32::<8>(y)
+        })
     }
 }
