@@ -113,64 +113,35 @@ mod simd {
         _mm256_unpackhi_epi16, _mm256_unpacklo_epi16,
     };
 
-    /// Byte shuffles taking channel `c` of 16 interleaved pixels out of the 16-byte
-    /// block `k` (bytes 16 k .. 16 k + 16 of the 48): -1 (zero) where the block holds none.
-    const fn gather_mask(c: usize, k: usize) -> [i8; 16] {
-        let mut m = [-1i8; 16];
-        let mut p = 0;
-        while p < 16 {
-            let byte = 3 * p + c;
-            if byte / 16 == k {
-                m[p] = (byte % 16) as i8;
+    /// The byte shuffles between 16 interleaved RGB pixels (three 16-byte blocks) and
+    /// their three channels, for each channel c and block k: with `scatter` false, the
+    /// mask that takes channel c's bytes out of block k (pixel p from byte (3 p + c) % 16
+    /// of the block holding it); with `scatter` true, the mask that puts them back into
+    /// block k. -1 (zero) where the block holds none of the channel.
+    const fn shuffles(scatter: bool) -> [[[i8; 16]; 3]; 3] {
+        let mut m = [[[-1i8; 16]; 3]; 3];
+        let mut c = 0;
+        while c < 3 {
+            let mut p = 0;
+            while p < 16 {
+                let byte = 3 * p + c;
+                let k = byte / 16;
+                if scatter {
+                    m[c][k][byte % 16] = p as i8;
+                } else {
+                    m[c][k][p] = (byte % 16) as i8;
+                }
+                p += 1;
             }
-            p += 1;
+            c += 1;
         }
         m
     }
 
-    /// The inverse: the bytes of output block `k` that channel `c` (16 pixels) fills.
-    const fn scatter_mask(c: usize, k: usize) -> [i8; 16] {
-        let mut m = [-1i8; 16];
-        let mut p = 0;
-        while p < 16 {
-            let byte = 3 * p + c;
-            if byte / 16 == k {
-                m[byte % 16] = p as i8;
-            }
-            p += 1;
-        }
-        m
-    }
-
-    /// Per channel c, per input block k: [`gather_mask`] (c, k).
-    const GATHER: [[[i8; 16]; 3]; 3] = {
-        let mut g = [[[0i8; 16]; 3]; 3];
-        let mut c = 0;
-        while c < 3 {
-            let mut k = 0;
-            while k < 3 {
-                g[c][k] = gather_mask(c, k);
-                k += 1;
-            }
-            c += 1;
-        }
-        g
-    };
-
-    /// Per output block k, per channel c: [`scatter_mask`] (c, k).
-    const SCATTER: [[[i8; 16]; 3]; 3] = {
-        let mut g = [[[0i8; 16]; 3]; 3];
-        let mut c = 0;
-        while c < 3 {
-            let mut k = 0;
-            while k < 3 {
-                g[k][c] = scatter_mask(c, k);
-                k += 1;
-            }
-            c += 1;
-        }
-        g
-    };
+    /// Per channel c, per input block k: the de-interleave shuffle.
+    const GATHER: [[[i8; 16]; 3]; 3] = shuffles(false);
+    /// Per channel c, per output block k: the re-interleave shuffle.
+    const SCATTER: [[[i8; 16]; 3]; 3] = shuffles(true);
 
     /// A 16-byte shuffle mask in both 128-bit lanes.
     #[inline]
@@ -232,14 +203,14 @@ mod simd {
     #[allow(unsafe_code)]
     fn store_interleaved(planes: [__m256i; 3], out: &mut [u8; 96]) {
         // Each lane interleaves its 16 pixels (the low lane pixels 0-15, the high one 16-31).
-        for (k, block) in SCATTER.iter().enumerate() {
-            let part = |c: usize| _mm256_shuffle_epi8(planes[c], mask(&block[c]));
+        for (k, at) in [0usize, 16, 32].into_iter().enumerate() {
+            let part = |c: usize| _mm256_shuffle_epi8(planes[c], mask(&SCATTER[c][k]));
             let v = _mm256_or_si256(_mm256_or_si256(part(0), part(1)), part(2));
-            // SAFETY: bytes 16 k .. 16 k + 16 and 48 + 16 k .. 64 + 16 k (k < 3) lie
-            // inside the 96-byte array; the stores are unaligned.
+            // SAFETY: bytes at .. at + 16 and 48 + at .. 64 + at (at <= 32) lie inside the
+            // 96-byte array; the stores are unaligned.
             unsafe {
-                _mm_storeu_si128(out.as_mut_ptr().add(16 * k).cast::<__m128i>(), _mm256_castsi256_si128(v));
-                _mm_storeu_si128(out.as_mut_ptr().add(48 + 16 * k).cast::<__m128i>(), _mm256_extracti128_si256::<1>(v));
+                _mm_storeu_si128(out.as_mut_ptr().add(at).cast::<__m128i>(), _mm256_castsi256_si128(v));
+                _mm_storeu_si128(out.as_mut_ptr().add(48 + at).cast::<__m128i>(), _mm256_extracti128_si256::<1>(v));
             }
         }
     }
