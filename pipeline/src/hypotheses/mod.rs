@@ -32,10 +32,12 @@
 //! blob merged from two spears' toes in one view serves both).
 
 mod blobs;
+mod closing;
 mod evaluate;
 mod geometry;
 
-pub use blobs::{LineElement, components_8, extract_blobs, line_mask, threshold_and_close, toe_angle_px, toe_end_extension};
+pub use blobs::{components_8, extract_blobs, toe_angle_px, toe_end_extension};
+pub use closing::{LineElement, line_mask, threshold_and_close};
 pub use evaluate::refine_base;
 pub use geometry::{height_from_toe, intersect_lines, steiner_matrix, tls_line, toe_from_height, triangulate_tip};
 
