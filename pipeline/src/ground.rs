@@ -172,6 +172,9 @@ fn check_size(camera: &Camera, w: u32, h: u32) -> Result<(), GroundError> {
     Ok(())
 }
 
+/// The RGB8 warps' buffers, as [`GroundWarpMap::cell_chunks`] names them.
+const RGB: (&str, usize) = ("rgb warp buffers", 3);
+
 /// Marker of a grid cell the camera does not see.
 const OUTSIDE: u32 = u32::MAX;
 
@@ -287,25 +290,7 @@ impl GroundWarpMap {
     /// [`GroundError::BadRegion`] when `src` is smaller than the crop or `dst` is not the grid's size.
     pub fn warp_into(&self, src: &[u8], dst: &mut [u8]) -> Result<(), GroundError> {
         let cw = self.crop.2 as usize;
-        if src.len() < cw * self.crop.3 as usize || dst.len() != self.index.len() {
-            return Err(GroundError::BadRegion(format!(
-                "warp buffers: src {} (need {}), dst {} (need {})",
-                src.len(),
-                cw * self.crop.3 as usize,
-                dst.len(),
-                self.index.len()
-            )));
-        }
-        use rayon::prelude::*;
-        let gw = self.grid.width_px as usize;
-        let rows_per_chunk = 64;
-        dst.par_chunks_mut(gw * rows_per_chunk).enumerate().for_each(|(chunk, out)| {
-            let start = chunk * gw * rows_per_chunk;
-            let idx = &self.index[start..start + out.len()];
-            let wts = &self.weights[start..start + out.len()];
-            gather_cells(Source::Gray(src), cw, idx, wts, out);
-        });
-        Ok(())
+        self.cell_chunks(("warp buffers", 1), src.len(), dst, 64, |idx, wts, out| gather_cells(Source::Gray(src), cw, idx, wts, out))
     }
 
     /// Gathers with a caller-supplied sampler: `sample(i)` returns the value (0..=255) at
@@ -335,7 +320,7 @@ impl GroundWarpMap {
     /// [`GroundError::BadRegion`] when `raw` is smaller than the crop or `dst` is not the grid's size.
     pub fn warp_rgb_with<F: Fn([u8; 3]) -> u8 + Sync>(&self, raw: &[u8], colour: F, dst: &mut [u8]) -> Result<(), GroundError> {
         let cw = self.crop.2 as usize;
-        self.rgb_chunks(raw, dst, |idx, wts, out| rgb_cells_scalar(raw, cw, idx, wts, out, &colour))
+        self.cell_chunks(RGB, raw.len(), dst, 32, |idx, wts, out| rgb_cells_scalar(raw, cw, idx, wts, out, &colour))
     }
 
     /// [`GroundWarpMap::warp_rgb_with`] with [`luma_u8`], the same bytes: the flow's
@@ -345,25 +330,31 @@ impl GroundWarpMap {
     /// As [`GroundWarpMap::warp_rgb_with`].
     pub fn warp_luma(&self, raw: &[u8], dst: &mut [u8]) -> Result<(), GroundError> {
         let cw = self.crop.2 as usize;
-        self.rgb_chunks(raw, dst, |idx, wts, out| gather_cells(Source::Luma(raw), cw, idx, wts, out))
+        self.cell_chunks(RGB, raw.len(), dst, 32, |idx, wts, out| gather_cells(Source::Luma(raw), cw, idx, wts, out))
     }
 
-    /// Checks an RGB8 source of the crop's size and a destination of the grid's, then
-    /// runs `cells(index, weights, out)` on bands of 32 grid rows in parallel.
-    fn rgb_chunks<F: Fn(&[u32], &[[u8; 2]], &mut [u8]) + Sync>(&self, raw: &[u8], dst: &mut [u8], cells: F) -> Result<(), GroundError> {
+    /// Checks a source of `src_len` bytes against the crop's size (`kind`: the buffers'
+    /// name in the error, bytes a pixel) and a destination of the grid's, then runs
+    /// `cells(index, weights, out)` on bands of `rows_per_chunk` grid rows in parallel.
+    fn cell_chunks<F: Fn(&[u32], &[[u8; 2]], &mut [u8]) + Sync>(
+        &self,
+        kind: (&str, usize),
+        src_len: usize,
+        dst: &mut [u8],
+        rows_per_chunk: usize,
+        cells: F,
+    ) -> Result<(), GroundError> {
         use rayon::prelude::*;
-        let cw = self.crop.2 as usize;
-        if raw.len() < 3 * cw * self.crop.3 as usize || dst.len() != self.index.len() {
+        let (name, bytes_per_px) = kind;
+        let need = bytes_per_px * self.crop.2 as usize * self.crop.3 as usize;
+        if src_len < need || dst.len() != self.index.len() {
             return Err(GroundError::BadRegion(format!(
-                "rgb warp buffers: src {} (need {}), dst {} (need {})",
-                raw.len(),
-                3 * cw * self.crop.3 as usize,
+                "{name}: src {src_len} (need {need}), dst {} (need {})",
                 dst.len(),
                 self.index.len()
             )));
         }
         let gw = self.grid.width_px as usize;
-        let rows_per_chunk = 32;
         dst.par_chunks_mut(gw * rows_per_chunk).enumerate().for_each(|(chunk, out)| {
             let start = chunk * gw * rows_per_chunk;
             cells(&self.index[start..start + out.len()], &self.weights[start..start + out.len()], out);
