@@ -139,16 +139,22 @@ fn bench_resolution(c: &mut Criterion, width: u32, height: u32) {
     group.bench_function("blobs", |b| b.iter(|| black_box(extract_blobs(&closed, 1, &geo[1], &grid, &cfg.hypotheses).unwrap())));
     group.bench_function("hypotheses_3cam", |b| b.iter(|| black_box(find_hypotheses(&grounds, &geo, &grid, &cfg.hypotheses).unwrap())));
     group.bench_function("flow_lk", |b| b.iter(|| black_box(ground_motion(&fa, &fb, &flow_grid, [0.0, 0.0], &cfg.flow).unwrap())));
-    group.bench_function("timestep_3cam", |b| {
-        let mut p = Pipeline::new(&calib, cfg.clone()).unwrap();
-        let (ra, rb): (Vec<&RgbImage>, Vec<&RgbImage>) = (frame_a.iter().collect(), frame_b.iter().collect());
-        let mut k = 0u32;
-        b.iter(|| {
-            k += 1;
-            let imgs = if k.is_multiple_of(2) { &ra } else { &rb };
-            black_box(p.step(imgs, f64::from(k) / 30.0).unwrap());
+    // The timestep as configured by default, and with the toe-end walk's head cue on
+    // (stage 1 makes a second map per camera, stage 2 warps it).
+    let mut head_cfg = cfg.clone();
+    head_cfg.hypotheses.toe_end_head_threshold = 0.5;
+    for (name, config) in [("timestep_3cam", &cfg), ("timestep_3cam_head_cue", &head_cfg)] {
+        group.bench_function(name, |b| {
+            let mut p = Pipeline::new(&calib, config.clone()).unwrap();
+            let (ra, rb): (Vec<&RgbImage>, Vec<&RgbImage>) = (frame_a.iter().collect(), frame_b.iter().collect());
+            let mut k = 0u32;
+            b.iter(|| {
+                k += 1;
+                let imgs = if k.is_multiple_of(2) { &ra } else { &rb };
+                black_box(p.step(imgs, f64::from(k) / 30.0).unwrap());
+            });
         });
-    });
+    }
     group.finish();
 }
 

@@ -44,6 +44,12 @@ pub struct ProbabilityConfig {
     /// used (soil covers most of every view); this is the fallback reference colour
     /// when the median is degenerate (as green as the plant reference).
     pub soil_reference_rgb: [u8; 3],
+    /// A purple-tinted bract head's colour (sRGB) under the enclosure lights: it maps to
+    /// 1 on the head map (`ColourModel::fit_with_head`), which the toe-end walk reads
+    /// when `hypotheses.toe_end_head_threshold` is below 1. Measured on the rendered
+    /// heads of tinted spears (Cb above the soil's, Cr near it: on the plant axis they
+    /// sit with the soil).
+    pub head_reference_rgb: [u8; 3],
 }
 
 impl Default for ProbabilityConfig {
@@ -54,6 +60,7 @@ impl Default for ProbabilityConfig {
             pca_sample_stride_px: 8,
             plant_reference_rgb: [70, 140, 50],
             soil_reference_rgb: [110, 85, 60],
+            head_reference_rgb: [100, 80, 80],
         }
     }
 }
@@ -193,6 +200,12 @@ pub struct HypothesisConfig {
     pub toe_end_threshold: f64,
     /// Half width (m) of the corridor about the toe's line that the hysteresis samples.
     pub toe_end_halfwidth_m: f64,
+    /// The toe-end walk's second cue: a step is on too when the head map
+    /// (`probability.head_reference_rgb`) is at least this in [0, 1] within the
+    /// corridor. A strongly tinted head is darker and bluer than the stem and scores 0
+    /// on the probability map, so the walk on it alone stops below the head. At 1, off
+    /// (and the pipeline makes no head maps).
+    pub toe_end_head_threshold: f64,
     /// Longest run (m) below `toe_end_threshold` that the hysteresis bridges.
     pub toe_end_max_gap_m: f64,
     /// Longest extension (m) of a toe by the hysteresis.
@@ -205,6 +218,15 @@ pub struct HypothesisConfig {
     /// detections its track never gathers `min_track_length` associations. The track's
     /// height comes from its other detections; a track without any is not decided.
     pub accept_position_only: bool,
+}
+
+impl HypothesisConfig {
+    /// Whether the toe-end walk reads head maps (`toe_end_head_threshold` below 1): the
+    /// pipeline makes them only then.
+    #[must_use]
+    pub fn uses_head_map(&self) -> bool {
+        self.toe_end_head_threshold < 1.0
+    }
 }
 
 impl Default for HypothesisConfig {
@@ -239,6 +261,7 @@ impl Default for HypothesisConfig {
             base_refine_iterations: 4,
             base_refine_min_px: 60,
             toe_end_threshold: 0.05,
+            toe_end_head_threshold: 1.0,
             toe_end_halfwidth_m: 0.003,
             toe_end_max_gap_m: 0.003,
             toe_end_max_m: 0.15,
@@ -406,7 +429,7 @@ impl PipelineConfig {
         use Bound::{AboveTo, Closed};
         let (p, g, h, f, t, d) = (&self.probability, &self.ground, &self.hypotheses, &self.flow, &self.tracking, &self.decision);
         let n = |v: usize| v as f64;
-        let checks: [(&str, f64, Bound); 50] = [
+        let checks: [(&str, f64, Bound); 51] = [
             ("probability.gamma", p.gamma, AboveTo(0.0, 10.0)),
             ("probability.principal_axis", n(p.principal_axis), Closed(0.0, 2.0)),
             ("probability.pca_sample_stride_px", n(p.pca_sample_stride_px), Closed(1.0, 256.0)),
@@ -441,6 +464,7 @@ impl PipelineConfig {
             ("hypotheses.base_refine_iterations", n(h.base_refine_iterations), Closed(0.0, 100.0)),
             ("hypotheses.base_refine_min_px", n(h.base_refine_min_px), Closed(0.0, 1e6)),
             ("hypotheses.toe_end_threshold", h.toe_end_threshold, Closed(0.0, 1.0)),
+            ("hypotheses.toe_end_head_threshold", h.toe_end_head_threshold, Closed(0.0, 1.0)),
             ("hypotheses.toe_end_halfwidth_m", h.toe_end_halfwidth_m, Closed(0.0, 0.05)),
             ("hypotheses.toe_end_max_gap_m", h.toe_end_max_gap_m, Closed(0.0, 0.05)),
             ("hypotheses.toe_end_max_m", h.toe_end_max_m, Closed(0.0, 1.0)),

@@ -19,7 +19,7 @@ use crate::config::PipelineConfig;
 use crate::decision::{HarvestTarget, decide};
 use crate::flow::{FlowError, FlowState, GroundMotion, ground_motion};
 use crate::ground::{GroundError, GroundGrid, GroundWarpMap};
-use crate::hypotheses::{CameraGeometry, HypothesisError, HypothesisOutput, find_hypotheses};
+use crate::hypotheses::{CameraGeometry, HypothesisError, HypothesisOutput, find_hypotheses_with_heads};
 use crate::odometry::{Odometry, OdometryError};
 use crate::probability::{ColourModel, ProbabilityError};
 pub use crate::track_report::TrackReport;
@@ -141,6 +141,9 @@ pub struct StepOutput {
     pub timings: StageTimings,
     /// Per-camera probability ground images (grid size).
     pub ground: Vec<GrayImage>,
+    /// Per-camera head-map ground images (grid size) when the toe-end walk reads them
+    /// (`hypotheses.toe_end_head_threshold` below 1), else empty.
+    pub head_ground: Vec<GrayImage>,
     /// Colour models fitted this step (per camera).
     pub colour_models: Vec<ColourModel>,
 }
@@ -153,8 +156,10 @@ pub struct Pipeline {
     config: PipelineConfig,
     grid: GroundGrid,
     warp: Vec<GroundWarpMap>,
-    /// Reused per-camera probability buffers (crop size).
-    buffers: Vec<std::sync::Mutex<Vec<u8>>>,
+    /// Make head maps even when the configuration's walk does not read them.
+    head_maps_always: bool,
+    /// Reused per-camera probability and head-map buffers (crop size).
+    buffers: Vec<std::sync::Mutex<(Vec<u8>, Vec<u8>)>>,
     flow_grid: GroundGrid,
     flow_warp: Vec<GroundWarpMap>,
     tracker: Tracker,
@@ -170,10 +175,19 @@ fn ms(since: Instant) -> f64 {
     since.elapsed().as_secs_f64() * 1e3
 }
 
-/// Stage 2's output: the per-camera probability ground images, the mean luminance on the
-/// flow grid, and stage 1's colour models passed through.
+/// Stage 1's output for one camera: the colour model and the maps of the crop pixels the
+/// ground warp samples (probability; head map, empty when not made).
+struct CameraMaps1 {
+    model: ColourModel,
+    probability: Vec<u8>,
+    head: Vec<u8>,
+}
+
+/// Stage 2's output: the per-camera probability (and head-map) ground images, the mean
+/// luminance on the flow grid, and stage 1's colour models passed through.
 struct GroundImages {
     ground: Vec<GrayImage>,
+    head_ground: Vec<GrayImage>,
     flow_img: Vec<u8>,
     models: Vec<ColourModel>,
 }
@@ -217,13 +231,14 @@ impl Pipeline {
         let g = &config.ground;
         let flow_grid = GroundGrid::from_bounds(g.x_min_m, g.x_max_m, g.y_min_m, g.y_max_m, config.flow.m_per_px)?;
         let CameraMaps { warp, flow_warp, geometry } = CameraMaps::new(calibration, &grid, &flow_grid)?;
-        let buffers = (0..3).map(|_| std::sync::Mutex::new(Vec::new())).collect();
+        let buffers = (0..3).map(|_| std::sync::Mutex::new((Vec::new(), Vec::new()))).collect();
         Ok(Self {
             cameras: calibration.cameras.clone(),
             geometry,
             config,
             grid,
             warp,
+            head_maps_always: false,
             buffers,
             flow_grid,
             flow_warp,
@@ -325,7 +340,7 @@ impl Pipeline {
         // Stage 2: ground projection of the maps (precomputed bilinear gathers) and of the
         // luminance for the flow.
         let t = Instant::now();
-        let GroundImages { ground, flow_img, models } = self.ground_images(images, stage1)?;
+        let GroundImages { ground, head_ground, flow_img, models } = self.ground_images(images, stage1)?;
         timings.ground_projection_ms = ms(t);
 
         // Stage 3 and 4a are independent: run them side by side.
@@ -333,7 +348,7 @@ impl Pipeline {
         // The flow's guess of U_k: the encoder's along x when there is a reading, else
         // the previous step's.
         let guess_m = odometry.map_or(self.last_motion_m, |o| [o.ground_displacement_m(), self.last_motion_m[1]]);
-        let ((hyp, hyp_ms), (motion, flow_ms)) = self.hypotheses_and_motion(&ground, &flow_img, guess_m);
+        let ((hyp, hyp_ms), (motion, flow_ms)) = self.hypotheses_and_motion(&ground, &head_ground, &flow_img, guess_m);
         let hyp = hyp?;
         let motion = motion?;
         let motion = match &odometry {
@@ -357,7 +372,27 @@ impl Pipeline {
         self.frame += 1;
         let tracks = self.tracker.tracks.iter().map(TrackReport::of).collect();
         timings.total_ms = ms(t_all);
-        Ok(StepOutput { frame, t_s, hypotheses: hyp, motion, tracks, new_targets, associations, timings, ground, colour_models: models })
+        Ok(StepOutput {
+            frame,
+            t_s,
+            hypotheses: hyp,
+            motion,
+            tracks,
+            new_targets,
+            associations,
+            timings,
+            ground,
+            head_ground,
+            colour_models: models,
+        })
+    }
+
+    /// Makes the head maps ([`StepOutput::head_ground`]) at every step even when the
+    /// configuration's toe-end walk does not read them, so that steps kept as
+    /// [`GroundStep`]s can be replayed with `hypotheses.toe_end_head_threshold` on. The
+    /// step's hypotheses are unchanged by it.
+    pub fn set_head_maps_always(&mut self, on: bool) {
+        self.head_maps_always = on;
     }
 
     /// Each camera's ground foot point and height, as stage 3 uses them (they follow
@@ -397,67 +432,97 @@ impl Pipeline {
     }
 
     /// Stage 1 per camera (in parallel): the colour model fitted on the ROI crop and the
-    /// probability map of the crop pixels the warp samples, in the camera's reused buffer.
-    fn probability_maps(&self, images: &[&RgbImage]) -> Result<Vec<(ColourModel, Vec<u8>)>, PipelineError> {
+    /// probability map of the crop pixels the warp samples, in the camera's reused buffer;
+    /// the head map too when the toe-end walk reads it (an image whose head reference does
+    /// not stand apart from its soil gets a zero head map).
+    fn probability_maps(&self, images: &[&RgbImage]) -> Result<Vec<CameraMaps1>, PipelineError> {
         let pcfg = &self.config.probability;
+        let with_head = self.head_maps_always || self.config.hypotheses.uses_head_map();
         (0..3)
             .into_par_iter()
             .map(|i| {
                 let wm = &self.warp[i];
                 let err = |cause| PipelineError::Probability { camera: self.cameras[i].name.clone(), cause };
-                let model = ColourModel::fit(images[i], wm.crop, pcfg).map_err(err)?;
-                let mut buf = std::mem::take(&mut *self.buffers[i].lock().map_err(|_| PipelineError::Poisoned)?);
-                buf.resize(wm.crop.2 as usize * wm.crop.3 as usize, 0);
+                let (model, head_model) = if with_head {
+                    ColourModel::fit_with_head(images[i], wm.crop, pcfg).map_err(err)?
+                } else {
+                    (ColourModel::fit(images[i], wm.crop, pcfg).map_err(err)?, None)
+                };
+                let (mut buf, mut head) = std::mem::take(&mut *self.buffers[i].lock().map_err(|_| PipelineError::Poisoned)?);
+                let n = wm.crop.2 as usize * wm.crop.3 as usize;
+                buf.resize(n, 0);
                 model.map_crop_spans(images[i], wm.crop, &wm.row_spans, &mut buf).map_err(err)?;
-                Ok((model, buf))
+                head.clear();
+                if with_head {
+                    head.resize(n, 0);
+                    if let Some(hm) = &head_model {
+                        hm.map_crop_spans(images[i], wm.crop, &wm.row_spans, &mut head).map_err(err)?;
+                    }
+                }
+                Ok(CameraMaps1 { model, probability: buf, head })
             })
             .collect::<Result<Vec<_>, PipelineError>>()
     }
 
-    /// Stage 2: each camera's probability map warped onto the ground grid and the mean of
-    /// the three cameras' luminance on the flow grid; the colour models are passed
-    /// through and the probability buffers go back to their slots for the next step.
-    fn ground_images(&self, images: &[&RgbImage], stage1: Vec<(ColourModel, Vec<u8>)>) -> Result<GroundImages, PipelineError> {
+    /// Stage 2: each camera's probability map (and head map) warped onto the ground grid
+    /// and the mean of the three cameras' luminance on the flow grid; the colour models
+    /// are passed through and the buffers go back to their slots for the next step.
+    fn ground_images(&self, images: &[&RgbImage], stage1: Vec<CameraMaps1>) -> Result<GroundImages, PipelineError> {
         let (gw, gh) = (self.grid.width_px, self.grid.height_px);
         let fsize = self.flow_grid.width_px as usize * self.flow_grid.height_px as usize;
-        let stage2: Vec<(GrayImage, Vec<u8>)> = (0..3)
+        let stage2: Vec<(GrayImage, Option<GrayImage>, Vec<u8>)> = (0..3)
             .into_par_iter()
             .map(|i| {
                 let mut g = GrayImage::new(gw, gh);
-                self.warp[i].warp_into(&stage1[i].1, &mut g)?;
+                self.warp[i].warp_into(&stage1[i].probability, &mut g)?;
+                let head = if stage1[i].head.is_empty() {
+                    None
+                } else {
+                    let mut h = GrayImage::new(gw, gh);
+                    self.warp[i].warp_into(&stage1[i].head, &mut h)?;
+                    Some(h)
+                };
                 let mut f = vec![0u8; fsize];
                 self.flow_warp[i].warp_luma(images[i].as_raw(), &mut f)?;
-                Ok((g, f))
+                Ok((g, head, f))
             })
             .collect::<Result<Vec<_>, GroundError>>()?;
         let mut models = Vec::with_capacity(3);
-        for (i, (m, buf)) in stage1.into_iter().enumerate() {
-            models.push(m);
+        for (i, m) in stage1.into_iter().enumerate() {
+            models.push(m.model);
             if let Ok(mut slot) = self.buffers[i].lock() {
-                *slot = buf;
+                *slot = (m.probability, m.head);
             }
         }
         let mut ground = Vec::with_capacity(3);
+        let mut head_ground = Vec::new();
         let mut flow_img = vec![0u16; fsize];
-        for (g, f) in stage2 {
+        for (g, h, f) in stage2 {
             ground.push(g);
+            head_ground.extend(h);
             for (a, b) in flow_img.iter_mut().zip(&f) {
                 *a += u16::from(*b);
             }
         }
         let flow_img: Vec<u8> = flow_img.iter().map(|v| (v / 3) as u8).collect();
-        Ok(GroundImages { ground, flow_img, models })
+        Ok(GroundImages { ground, head_ground, flow_img, models })
     }
 
     /// Stages 3 and 4a side by side: the hypotheses of the ground images and U_k from the
     /// previous step's flow image to this one's, seeded with `guess_m` (unmeasured at the
     /// first step), each with its wall time (ms).
-    fn hypotheses_and_motion(&self, ground: &[GrayImage], flow_img: &[u8], guess_m: [f64; 2]) -> (TimedHypotheses, TimedMotion) {
+    fn hypotheses_and_motion(
+        &self,
+        ground: &[GrayImage],
+        heads: &[GrayImage],
+        flow_img: &[u8],
+        guess_m: [f64; 2],
+    ) -> (TimedHypotheses, TimedMotion) {
         let flow_cfg = &self.config.flow;
         rayon::join(
             || {
                 let t = Instant::now();
-                (find_hypotheses(ground, &self.geometry, &self.grid, &self.config.hypotheses), ms(t))
+                (find_hypotheses_with_heads(ground, heads, &self.geometry, &self.grid, &self.config.hypotheses), ms(t))
             },
             || {
                 let t = Instant::now();
@@ -512,6 +577,9 @@ pub struct GroundStep {
     pub t_s: f64,
     /// Per-camera probability ground images (the grid's size).
     pub ground: Vec<GrayImage>,
+    /// Per-camera head-map ground images ([`StepOutput::head_ground`]); empty when the
+    /// run made none.
+    pub head_ground: Vec<GrayImage>,
     /// U_k from the previous step to this one.
     pub motion: GroundMotion,
     /// Each camera's ground foot point and height at this step.
@@ -571,7 +639,14 @@ impl GroundReplay {
         }
         let mut timings = StageTimings::default();
         let t = Instant::now();
-        let hyp = find_hypotheses(&input.ground, &input.geometry, &self.grid, &self.config.hypotheses)?;
+        if self.config.hypotheses.uses_head_map() && input.head_ground.is_empty() {
+            return Err(PipelineError::Hypotheses(HypothesisError::BadInput(format!(
+                "hypotheses.toe_end_head_threshold {} reads head maps, and the step at t = {t_s} s was kept without them \
+                 (the run's own configuration had the walk on the probability alone)",
+                self.config.hypotheses.toe_end_head_threshold
+            ))));
+        }
+        let hyp = find_hypotheses_with_heads(&input.ground, &input.head_ground, &input.geometry, &self.grid, &self.config.hypotheses)?;
         timings.hypotheses_ms = ms(t);
         let (associations, new_targets) =
             track_and_decide(&mut self.tracker, &hyp, &input.motion, &self.grid, &self.config, (self.frame, t_s), &mut timings)?;
@@ -589,6 +664,7 @@ impl GroundReplay {
             associations,
             timings,
             ground: input.ground.clone(),
+            head_ground: input.head_ground.clone(),
             colour_models: Vec::new(),
         })
     }

@@ -335,16 +335,19 @@ pub struct ColourModel {
     lut: [[i32; 256]; 3],
 }
 
-/// Fixed-point scale of the lookup tables.
-const LUT_SHIFT: i32 = 8;
+/// The strided colour sample of an image crop and its principal axes (unoriented), from
+/// which [`ColourModel`]s of any axis are built.
+struct ColourSample {
+    /// Gamma-corrected (Y, Cb, Cr) of the sampled pixels.
+    colours: Vec<Vector3<f64>>,
+    /// The gamma table over 8-bit values.
+    gamma_lut: Vec<f64>,
+    gamma: f64,
+    pca: ColourPca,
+}
 
-impl ColourModel {
-    /// Fits the model on a strided sample of `img` restricted to `crop` (x, y, w, h).
-    ///
-    /// # Errors
-    /// [`ProbabilityError::Empty`], [`ProbabilityError::BadConfig`],
-    /// [`ProbabilityError::DegenerateAxis`].
-    pub fn fit(img: &RgbImage, crop: (u32, u32, u32, u32), cfg: &ProbabilityConfig) -> Result<Self, ProbabilityError> {
+impl ColourSample {
+    fn of(img: &RgbImage, crop: (u32, u32, u32, u32), cfg: &ProbabilityConfig) -> Result<Self, ProbabilityError> {
         if !(cfg.gamma.is_finite() && cfg.gamma > 0.0) || cfg.principal_axis > 2 || cfg.pca_sample_stride_px == 0 {
             return Err(ProbabilityError::BadConfig(format!(
                 "gamma {} (> 0), principal_axis {} (0..=2), pca_sample_stride_px {} (>= 1)",
@@ -385,21 +388,29 @@ impl ColourModel {
         if axes.iter().flatten().chain(variances.iter()).any(|v| !v.is_finite()) {
             return Err(ProbabilityError::DegenerateAxis { axis: cfg.principal_axis, difference: 0.0 });
         }
-        let mut axis = Vector3::from(axes[cfg.principal_axis]);
-        let mut proj: Vec<f64> = colours.iter().map(|c| axis.dot(c)).collect();
+        let samples = colours.len();
+        Ok(Self { colours, gamma_lut: g, gamma: cfg.gamma, pca: ColourPca { mean: [mean.x, mean.y, mean.z], axes, variances, samples } })
+    }
+
+    /// The map of principal axis `index`: the sample's median colour at 0 (or, when that
+    /// is as far along the axis as the reference, `fallback_rgb`), `reference_rgb` at 1.
+    fn model(&self, index: usize, reference_rgb: [u8; 3], fallback_rgb: Option<[u8; 3]>) -> Result<ColourModel, ProbabilityError> {
+        let mut axis = Vector3::from(self.pca.axes[index]);
+        let mut proj: Vec<f64> = self.colours.iter().map(|c| axis.dot(c)).collect();
         let mid = proj.len() / 2;
         proj.select_nth_unstable_by(mid, f64::total_cmp);
         let mut zero = proj[mid];
-        let plant = gamma_ycbcr(cfg.plant_reference_rgb, cfg.gamma);
-        let mut one = axis.dot(&plant);
+        let mut one = axis.dot(&gamma_ycbcr(reference_rgb, self.gamma));
         // A median as green as the plant reference (a view full of plants): use the soil reference.
-        if (one - zero).abs() < 1e-3 {
-            zero = axis.dot(&gamma_ycbcr(cfg.soil_reference_rgb, cfg.gamma));
+        if let Some(soil) = fallback_rgb
+            && (one - zero).abs() < 1e-3
+        {
+            zero = axis.dot(&gamma_ycbcr(soil, self.gamma));
         }
         if (one - zero).abs() < 1e-3 {
-            return Err(ProbabilityError::DegenerateAxis { axis: cfg.principal_axis, difference: (one - zero).abs() });
+            return Err(ProbabilityError::DegenerateAxis { axis: index, difference: (one - zero).abs() });
         }
-        // Orient the sign so that plants score high.
+        // Orient the sign so that the reference scores high.
         if one < zero {
             axis = -axis;
             one = -one;
@@ -409,16 +420,52 @@ impl ColourModel {
         let mut lut = [[0i32; 256]; 3];
         for (ch, table) in lut.iter_mut().enumerate() {
             for (v, entry) in table.iter_mut().enumerate() {
-                let mut val = axis[ch] * g[v] * scale;
+                let mut val = axis[ch] * self.gamma_lut[v] * scale;
                 if ch == 0 {
                     val -= zero * scale;
                 }
                 *entry = val.round() as i32;
             }
         }
-        let mut pca = ColourPca { mean: [mean.x, mean.y, mean.z], axes, variances, samples: colours.len() };
-        pca.axes[cfg.principal_axis] = [axis.x, axis.y, axis.z];
-        Ok(Self { pca, axis: [axis.x, axis.y, axis.z], zero_level: zero, one_level: one, lut })
+        let mut pca = self.pca.clone();
+        pca.axes[index] = [axis.x, axis.y, axis.z];
+        Ok(ColourModel { pca, axis: [axis.x, axis.y, axis.z], zero_level: zero, one_level: one, lut })
+    }
+}
+
+/// Fixed-point scale of the lookup tables.
+const LUT_SHIFT: i32 = 8;
+
+impl ColourModel {
+    /// Fits the model on a strided sample of `img` restricted to `crop` (x, y, w, h).
+    ///
+    /// # Errors
+    /// [`ProbabilityError::Empty`], [`ProbabilityError::BadConfig`],
+    /// [`ProbabilityError::DegenerateAxis`].
+    pub fn fit(img: &RgbImage, crop: (u32, u32, u32, u32), cfg: &ProbabilityConfig) -> Result<Self, ProbabilityError> {
+        let sample = ColourSample::of(img, crop, cfg)?;
+        sample.model(cfg.principal_axis, cfg.plant_reference_rgb, Some(cfg.soil_reference_rgb))
+    }
+
+    /// [`ColourModel::fit`] and, from the same sample, the bract-head model: the map of
+    /// the remaining principal axis (the third when the plant map is the second),
+    /// oriented and scaled so that the image's median colour maps to 0 and
+    /// `head_reference_rgb` to 1. A purple-tinted head sits near the soil on the plant
+    /// axis (its probability is 0) and apart from it on this one; the toe-end walk reads
+    /// it (`HypothesisConfig::toe_end_head_threshold`). `None` for the head when the
+    /// reference does not stand apart from the median on that axis.
+    ///
+    /// # Errors
+    /// As [`ColourModel::fit`].
+    pub fn fit_with_head(
+        img: &RgbImage,
+        crop: (u32, u32, u32, u32),
+        cfg: &ProbabilityConfig,
+    ) -> Result<(Self, Option<Self>), ProbabilityError> {
+        let sample = ColourSample::of(img, crop, cfg)?;
+        let model = sample.model(cfg.principal_axis, cfg.plant_reference_rgb, Some(cfg.soil_reference_rgb))?;
+        let head_axis = if cfg.principal_axis == 2 { 1 } else { 2 };
+        Ok((model, sample.model(head_axis, cfg.head_reference_rgb, None).ok()))
     }
 
     /// Probability (0..=255) of one sRGB pixel.

@@ -7,7 +7,9 @@ use nalgebra::Vector2;
 use pipeline::Calibration;
 use pipeline::config::{GroundConfig, HypothesisConfig};
 use pipeline::ground::GroundGrid;
-use pipeline::hypotheses::{CameraGeometry, find_hypotheses, height_from_toe, intersect_lines, steiner_matrix, toe_from_height};
+use pipeline::hypotheses::{
+    CameraGeometry, find_hypotheses, find_hypotheses_with_heads, height_from_toe, intersect_lines, steiner_matrix, toe_from_height,
+};
 
 /// Draws the ideal toe of a vertical segment (base, height) seen from `cam`: a strip of
 /// `width_m` from the base along the direction away from the camera foot.
@@ -285,4 +287,54 @@ fn the_toe_end_hysteresis_follows_a_dim_head_to_the_tip() {
     // A 20 mm gap in height (about 30 mm of toe) before the head: not bridged.
     let gapped = height(&draw(0.20), &on);
     assert!((gapped - 0.18).abs() < 0.003, "{gapped}");
+}
+
+/// A strongly tinted head scores 0 on the probability map and high on the head map: the
+/// walk on the probability alone ends the toe at the stem's image (0.18 m), with the head
+/// cue it follows the head map to the tip's image (0.24 m); a head-map strip beyond a gap
+/// wider than `toe_end_max_gap_m` is not followed, and head maps are not read with the cue
+/// off.
+#[test]
+fn the_toe_end_walk_follows_a_head_seen_on_the_head_map_only() {
+    let calib = Calibration::nominal(2048, 1536).unwrap();
+    let cams: Vec<CameraGeometry> = calib.cameras.iter().map(|c| CameraGeometry { foot_m: c.foot_m(), height_m: c.centre_m().z }).collect();
+    let grid = GroundGrid::new(&GroundConfig::default()).unwrap();
+    let base = Vector2::new(0.52, -0.04);
+    let maps = |head_from_m: f64| -> (Vec<GrayImage>, Vec<GrayImage>) {
+        cams.iter()
+            .map(|cam| {
+                let mut prob = GrayImage::new(grid.width_px, grid.height_px);
+                draw_toe_part(&mut prob, &grid, cam, base, (0.0, 0.18), 0.012, 255);
+                let mut head = GrayImage::new(grid.width_px, grid.height_px);
+                draw_toe_part(&mut head, &grid, cam, base, (head_from_m, 0.24), 0.008, 200);
+                (prob, head)
+            })
+            .unzip()
+    };
+    let height = |ground: &[GrayImage], heads: &[GrayImage], cfg: &HypothesisConfig| {
+        let out = find_hypotheses_with_heads(ground, heads, &cams, &grid, cfg).unwrap();
+        let h: Vec<_> = out.accepted().collect();
+        assert_eq!(h.len(), 1, "{:?}", out.hypotheses.iter().map(|h| h.rejection).collect::<Vec<_>>());
+        assert!((h[0].mean_m - base).norm() < 1e-3);
+        h[0].height_m
+    };
+    let (prob, head) = maps(0.18);
+    let on = HypothesisConfig { toe_end_head_threshold: 0.5, ..HypothesisConfig::default() };
+    let off = HypothesisConfig { toe_end_head_threshold: 1.0, ..on.clone() };
+    let stem = height(&prob, &[], &on);
+    assert!((stem - 0.18).abs() < 0.003, "no head maps: {stem}");
+    let ignored = height(&prob, &head, &off);
+    assert!((ignored - 0.18).abs() < 0.003, "cue off: {ignored}");
+    let followed = height(&prob, &head, &on);
+    assert!((followed - 0.24).abs() < 0.003, "{followed}");
+    // The head map below the threshold (200 < 0.8 x 255) is not on.
+    let high = HypothesisConfig { toe_end_head_threshold: 0.8, ..on.clone() };
+    assert!((height(&prob, &head, &high) - 0.18).abs() < 0.003);
+    // A 20 mm gap in height before the head: not bridged.
+    let (prob, head) = maps(0.20);
+    let gapped = height(&prob, &head, &on);
+    assert!((gapped - 0.18).abs() < 0.003, "{gapped}");
+    // Head images of the wrong count are refused.
+    let e = find_hypotheses_with_heads(&prob, &head[..2], &cams, &grid, &on).unwrap_err();
+    assert!(e.to_string().contains("2 head images"), "{e}");
 }

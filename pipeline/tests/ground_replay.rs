@@ -19,7 +19,13 @@ fn run(calib: &Calibration, config: &PipelineConfig) -> Vec<(StepOutput, GroundS
             let imgs: Vec<_> = calib.cameras.iter().map(|c| render(c, rig_x, &spears)).collect();
             let refs: Vec<_> = imgs.iter().collect();
             let out = p.step(&refs, f64::from(f) / 30.0).unwrap();
-            let kept = GroundStep { t_s: out.t_s, ground: out.ground.clone(), motion: out.motion, geometry: p.geometry().to_vec() };
+            let kept = GroundStep {
+                t_s: out.t_s,
+                ground: out.ground.clone(),
+                head_ground: out.head_ground.clone(),
+                motion: out.motion,
+                geometry: p.geometry().to_vec(),
+            };
             (out, kept)
         })
         .collect()
@@ -70,4 +76,22 @@ fn replay_refuses_a_step_not_after_the_last_and_the_wrong_images() {
     short.ground.pop();
     let err = replay.step(&short).unwrap_err().to_string();
     assert!(err.contains("2 images"), "{err}");
+}
+
+#[test]
+fn replay_with_the_head_cue_refuses_steps_kept_without_head_maps() {
+    let calib = Calibration::nominal(800, 600).unwrap();
+    let steps = run(&calib, &PipelineConfig::default());
+    assert!(steps[0].1.head_ground.is_empty(), "the default walk reads no head maps, so none are made");
+    let mut head = PipelineConfig::default();
+    head.hypotheses.toe_end_head_threshold = 0.5;
+    let err = GroundReplay::new(head.clone()).unwrap().step(&steps[0].1).unwrap_err().to_string();
+    assert!(err.contains("toe_end_head_threshold") && err.contains("without them"), "{err}");
+    // With the cue on, the pipeline makes them and the replay repeats it.
+    let with = run(&calib, &head);
+    assert_eq!(with[0].1.head_ground.len(), 3);
+    let mut replay = GroundReplay::new(head).unwrap();
+    for (out, kept) in &with {
+        assert_eq!(decided(&replay.step(kept).unwrap()), decided(out), "frame {}", out.frame);
+    }
 }

@@ -225,7 +225,13 @@ impl Run {
             None => self.pipeline.step(images, t_s).unwrap(),
             Some(o) => self.pipeline.step_with_odometry(images, t_s, Some(o)).unwrap(),
         };
-        let kept = GroundStep { t_s, ground: out.ground.clone(), motion: out.motion, geometry: self.pipeline.geometry().to_vec() };
+        let kept = GroundStep {
+            t_s,
+            ground: out.ground.clone(),
+            head_ground: out.head_ground.clone(),
+            motion: out.motion,
+            geometry: self.pipeline.geometry().to_vec(),
+        };
         self.record.replay_matches &= decided(&self.replay.step(&kept).unwrap()) == decided(&out);
         if self.last_frame.is_some() {
             self.record.steps.push(Step { travel_m, odometry, motion: out.motion });

@@ -217,3 +217,56 @@ fn bad_config_and_empty_images_are_errors() {
         assert_eq!(m.map.dimensions(), (50, 50));
     }
 }
+
+/// The head map of `fit_with_head`: the third principal axis written out independently
+/// (as [`raw_axis_needs_flip`] does for the plant axis), with the median at 0 and the head
+/// reference at 1; on a scene of soil, green stripes and purple-grey heads, the heads score
+/// near 1, the soil near 0 and the stems low, and the plant model is `fit`'s.
+#[test]
+fn the_head_map_separates_tinted_heads_from_soil_and_stems() {
+    let cfg = ProbabilityConfig::default();
+    let mut img = scene();
+    let head = cfg.head_reference_rgb;
+    for (x0, y0) in [(40u32, 10u32), (150, 40), (250, 100)] {
+        for y in y0..y0 + 20 {
+            for x in x0..x0 + 10 {
+                img.put_pixel(x, y, Rgb(head));
+            }
+        }
+    }
+    let crop = (0, 0, img.width(), img.height());
+    let (plant, head_model) = ColourModel::fit_with_head(&img, crop, &cfg).unwrap();
+    let head_model = head_model.expect("the head reference stands apart from the soil");
+    // The plant model is fit's, table for table.
+    let alone = ColourModel::fit(&img, crop, &cfg).unwrap();
+    let map_of = |m: &ColourModel| {
+        let mut out = image::GrayImage::new(img.width(), img.height());
+        m.map_crop(&img, crop, &mut out).unwrap();
+        out
+    };
+    assert_eq!(map_of(&plant), map_of(&alone));
+    // The third axis, from the stage's definition.
+    let third = ProbabilityConfig { principal_axis: 2, plant_reference_rgb: head, ..cfg.clone() };
+    let (axis, _) = raw_axis_needs_flip(&img, &third);
+    let got = Vector3::from(head_model.axis);
+    assert!((got.dot(&axis).abs() - 1.0).abs() < 1e-9, "{got:?} against {axis:?}");
+    let score = |rgb: [u8; 3]| head_model.probability(rgb, cfg.gamma);
+    assert!((score(head) - 1.0).abs() < 1e-9);
+    assert!(score([70, 140, 50]) < 0.2, "a green stem is not a head: {}", score([70, 140, 50]));
+    // Soil: median at 0, its bulk well below the walk's threshold.
+    let mut soil: Vec<f64> = (0..img.height())
+        .step_by(3)
+        .flat_map(|y| (0..img.width()).step_by(3).map(move |x| (x, y)))
+        .map(|(x, y)| soil_rgb(f64::from(x) * 0.001, f64::from(y) * 0.001))
+        .map(score)
+        .collect();
+    soil.sort_by(f64::total_cmp);
+    let q95 = soil[soil.len() * 95 / 100];
+    assert!(soil[soil.len() / 2] < 0.05 && q95 < 0.4, "soil median {} 95 % {q95}", soil[soil.len() / 2]);
+    // The lookup tables follow the float model to within a level.
+    let map = map_of(&head_model);
+    for (x, y) in [(45u32, 15u32), (155, 45), (5, 5), (45, 60)] {
+        let want = (score(img.get_pixel(x, y).0) * 255.0).round();
+        assert!((f64::from(map.get_pixel(x, y).0[0]) - want).abs() <= 1.0, "({x}, {y})");
+    }
+}

@@ -40,6 +40,8 @@ fn a_replay_repeats_its_run_and_with_other_thresholds_gives_that_runs_targets() 
     other.pipeline.decision.max_height_m = 0.23;
     other.pipeline.hypotheses.max_shared_blobs = 2;
     other.pipeline.hypotheses.toe_end_threshold = 1.0;
+    // The run's own walk does not read head maps; its kept steps carry them.
+    other.pipeline.hypotheses.toe_end_head_threshold = 0.5;
     let direct = targets_of(&other);
     let replayed: Vec<[f64; 3]> =
         kept.replay(&other.pipeline).unwrap().targets.iter().map(|t| [t.xy_m[0], t.xy_m[1], t.height_m]).collect();

@@ -249,22 +249,33 @@ fn measure_blob(
 }
 
 /// How far (m) a blob's toe goes on beyond its far end on the camera's probability
-/// ground image `ground`, and whether it runs into the grid's border: the hysteresis of
-/// `toe_end_threshold` (see [`HypothesisConfig::toe_end_threshold`]). Steps of one grid
-/// pixel along the blob's line from its far end; a step is on when a pixel of the
-/// corridor across the line (half width `toe_end_halfwidth_m`) is at least the
-/// threshold; the walk stops after a run of off steps longer than `toe_end_max_gap_m`,
-/// or at `toe_end_max_m`. `(0, false)` when the hysteresis is off (its threshold at or
-/// above `probability_threshold`).
+/// ground image `ground` (and its head map `head`, when given), and whether it runs into
+/// the grid's border: the hysteresis of `toe_end_threshold` (see
+/// [`HypothesisConfig::toe_end_threshold`]). Steps of one grid pixel along the blob's
+/// line from its far end; a step is on when a pixel of the corridor across the line
+/// (half width `toe_end_halfwidth_m`) has a probability of at least `toe_end_threshold`
+/// or a head value of at least `toe_end_head_threshold`; the walk stops after a run of
+/// off steps longer than `toe_end_max_gap_m`, or at `toe_end_max_m`. `(0, false)` when
+/// both cues are off (the probability's threshold at or above `probability_threshold`,
+/// no head map or its threshold at 1).
 ///
 /// Hand-written: a 1-D walk along one line per blob; imageproc's hysteresis is Canny's
 /// (gradient magnitudes over the whole image), not a line's continuation.
 #[must_use]
-pub fn toe_end_extension(blob: &Blob, ground: &GrayImage, grid: &GroundGrid, cfg: &HypothesisConfig) -> (f64, bool) {
-    if cfg.toe_end_threshold >= cfg.probability_threshold {
+pub fn toe_end_extension(
+    blob: &Blob,
+    ground: &GrayImage,
+    head: Option<&GrayImage>,
+    grid: &GroundGrid,
+    cfg: &HypothesisConfig,
+) -> (f64, bool) {
+    let to_u8 = |t: f64| (t * 255.0).ceil().clamp(0.0, 255.0) as u8;
+    let on = (cfg.toe_end_threshold < cfg.probability_threshold).then(|| to_u8(cfg.toe_end_threshold));
+    let head =
+        head.filter(|h| cfg.uses_head_map() && h.dimensions() == ground.dimensions()).map(|h| (h, to_u8(cfg.toe_end_head_threshold)));
+    if on.is_none() && head.is_none() {
         return (0.0, false);
     }
-    let on = (cfg.toe_end_threshold * 255.0).ceil().clamp(0.0, 255.0) as u8;
     let res = grid.m_per_px;
     let d = blob.direction;
     let n = Vector2::new(-d.y, d.x);
@@ -282,7 +293,8 @@ pub fn toe_end_extension(blob: &Blob, ground: &GrayImage, grid: &GroundGrid, cfg
                 // The toe reaches the border while it is still on: its end is not seen.
                 return (f64::from(last_on) * res, gap == 0);
             }
-            hit |= ground.get_pixel(c as u32, r as u32).0[0] >= on;
+            let (x, y) = (c as u32, r as u32);
+            hit |= on.is_some_and(|on| ground.get_pixel(x, y).0[0] >= on) || head.is_some_and(|(h, on)| h.get_pixel(x, y).0[0] >= on);
         }
         if hit {
             last_on = k;

@@ -184,10 +184,30 @@ pub fn find_hypotheses(
     grid: &GroundGrid,
     cfg: &HypothesisConfig,
 ) -> Result<HypothesisOutput, HypothesisError> {
+    find_hypotheses_with_heads(ground, &[], cameras, grid, cfg)
+}
+
+/// [`find_hypotheses`] with the per-camera head ground images (`heads`, the grid's size:
+/// the head maps of `ColourModel::fit_with_head` warped like the probability maps) for
+/// the toe-end walk ([`toe_end_extension`]); empty for none.
+///
+/// # Errors
+/// As [`find_hypotheses`], and [`HypothesisError::BadInput`] when `heads` is neither
+/// empty nor three images of the grid's size.
+pub fn find_hypotheses_with_heads(
+    ground: &[GrayImage],
+    heads: &[GrayImage],
+    cameras: &[CameraGeometry],
+    grid: &GroundGrid,
+    cfg: &HypothesisConfig,
+) -> Result<HypothesisOutput, HypothesisError> {
+    if !(heads.is_empty() || heads.len() == 3) {
+        return Err(HypothesisError::BadInput(format!("{} head images, need 3 or none", heads.len())));
+    }
     if ground.len() != 3 || cameras.len() != 3 {
         return Err(HypothesisError::BadInput(format!("{} images and {} cameras, need 3 of each", ground.len(), cameras.len())));
     }
-    if let Some(g) = ground.iter().find(|g| g.width() != grid.width_px || g.height() != grid.height_px) {
+    if let Some(g) = ground.iter().chain(heads).find(|g| g.width() != grid.width_px || g.height() != grid.height_px) {
         return Err(HypothesisError::BadInput(format!(
             "ground image {}x{} does not match the grid {}x{}",
             g.width(),
@@ -196,18 +216,20 @@ pub fn find_hypotheses(
             grid.height_px
         )));
     }
-    let (mut out, per_camera) = blobs_of_cameras(ground, cameras, grid, cfg)?;
+    let (mut out, per_camera) = blobs_of_cameras(ground, heads, cameras, grid, cfg)?;
     out.hypotheses = evaluate_triples(&out, &per_camera, cameras, grid, cfg);
     suppress(&mut out.hypotheses, cfg);
     position_only_for_shared_blobs(&mut out, cameras, grid, cfg);
     Ok(out)
 }
 
-/// Per camera (in parallel): threshold, closing along the toe direction and the blobs.
+/// Per camera (in parallel): threshold, closing along the toe direction and the blobs,
+/// their toes' far ends walked on along the probability and head images.
 /// The output holds the masks and every blob; per camera, the indices of the blobs that
 /// form triples (untruncated ones if so configured, the largest `max_blobs_per_camera`).
 fn blobs_of_cameras(
     ground: &[GrayImage],
+    heads: &[GrayImage],
     cameras: &[CameraGeometry],
     grid: &GroundGrid,
     cfg: &HypothesisConfig,
@@ -220,7 +242,7 @@ fn blobs_of_cameras(
             let closed = threshold_and_close(&ground[i], cfg.probability_threshold, &mask);
             let mut blobs = extract_blobs(&closed, i, &cameras[i], grid, cfg)?;
             for b in &mut blobs {
-                let (more_m, at_border) = toe_end_extension(b, &ground[i], grid, cfg);
+                let (more_m, at_border) = toe_end_extension(b, &ground[i], heads.get(i), grid, cfg);
                 b.extent_m.1 += more_m;
                 b.truncated |= at_border;
             }

@@ -71,7 +71,7 @@ impl KeptRun {
     /// Memory the kept steps' ground images take, bytes.
     #[must_use]
     pub fn ground_bytes(&self) -> usize {
-        self.steps.iter().flat_map(|s| &s.ground).map(|g| g.as_raw().len()).sum()
+        self.steps.iter().flat_map(|s| s.ground.iter().chain(&s.head_ground)).map(|g| g.as_raw().len()).sum()
     }
 
     /// The replay with the run's own configuration gives the run's targets exactly.

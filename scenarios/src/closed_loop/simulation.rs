@@ -79,7 +79,7 @@ pub fn simulate_recorded(scenario: &Scenario, perception: Perception, progress: 
 }
 
 /// As [`simulate_full`] with the pipeline, keeping every step's [`pipeline::GroundStep`]
-/// in the log (`log.ground_steps`, about 1.8 MB a step): the run that
+/// in the log (`log.ground_steps`, about 3.6 MB a step with the head maps): the run that
 /// [`crate::closed_loop::replay`] replays.
 ///
 /// # Errors

@@ -273,10 +273,12 @@ impl<'b> PipelineTargets<'b> {
         })
     }
 
-    /// Keeps every successful step's [`pipeline::GroundStep`] in the log (about 1.8 MB a
-    /// step with the default 0.6 m x 1 m grid at 1 mm).
+    /// Keeps every successful step's [`pipeline::GroundStep`] in the log, with its head
+    /// maps so that replays can turn the toe-end walk's head cue on (about 3.6 MB a step
+    /// with the default 0.6 m x 1 m grid at 1 mm).
     pub fn keep_ground_steps(&mut self) {
         self.keep_ground_steps = true;
+        self.pipeline.set_head_maps_always(true);
     }
 
     /// The online calibration of a `run.calibration = "online"` run (its attempts so far).
@@ -483,7 +485,13 @@ impl PipelineTargets<'_> {
         self.log.stages.push(step.timings);
         if self.keep_ground_steps {
             let geometry = self.pipeline.geometry().to_vec();
-            self.log.ground_steps.push(pipeline::GroundStep { t_s: t, ground: step.ground.clone(), motion: step.motion, geometry });
+            self.log.ground_steps.push(pipeline::GroundStep {
+                t_s: t,
+                ground: step.ground.clone(),
+                head_ground: step.head_ground.clone(),
+                motion: step.motion,
+                geometry,
+            });
         }
         let rig_x0_m = self.to_world(t, 0.0, 0.0)[0];
         let threshold = self.pipeline.config().hypotheses.probability_threshold;
