@@ -195,8 +195,9 @@ pub struct HypothesisConfig {
     /// scores 0.15–0.27 where a green stem scores above 0.3, so without it the toe
     /// ends below the head and the height comes out 20–50 mm short. At or above
     /// `probability_threshold` (e.g. 1), off: the thesis's toe is the thresholded blob.
-    /// Default 0.05, chosen by `sweeps/tune.toml` (with the tilt limit: height RMSE
-    /// 8.7 → 4.6 mm, recall 83 → 88 % on its held-out seeds; docs/perception.md).
+    /// Default 0.08 with the head cue at 0.35, chosen by `sweeps/tune.toml` (the first
+    /// tune, without the head cue, chose 0.05: height RMSE 8.7 → 4.6 mm, recall 83 → 88 %
+    /// on its held-out seeds; docs/perception.md has both).
     pub toe_end_threshold: f64,
     /// Half width (m) of the corridor about the toe's line that the hysteresis samples.
     pub toe_end_halfwidth_m: f64,
@@ -204,7 +205,11 @@ pub struct HypothesisConfig {
     /// (`probability.head_reference_rgb`) is at least this in [0, 1] within the
     /// corridor. A strongly tinted head is darker and bluer than the stem and scores 0
     /// on the probability map, so the walk on it alone stops below the head. At 1, off
-    /// (and the pipeline makes no head maps).
+    /// (and the pipeline makes no head maps). Default 0.35, chosen by `sweeps/tune.toml`
+    /// with `toe_end_threshold` 0.08: on its held-out seeds 300–314, height RMSE 6.7 →
+    /// 4.6 mm and precision 92.6 → 94.4 % against the walk on the probability alone
+    /// (docs/perception.md). Soil scores under 0.4 on it almost everywhere, and the walk
+    /// follows only what continues the toe's line.
     pub toe_end_head_threshold: f64,
     /// Longest run (m) below `toe_end_threshold` that the hysteresis bridges.
     pub toe_end_max_gap_m: f64,
@@ -260,8 +265,8 @@ impl Default for HypothesisConfig {
             max_unrefined_triangle_side_m: 0.04,
             base_refine_iterations: 4,
             base_refine_min_px: 60,
-            toe_end_threshold: 0.05,
-            toe_end_head_threshold: 1.0,
+            toe_end_threshold: 0.08,
+            toe_end_head_threshold: 0.35,
             toe_end_halfwidth_m: 0.003,
             toe_end_max_gap_m: 0.003,
             toe_end_max_m: 0.15,

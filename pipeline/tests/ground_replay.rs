@@ -81,8 +81,10 @@ fn replay_refuses_a_step_not_after_the_last_and_the_wrong_images() {
 #[test]
 fn replay_with_the_head_cue_refuses_steps_kept_without_head_maps() {
     let calib = Calibration::nominal(800, 600).unwrap();
-    let steps = run(&calib, &PipelineConfig::default());
-    assert!(steps[0].1.head_ground.is_empty(), "the default walk reads no head maps, so none are made");
+    let mut off = PipelineConfig::default();
+    off.hypotheses.toe_end_head_threshold = 1.0;
+    let steps = run(&calib, &off);
+    assert!(steps[0].1.head_ground.is_empty(), "a walk that reads no head maps makes none");
     let mut head = PipelineConfig::default();
     head.hypotheses.toe_end_head_threshold = 0.5;
     let err = GroundReplay::new(head.clone()).unwrap().step(&steps[0].1).unwrap_err().to_string();

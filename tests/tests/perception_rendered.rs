@@ -30,6 +30,12 @@ const PRECISION_CI_LO_MIN: f64 = 0.75;
 const LOC_RMSE_MAX_MM: f64 = 3.0;
 const HEIGHT_RMSE_MAX_MM: f64 = 11.0;
 
+/// Seeds of the purple-bed test, and its bars (set from the figures measured on them,
+/// in the test's doc comment).
+const PURPLE_SEEDS: std::ops::RangeInclusive<u64> = 41..=43;
+const PURPLE_MIN_HITS: usize = 10;
+const PURPLE_HEIGHT_RMSE_MAX_MM: f64 = 8.0;
+
 struct Truth {
     base: [f64; 2],
     height_m: f64,
@@ -132,6 +138,12 @@ fn score(out: &Path, tracks_json: &Path) -> Score {
 
 /// Renders the default scenario on a `BED_LENGTH_M` bed of `seed`, perceives it and scores it.
 fn render_perceive_score(seed: u64) -> Score {
+    render_perceive_scores(seed, |_| {}, &[pipeline::PipelineConfig::default()])[0]
+}
+
+/// Renders the default scenario, changed by `edit`, on a `BED_LENGTH_M` bed of `seed`
+/// once, and perceives and scores it with each of `configs`.
+fn render_perceive_scores(seed: u64, edit: impl Fn(&mut scenarios::Scenario), configs: &[pipeline::PipelineConfig]) -> Vec<Score> {
     let root = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..");
     let out = std::env::temp_dir().join(format!("perception-rendered-{}-{seed}", std::process::id()));
     let _ = std::fs::remove_dir_all(&out);
@@ -139,19 +151,33 @@ fn render_perceive_score(seed: u64) -> Score {
     sc.bed.length_m = BED_LENGTH_M;
     sc.run.seed = seed;
     (sc.cameras.width, sc.cameras.height) = RESOLUTION_PX;
+    edit(&mut sc);
     scenarios::render_pass::run(&scenarios::render_pass::RenderPass { scenario: &sc, out: &out, frames: None, progress: false }).unwrap();
-    let mut opts = pipeline::offline::PerceiveOptions::new(out.join("frames"), out.join("calibration.toml"), out.join("perceive"));
-    opts.overlay_every = 0;
-    opts.progress = false;
-    let report = pipeline::offline::perceive_folder(&opts).unwrap();
-    assert!(report.failures.is_empty(), "seed {seed}: {:?}", report.failures);
-    let s = score(&out, &report.tracks_path);
-    println!(
-        "seed {seed}: {} of {} harvestable spears found, {} targets, {} on non-harvestable spears; median {:.1} ms per timestep",
-        s.hits, s.harvestable, s.targets, s.wrong_window, report.tracks.timing_ms.per_timestep_median
-    );
+    let scores = configs
+        .iter()
+        .enumerate()
+        .map(|(k, config)| {
+            let mut opts = pipeline::offline::PerceiveOptions::new(out.join("frames"), out.join("calibration.toml"), out.join(format!("perceive{k}")));
+            opts.overlay_every = 0;
+            opts.progress = false;
+            opts.config = config.clone();
+            let report = pipeline::offline::perceive_folder(&opts).unwrap();
+            assert!(report.failures.is_empty(), "seed {seed}: {:?}", report.failures);
+            let s = score(&out, &report.tracks_path);
+            println!(
+                "seed {seed}, configuration {k}: {} of {} harvestable spears found, {} targets, {} on non-harvestable spears, height RMSE {:.2} mm; median {:.1} ms per timestep",
+                s.hits,
+                s.harvestable,
+                s.targets,
+                s.wrong_window,
+                s.height_rmse_mm(),
+                report.tracks.timing_ms.per_timestep_median
+            );
+            s
+        })
+        .collect();
     let _ = std::fs::remove_dir_all(&out);
-    s
+    scores
 }
 
 /// Pooled over eight 3 m beds: at least 50 harvestable spears, recall and precision whose
@@ -200,4 +226,44 @@ fn default_scenario_pooled_over_seeds_holds_its_regression_bars() {
     assert!(precision[0] >= PRECISION_CI_LO_MIN, "precision {}/{}: CI {precision:?}", pooled.hits, pooled.targets);
     assert!(pooled.loc_rmse_mm() <= LOC_RMSE_MAX_MM, "localisation RMSE {:.2} mm", pooled.loc_rmse_mm());
     assert!(pooled.height_rmse_mm() <= HEIGHT_RMSE_MAX_MM, "height RMSE {:.2} mm", pooled.height_rmse_mm());
+}
+
+/// A bed where every spear has the purple tint (strength 0.3–1 at its tip and base),
+/// rendered once and perceived with the toe-end walk's head cue (the default) and
+/// without it: the heads score 0 on the probability map, so without the cue the toes
+/// end below them and the heights come out short. Pooled over three 3 m beds, against
+/// the beds' true heights. Measured: with the cue 14 of 17 harvestable spears found,
+/// height RMSE 3.73 mm; without it 13 found, 10.64 mm (one spear 18 mm short, and one
+/// target on a spear too tall for the window). The bars: at least 10 found, at most
+/// 8 mm with the cue, and the cue's RMSE at most two thirds of the walk's without it.
+#[test]
+fn purple_tipped_spears_get_their_heights_from_the_head_cue() {
+    let on = pipeline::PipelineConfig::default();
+    assert!(on.hypotheses.uses_head_map(), "the head cue is on by default");
+    let mut off = on.clone();
+    off.hypotheses.toe_end_head_threshold = 1.0;
+    let (mut with, mut without) = (Score::default(), Score::default());
+    for seed in PURPLE_SEEDS {
+        let s = render_perceive_scores(seed, |sc| sc.bed.spears.purple_fraction = 1.0, &[on.clone(), off.clone()]);
+        with.add(&s[0]);
+        without.add(&s[1]);
+    }
+    println!(
+        "purple beds: with the head cue {} of {} found, {} on non-harvestable spears, height RMSE {:.2} mm; without {} found, {} on non-harvestable, {:.2} mm",
+        with.hits,
+        with.harvestable,
+        with.wrong_window,
+        with.height_rmse_mm(),
+        without.hits,
+        without.wrong_window,
+        without.height_rmse_mm()
+    );
+    assert!(with.hits >= PURPLE_MIN_HITS, "{} purple spears found", with.hits);
+    assert!(with.height_rmse_mm() <= PURPLE_HEIGHT_RMSE_MAX_MM, "height RMSE {:.2} mm with the head cue", with.height_rmse_mm());
+    assert!(
+        without.height_rmse_mm() >= 1.5 * with.height_rmse_mm(),
+        "without the cue {:.2} mm, with it {:.2} mm",
+        without.height_rmse_mm(),
+        with.height_rmse_mm()
+    );
 }

@@ -30,7 +30,9 @@ fn targets_of(s: &Scenario) -> Vec<[f64; 3]> {
 
 #[test]
 fn a_replay_repeats_its_run_and_with_other_thresholds_gives_that_runs_targets() {
-    let s = short(1.5, 3);
+    let mut s = short(1.5, 3);
+    // The run's own walk reads no head maps; its kept steps carry them for the replay below.
+    s.pipeline.hypotheses.toe_end_head_threshold = 1.0;
     let kept = KeptRun::new(&s, false).unwrap();
     assert!(kept.targets.len() >= 2, "a 1.5 m bed gives targets: {}", kept.targets.len());
     kept.check().unwrap();
@@ -40,7 +42,6 @@ fn a_replay_repeats_its_run_and_with_other_thresholds_gives_that_runs_targets() 
     other.pipeline.decision.max_height_m = 0.23;
     other.pipeline.hypotheses.max_shared_blobs = 2;
     other.pipeline.hypotheses.toe_end_threshold = 1.0;
-    // The run's own walk does not read head maps; its kept steps carry them.
     other.pipeline.hypotheses.toe_end_head_threshold = 0.5;
     let direct = targets_of(&other);
     let replayed: Vec<[f64; 3]> =
