@@ -22,8 +22,9 @@ const RESOLUTION_PX: (u32, u32) = (640, 480);
 
 // Regression bars about two binomial standard deviations below the pooled figures measured
 // on these seeds (recall 42/60, precision 42/44, localisation RMSE 2.27 mm, height RMSE
-// 8.79 mm): with the same spears, 36 or fewer found (six fewer) fail the recall bar, and
-// 38 or fewer true targets of 44 the precision bar.
+// 8.79 mm; with the head cue's defaults 43/60, 43/43, 2.29 mm, 7.50 mm): with the same
+// spears, 36 or fewer found (six fewer) fail the recall bar, and 38 or fewer true targets
+// of 44 the precision bar.
 const MIN_HARVESTABLE: usize = 50;
 const RECALL_CI_LO_MIN: f64 = 0.48;
 const PRECISION_CI_LO_MIN: f64 = 0.75;
