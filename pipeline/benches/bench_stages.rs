@@ -139,11 +139,12 @@ fn bench_resolution(c: &mut Criterion, width: u32, height: u32) {
     group.bench_function("blobs", |b| b.iter(|| black_box(extract_blobs(&closed, 1, &geo[1], &grid, &cfg.hypotheses).unwrap())));
     group.bench_function("hypotheses_3cam", |b| b.iter(|| black_box(find_hypotheses(&grounds, &geo, &grid, &cfg.hypotheses).unwrap())));
     group.bench_function("flow_lk", |b| b.iter(|| black_box(ground_motion(&fa, &fb, &flow_grid, [0.0, 0.0], &cfg.flow).unwrap())));
-    // The timestep as configured by default, and with the toe-end walk's head cue on
-    // (stage 1 makes a second map per camera, stage 2 warps it).
-    let mut head_cfg = cfg.clone();
-    head_cfg.hypotheses.toe_end_head_threshold = 0.5;
-    for (name, config) in [("timestep_3cam", &cfg), ("timestep_3cam_head_cue", &head_cfg)] {
+    // The timestep as configured by default, and without the toe-end walk's head cue
+    // (with it, stage 1 fits a head model per camera and stage 3 reads it at the cells
+    // the walk visits).
+    let mut no_head = cfg.clone();
+    no_head.hypotheses.toe_end_head_threshold = 1.0;
+    for (name, config) in [("timestep_3cam", &cfg), ("timestep_3cam_no_head_cue", &no_head)] {
         group.bench_function(name, |b| {
             let mut p = Pipeline::new(&calib, config.clone()).unwrap();
             let (ra, rb): (Vec<&RgbImage>, Vec<&RgbImage>) = (frame_a.iter().collect(), frame_b.iter().collect());

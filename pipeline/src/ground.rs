@@ -283,6 +283,35 @@ impl GroundWarpMap {
         self.index.get((row * self.grid.width_px + col) as usize).is_some_and(|&i| i != OUTSIDE)
     }
 
+    /// The bilinear blend at cell (col, row) of an RGB8 image (`raw`, row-major, 3 bytes
+    /// a pixel, `image_width` px wide) that holds the map's crop: the colour
+    /// [`GroundWarpMap::warp_rgb_with`] gives the cell when the map's crop is the whole
+    /// image. `None` for a cell the camera does not see, outside the grid, or whose
+    /// pixels `raw` does not hold.
+    #[must_use]
+    pub fn rgb_at_cell(&self, raw: &[u8], image_width: u32, col: u32, row: u32) -> Option<[u8; 3]> {
+        if col >= self.grid.width_px || row >= self.grid.height_px {
+            return None;
+        }
+        let cell = row as usize * self.grid.width_px as usize + col as usize;
+        let i = *self.index.get(cell)?;
+        if i == OUTSIDE {
+            return None;
+        }
+        let cw = self.crop.2 as usize;
+        let (cx, cy) = (i as usize % cw.max(1), i as usize / cw.max(1));
+        let iw = image_width as usize;
+        let top = 3 * ((self.crop.1 as usize + cy) * iw + self.crop.0 as usize + cx);
+        let bot = top + 3 * iw;
+        let (p0, p1) = (raw.get(top..top + 6)?, raw.get(bot..bot + 6)?);
+        let w = self.weights[cell];
+        let mut rgb = [0u8; 3];
+        for (c, v) in rgb.iter_mut().enumerate() {
+            *v = bilinear([p0[c], p0[3 + c], p1[c], p1[3 + c]].map(u32::from), w).min(255) as u8;
+        }
+        Some(rgb)
+    }
+
     /// Gathers a single-channel crop (row-major, `crop.2` wide) into the grid with
     /// bilinear interpolation; unseen cells get 0. Rows run in parallel.
     ///

@@ -19,7 +19,9 @@ use crate::config::PipelineConfig;
 use crate::decision::{HarvestTarget, decide};
 use crate::flow::{FlowError, FlowState, GroundMotion, ground_motion};
 use crate::ground::{GroundError, GroundGrid, GroundWarpMap};
-use crate::hypotheses::{CameraGeometry, HypothesisError, HypothesisOutput, find_hypotheses_with_heads};
+use crate::hypotheses::{
+    CameraGeometry, HeadSampler, HypothesisError, HypothesisOutput, find_hypotheses_with_head_samplers, find_hypotheses_with_heads,
+};
 use crate::odometry::{Odometry, OdometryError};
 use crate::probability::{ColourModel, ProbabilityError};
 pub use crate::track_report::TrackReport;
@@ -141,8 +143,9 @@ pub struct StepOutput {
     pub timings: StageTimings,
     /// Per-camera probability ground images (grid size).
     pub ground: Vec<GrayImage>,
-    /// Per-camera head-map ground images (grid size) when the toe-end walk reads them
-    /// (`hypotheses.toe_end_head_threshold` below 1), else empty.
+    /// Per-camera head-map ground images (grid size, [`HeadSampler::ground_image`])
+    /// after [`Pipeline::set_head_maps_always`], else empty (the walk reads the head cue
+    /// cell by cell).
     pub head_ground: Vec<GrayImage>,
     /// Colour models fitted this step (per camera).
     pub colour_models: Vec<ColourModel>,
@@ -156,10 +159,10 @@ pub struct Pipeline {
     config: PipelineConfig,
     grid: GroundGrid,
     warp: Vec<GroundWarpMap>,
-    /// Make head maps even when the configuration's walk does not read them.
+    /// Make whole head ground images at every step (for kept steps).
     head_maps_always: bool,
-    /// Reused per-camera probability and head-map buffers (crop size).
-    buffers: Vec<std::sync::Mutex<(Vec<u8>, Vec<u8>)>>,
+    /// Reused per-camera probability buffers (crop size).
+    buffers: Vec<std::sync::Mutex<Vec<u8>>>,
     flow_grid: GroundGrid,
     flow_warp: Vec<GroundWarpMap>,
     tracker: Tracker,
@@ -175,12 +178,13 @@ fn ms(since: Instant) -> f64 {
     since.elapsed().as_secs_f64() * 1e3
 }
 
-/// Stage 1's output for one camera: the colour model and the maps of the crop pixels the
-/// ground warp samples (probability; head map, empty when not made).
+/// Stage 1's output for one camera: the colour model, the head model (when the head cue
+/// is read and the image has one) and the probability map of the crop pixels the ground
+/// warp samples.
 struct CameraMaps1 {
     model: ColourModel,
+    head_model: Option<ColourModel>,
     probability: Vec<u8>,
-    head: Vec<u8>,
 }
 
 /// Stage 2's output: the per-camera probability (and head-map) ground images, the mean
@@ -188,6 +192,7 @@ struct CameraMaps1 {
 struct GroundImages {
     ground: Vec<GrayImage>,
     head_ground: Vec<GrayImage>,
+    head_models: Vec<Option<ColourModel>>,
     flow_img: Vec<u8>,
     models: Vec<ColourModel>,
 }
@@ -231,7 +236,7 @@ impl Pipeline {
         let g = &config.ground;
         let flow_grid = GroundGrid::from_bounds(g.x_min_m, g.x_max_m, g.y_min_m, g.y_max_m, config.flow.m_per_px)?;
         let CameraMaps { warp, flow_warp, geometry } = CameraMaps::new(calibration, &grid, &flow_grid)?;
-        let buffers = (0..3).map(|_| std::sync::Mutex::new((Vec::new(), Vec::new()))).collect();
+        let buffers = (0..3).map(|_| std::sync::Mutex::new(Vec::new())).collect();
         Ok(Self {
             cameras: calibration.cameras.clone(),
             geometry,
@@ -340,7 +345,7 @@ impl Pipeline {
         // Stage 2: ground projection of the maps (precomputed bilinear gathers) and of the
         // luminance for the flow.
         let t = Instant::now();
-        let GroundImages { ground, head_ground, flow_img, models } = self.ground_images(images, stage1)?;
+        let GroundImages { ground, head_ground, head_models, flow_img, models } = self.ground_images(images, stage1)?;
         timings.ground_projection_ms = ms(t);
 
         // Stage 3 and 4a are independent: run them side by side.
@@ -348,7 +353,10 @@ impl Pipeline {
         // The flow's guess of U_k: the encoder's along x when there is a reading, else
         // the previous step's.
         let guess_m = odometry.map_or(self.last_motion_m, |o| [o.ground_displacement_m(), self.last_motion_m[1]]);
-        let ((hyp, hyp_ms), (motion, flow_ms)) = self.hypotheses_and_motion(&ground, &head_ground, &flow_img, guess_m);
+        let heads: Vec<HeadSampler<'_>> =
+            (0..3).map(|i| HeadSampler { image: images[i], warp: &self.warp[i], model: head_models[i].as_ref() }).collect();
+        let heads = if self.config.hypotheses.uses_head_map() { heads.as_slice() } else { &[] };
+        let ((hyp, hyp_ms), (motion, flow_ms)) = self.hypotheses_and_motion(&ground, heads, &flow_img, guess_m);
         let hyp = hyp?;
         let motion = motion?;
         let motion = match &odometry {
@@ -387,10 +395,11 @@ impl Pipeline {
         })
     }
 
-    /// Makes the head maps ([`StepOutput::head_ground`]) at every step even when the
-    /// configuration's toe-end walk does not read them, so that steps kept as
-    /// [`GroundStep`]s can be replayed with `hypotheses.toe_end_head_threshold` on. The
-    /// step's hypotheses are unchanged by it.
+    /// Makes the whole head ground images ([`StepOutput::head_ground`]) at every step,
+    /// whether or not the configuration's toe-end walk reads the head cue, so that steps
+    /// kept as [`GroundStep`]s can be replayed with `hypotheses.toe_end_head_threshold`
+    /// on. They hold, cell for cell, the values the walk reads, so the step's hypotheses
+    /// are unchanged by it.
     pub fn set_head_maps_always(&mut self, on: bool) {
         self.head_maps_always = on;
     }
@@ -433,8 +442,8 @@ impl Pipeline {
 
     /// Stage 1 per camera (in parallel): the colour model fitted on the ROI crop and the
     /// probability map of the crop pixels the warp samples, in the camera's reused buffer;
-    /// the head map too when the toe-end walk reads it (an image whose head reference does
-    /// not stand apart from its soil gets a zero head map).
+    /// the head model too when the head cue is read or kept (an image whose head
+    /// reference does not stand apart from its soil has none: its head cue is 0).
     fn probability_maps(&self, images: &[&RgbImage]) -> Result<Vec<CameraMaps1>, PipelineError> {
         let pcfg = &self.config.probability;
         let with_head = self.head_maps_always || self.config.hypotheses.uses_head_map();
@@ -448,25 +457,18 @@ impl Pipeline {
                 } else {
                     (ColourModel::fit(images[i], wm.crop, pcfg).map_err(err)?, None)
                 };
-                let (mut buf, mut head) = std::mem::take(&mut *self.buffers[i].lock().map_err(|_| PipelineError::Poisoned)?);
-                let n = wm.crop.2 as usize * wm.crop.3 as usize;
-                buf.resize(n, 0);
+                let mut buf = std::mem::take(&mut *self.buffers[i].lock().map_err(|_| PipelineError::Poisoned)?);
+                buf.resize(wm.crop.2 as usize * wm.crop.3 as usize, 0);
                 model.map_crop_spans(images[i], wm.crop, &wm.row_spans, &mut buf).map_err(err)?;
-                head.clear();
-                if with_head {
-                    head.resize(n, 0);
-                    if let Some(hm) = &head_model {
-                        hm.map_crop_spans(images[i], wm.crop, &wm.row_spans, &mut head).map_err(err)?;
-                    }
-                }
-                Ok(CameraMaps1 { model, probability: buf, head })
+                Ok(CameraMaps1 { model, head_model, probability: buf })
             })
             .collect::<Result<Vec<_>, PipelineError>>()
     }
 
-    /// Stage 2: each camera's probability map (and head map) warped onto the ground grid
-    /// and the mean of the three cameras' luminance on the flow grid; the colour models
-    /// are passed through and the buffers go back to their slots for the next step.
+    /// Stage 2: each camera's probability map warped onto the ground grid (and, after
+    /// [`Pipeline::set_head_maps_always`], its whole head ground image) and the mean of
+    /// the three cameras' luminance on the flow grid; the colour models are passed
+    /// through and the buffers go back to their slots for the next step.
     fn ground_images(&self, images: &[&RgbImage], stage1: Vec<CameraMaps1>) -> Result<GroundImages, PipelineError> {
         let (gw, gh) = (self.grid.width_px, self.grid.height_px);
         let fsize = self.flow_grid.width_px as usize * self.flow_grid.height_px as usize;
@@ -475,23 +477,21 @@ impl Pipeline {
             .map(|i| {
                 let mut g = GrayImage::new(gw, gh);
                 self.warp[i].warp_into(&stage1[i].probability, &mut g)?;
-                let head = if stage1[i].head.is_empty() {
-                    None
-                } else {
-                    let mut h = GrayImage::new(gw, gh);
-                    self.warp[i].warp_into(&stage1[i].head, &mut h)?;
-                    Some(h)
-                };
+                let head = self
+                    .head_maps_always
+                    .then(|| HeadSampler { image: images[i], warp: &self.warp[i], model: stage1[i].head_model.as_ref() }.ground_image());
                 let mut f = vec![0u8; fsize];
                 self.flow_warp[i].warp_luma(images[i].as_raw(), &mut f)?;
                 Ok((g, head, f))
             })
             .collect::<Result<Vec<_>, GroundError>>()?;
         let mut models = Vec::with_capacity(3);
+        let mut head_models = Vec::with_capacity(3);
         for (i, m) in stage1.into_iter().enumerate() {
             models.push(m.model);
+            head_models.push(m.head_model);
             if let Ok(mut slot) = self.buffers[i].lock() {
-                *slot = (m.probability, m.head);
+                *slot = m.probability;
             }
         }
         let mut ground = Vec::with_capacity(3);
@@ -505,7 +505,7 @@ impl Pipeline {
             }
         }
         let flow_img: Vec<u8> = flow_img.iter().map(|v| (v / 3) as u8).collect();
-        Ok(GroundImages { ground, head_ground, flow_img, models })
+        Ok(GroundImages { ground, head_ground, head_models, flow_img, models })
     }
 
     /// Stages 3 and 4a side by side: the hypotheses of the ground images and U_k from the
@@ -514,7 +514,7 @@ impl Pipeline {
     fn hypotheses_and_motion(
         &self,
         ground: &[GrayImage],
-        heads: &[GrayImage],
+        heads: &[HeadSampler<'_>],
         flow_img: &[u8],
         guess_m: [f64; 2],
     ) -> (TimedHypotheses, TimedMotion) {
@@ -522,7 +522,12 @@ impl Pipeline {
         rayon::join(
             || {
                 let t = Instant::now();
-                (find_hypotheses_with_heads(ground, heads, &self.geometry, &self.grid, &self.config.hypotheses), ms(t))
+                let hyp = if heads.is_empty() {
+                    find_hypotheses_with_heads(ground, &[], &self.geometry, &self.grid, &self.config.hypotheses)
+                } else {
+                    find_hypotheses_with_head_samplers(ground, heads, &self.geometry, &self.grid, &self.config.hypotheses)
+                };
+                (hyp, ms(t))
             },
             || {
                 let t = Instant::now();

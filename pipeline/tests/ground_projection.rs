@@ -102,3 +102,44 @@ fn gathered_warps_equal_the_per_cell_blend() {
         }
     }
 }
+
+/// `rgb_at_cell` (the head cue's cell-by-cell colour) of a cropped map equals, channel by
+/// channel, `warp_rgb_with` of the whole-image map on every cell, and is `None` exactly
+/// where that map sees nothing.
+#[test]
+fn the_colour_at_a_cell_of_a_cropped_map_is_the_whole_image_warps() {
+    use rand::{Rng, SeedableRng};
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(9);
+    let grid = GroundGrid::new(&GroundConfig::default()).unwrap();
+    let (w, h) = (640u32, 480u32);
+    let calib = Calibration::nominal(w, h).unwrap();
+    for cam in &calib.cameras {
+        let cropped = GroundWarpMap::new(cam, &grid).unwrap();
+        assert!(cropped.crop.0 > 0 || cropped.crop.1 > 0 || cropped.crop.2 < w || cropped.crop.3 < h, "a real crop");
+        let full = GroundWarpMap::new_full_image(cam, &grid).unwrap();
+        let rgb: Vec<u8> = (0..3 * w * h).map(|_| rng.random()).collect();
+        let channels: Vec<Vec<u8>> = (0..3)
+            .map(|c| {
+                let mut out = vec![0u8; (grid.width_px * grid.height_px) as usize];
+                full.warp_rgb_with(&rgb, |p| p[c], &mut out).unwrap();
+                out
+            })
+            .collect();
+        let mut seen = 0usize;
+        for row in 0..grid.height_px {
+            for col in 0..grid.width_px {
+                let i = (row * grid.width_px + col) as usize;
+                let want = [channels[0][i], channels[1][i], channels[2][i]];
+                match cropped.rgb_at_cell(&rgb, w, col, row) {
+                    Some(got) => {
+                        assert_eq!(got, want, "{} cell ({col}, {row})", cam.name);
+                        seen += 1;
+                    }
+                    None => assert!(!full.sees(col, row), "{} cell ({col}, {row}) seen but not sampled", cam.name),
+                }
+            }
+        }
+        assert!(seen > (grid.width_px * grid.height_px) as usize / 2, "{}: {seen} cells", cam.name);
+        assert_eq!(cropped.rgb_at_cell(&rgb, w, grid.width_px, 0), None, "outside the grid");
+    }
+}

@@ -13,6 +13,8 @@ use pipeline::{Calibration, GroundReplay, GroundStep, Pipeline, PipelineConfig, 
 fn run(calib: &Calibration, config: &PipelineConfig) -> Vec<(StepOutput, GroundStep)> {
     let spears = common::spears();
     let mut p = Pipeline::new(calib, config.clone()).unwrap();
+    // Kept steps carry the whole head ground images (the live walk reads the cue cell by cell).
+    p.set_head_maps_always(true);
     (0..16u32)
         .map(|f| {
             let rig_x = common::STEP_M * f64::from(f);
@@ -81,19 +83,18 @@ fn replay_refuses_a_step_not_after_the_last_and_the_wrong_images() {
 #[test]
 fn replay_with_the_head_cue_refuses_steps_kept_without_head_maps() {
     let calib = Calibration::nominal(800, 600).unwrap();
-    let mut off = PipelineConfig::default();
-    off.hypotheses.toe_end_head_threshold = 1.0;
-    let steps = run(&calib, &off);
-    assert!(steps[0].1.head_ground.is_empty(), "a walk that reads no head maps makes none");
-    let mut head = PipelineConfig::default();
-    head.hypotheses.toe_end_head_threshold = 0.5;
-    let err = GroundReplay::new(head.clone()).unwrap().step(&steps[0].1).unwrap_err().to_string();
+    let head = PipelineConfig::default();
+    assert!(head.hypotheses.uses_head_map(), "the head cue is on by default");
+    // Without set_head_maps_always the pipeline reads the cue cell by cell and keeps no map.
+    let mut p = Pipeline::new(&calib, head.clone()).unwrap();
+    let imgs: Vec<_> = calib.cameras.iter().map(|c| render(c, 0.0, &common::spears())).collect();
+    let out = p.step(&imgs.iter().collect::<Vec<_>>(), 0.0).unwrap();
+    assert!(out.head_ground.is_empty());
+    let bare = GroundStep { t_s: 0.0, ground: out.ground, head_ground: Vec::new(), motion: out.motion, geometry: p.geometry().to_vec() };
+    let err = GroundReplay::new(head.clone()).unwrap().step(&bare).unwrap_err().to_string();
     assert!(err.contains("toe_end_head_threshold") && err.contains("without them"), "{err}");
-    // With the cue on, the pipeline makes them and the replay repeats it.
-    let with = run(&calib, &head);
-    assert_eq!(with[0].1.head_ground.len(), 3);
-    let mut replay = GroundReplay::new(head).unwrap();
-    for (out, kept) in &with {
-        assert_eq!(decided(&replay.step(kept).unwrap()), decided(out), "frame {}", out.frame);
-    }
+    // With the cue off, the same step replays.
+    let mut off = head;
+    off.hypotheses.toe_end_head_threshold = 1.0;
+    GroundReplay::new(off).unwrap().step(&bare).unwrap();
 }

@@ -195,10 +195,13 @@ fn decided(s: &StepOutput) -> String {
 
 impl Run {
     fn new(calib: &Calibration, config: &PipelineConfig, encoder: Encoder, dropped: &'static [usize]) -> Self {
+        let mut pipeline = Pipeline::new(calib, config.clone()).unwrap();
+        // The replay below reads the head cue from the kept head ground images.
+        pipeline.set_head_maps_always(true);
         Self {
             encoder,
             dropped,
-            pipeline: Pipeline::new(calib, config.clone()).unwrap(),
+            pipeline,
             replay: GroundReplay::new(config.clone()).unwrap(),
             last_frame: None,
             record: Record { steps: Vec::new(), worst_in_view_m: 0.0, worst_behind_m: 0.0, targets: Vec::new(), replay_matches: true },

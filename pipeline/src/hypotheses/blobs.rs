@@ -249,7 +249,7 @@ fn measure_blob(
 }
 
 /// How far (m) a blob's toe goes on beyond its far end on the camera's probability
-/// ground image `ground` (and its head map `head`, when given), and whether it runs into
+/// ground image `ground` (and its head cue `head(col, row)`, when given), and whether it runs into
 /// the grid's border: the hysteresis of `toe_end_threshold` (see
 /// [`HypothesisConfig::toe_end_threshold`]). Steps of one grid pixel along the blob's
 /// line from its far end; a step is on when a pixel of the corridor across the line
@@ -265,14 +265,13 @@ fn measure_blob(
 pub fn toe_end_extension(
     blob: &Blob,
     ground: &GrayImage,
-    head: Option<&GrayImage>,
+    head: Option<&dyn Fn(u32, u32) -> u8>,
     grid: &GroundGrid,
     cfg: &HypothesisConfig,
 ) -> (f64, bool) {
     let to_u8 = |t: f64| (t * 255.0).ceil().clamp(0.0, 255.0) as u8;
     let on = (cfg.toe_end_threshold < cfg.probability_threshold).then(|| to_u8(cfg.toe_end_threshold));
-    let head =
-        head.filter(|h| cfg.uses_head_map() && h.dimensions() == ground.dimensions()).map(|h| (h, to_u8(cfg.toe_end_head_threshold)));
+    let head = head.filter(|_| cfg.uses_head_map()).map(|h| (h, to_u8(cfg.toe_end_head_threshold)));
     if on.is_none() && head.is_none() {
         return (0.0, false);
     }
@@ -294,7 +293,7 @@ pub fn toe_end_extension(
                 return (f64::from(last_on) * res, gap == 0);
             }
             let (x, y) = (c as u32, r as u32);
-            hit |= on.is_some_and(|on| ground.get_pixel(x, y).0[0] >= on) || head.is_some_and(|(h, on)| h.get_pixel(x, y).0[0] >= on);
+            hit |= on.is_some_and(|on| ground.get_pixel(x, y).0[0] >= on) || head.is_some_and(|(h, on)| h(x, y) >= on);
         }
         if hit {
             last_on = k;

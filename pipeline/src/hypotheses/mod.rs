@@ -42,10 +42,11 @@ pub use evaluate::refine_base;
 pub use geometry::{height_from_toe, intersect_lines, steiner_matrix, tls_line, toe_from_height, triangulate_tip};
 
 use crate::config::HypothesisConfig;
-use crate::ground::GroundGrid;
+use crate::ground::{GroundGrid, GroundWarpMap};
+use crate::probability::ColourModel;
 use evaluate::{evaluate, refine_enabled, suppress};
 use geometry::{longest_side, near_grid};
-use image::GrayImage;
+use image::{GrayImage, RgbImage};
 use nalgebra::{Matrix2, Vector2, Vector3};
 
 /// Hypothesis-stage errors.
@@ -188,8 +189,8 @@ pub fn find_hypotheses(
 }
 
 /// [`find_hypotheses`] with the per-camera head ground images (`heads`, the grid's size:
-/// the head maps of `ColourModel::fit_with_head` warped like the probability maps) for
-/// the toe-end walk ([`toe_end_extension`]); empty for none.
+/// [`HeadSampler::ground_image`], as kept for replays) for the toe-end walk
+/// ([`toe_end_extension`]); empty for none.
 ///
 /// # Errors
 /// As [`find_hypotheses`], and [`HypothesisError::BadInput`] when `heads` is neither
@@ -204,10 +205,110 @@ pub fn find_hypotheses_with_heads(
     if !(heads.is_empty() || heads.len() == 3) {
         return Err(HypothesisError::BadInput(format!("{} head images, need 3 or none", heads.len())));
     }
+    if let Some(g) = heads.iter().find(|g| g.width() != grid.width_px || g.height() != grid.height_px) {
+        return Err(HypothesisError::BadInput(format!(
+            "head image {}x{} does not match the grid {}x{}",
+            g.width(),
+            g.height(),
+            grid.width_px,
+            grid.height_px
+        )));
+    }
+    find_with(ground, if heads.is_empty() { HeadCue::None } else { HeadCue::Images(heads) }, cameras, grid, cfg)
+}
+
+/// [`find_hypotheses`] with the head cue read cell by cell from each camera's image
+/// (`samplers`, one per camera): the same values as the ground images of
+/// [`HeadSampler::ground_image`], for only the cells the walk visits.
+///
+/// # Errors
+/// As [`find_hypotheses`], and [`HypothesisError::BadInput`] unless there are three
+/// samplers whose maps are of the grid.
+pub fn find_hypotheses_with_head_samplers(
+    ground: &[GrayImage],
+    samplers: &[HeadSampler<'_>],
+    cameras: &[CameraGeometry],
+    grid: &GroundGrid,
+    cfg: &HypothesisConfig,
+) -> Result<HypothesisOutput, HypothesisError> {
+    if samplers.len() != 3 || samplers.iter().any(|s| s.warp.grid != *grid) {
+        return Err(HypothesisError::BadInput(format!("{} head samplers, need 3 on the grid", samplers.len())));
+    }
+    find_with(ground, HeadCue::Samplers(samplers), cameras, grid, cfg)
+}
+
+/// The head cue of one camera read cell by cell: the head model
+/// ([`ColourModel::fit_with_head`]) of the camera image's bilinear blend at the cell
+/// ([`GroundWarpMap::rgb_at_cell`]), 0 where the camera does not see the cell or the
+/// image has no head model. The walk visits a few thousand cells a camera, so the cue
+/// costs a fraction of a millisecond where a whole map costs milliseconds.
+#[derive(Debug, Clone, Copy)]
+pub struct HeadSampler<'a> {
+    /// The camera image (RGB8).
+    pub image: &'a RgbImage,
+    /// Its warp onto the grid.
+    pub warp: &'a GroundWarpMap,
+    /// Its head model (`None`: no head cue in this image).
+    pub model: Option<&'a ColourModel>,
+}
+
+impl HeadSampler<'_> {
+    /// The head value (0..=255) at cell (col, row).
+    #[must_use]
+    pub fn at(&self, col: u32, row: u32) -> u8 {
+        let Some(m) = self.model else { return 0 };
+        self.warp.rgb_at_cell(self.image.as_raw(), self.image.width(), col, row).map_or(0, |c| m.probability_u8(c[0], c[1], c[2]))
+    }
+
+    /// Every cell's value: the head ground image kept for replays
+    /// ([`find_hypotheses_with_heads`]). Rows in parallel.
+    #[must_use]
+    pub fn ground_image(&self) -> GrayImage {
+        use rayon::prelude::*;
+        let (w, h) = (self.warp.grid.width_px, self.warp.grid.height_px);
+        let mut out = GrayImage::new(w, h);
+        if w > 0 {
+            out.par_chunks_mut(w as usize).enumerate().for_each(|(row, px)| {
+                for (col, v) in px.iter_mut().enumerate() {
+                    *v = self.at(col as u32, row as u32);
+                }
+            });
+        }
+        out
+    }
+}
+
+/// Where the toe-end walk reads the head cue.
+#[derive(Clone, Copy)]
+enum HeadCue<'a> {
+    None,
+    Images(&'a [GrayImage]),
+    Samplers(&'a [HeadSampler<'a>]),
+}
+
+impl HeadCue<'_> {
+    /// Camera `cam`'s head value at cell (col, row), if the cue has that camera.
+    fn value(&self, cam: usize, col: u32, row: u32) -> Option<u8> {
+        match self {
+            HeadCue::None => None,
+            HeadCue::Images(h) => h.get(cam).and_then(|g| g.get_pixel_checked(col, row)).map(|p| p.0[0]),
+            HeadCue::Samplers(s) => s.get(cam).map(|s| s.at(col, row)),
+        }
+    }
+}
+
+/// Stage 3 with the head cue `heads` (the inputs' shapes checked here).
+fn find_with(
+    ground: &[GrayImage],
+    heads: HeadCue<'_>,
+    cameras: &[CameraGeometry],
+    grid: &GroundGrid,
+    cfg: &HypothesisConfig,
+) -> Result<HypothesisOutput, HypothesisError> {
     if ground.len() != 3 || cameras.len() != 3 {
         return Err(HypothesisError::BadInput(format!("{} images and {} cameras, need 3 of each", ground.len(), cameras.len())));
     }
-    if let Some(g) = ground.iter().chain(heads).find(|g| g.width() != grid.width_px || g.height() != grid.height_px) {
+    if let Some(g) = ground.iter().find(|g| g.width() != grid.width_px || g.height() != grid.height_px) {
         return Err(HypothesisError::BadInput(format!(
             "ground image {}x{} does not match the grid {}x{}",
             g.width(),
@@ -229,7 +330,7 @@ pub fn find_hypotheses_with_heads(
 /// form triples (untruncated ones if so configured, the largest `max_blobs_per_camera`).
 fn blobs_of_cameras(
     ground: &[GrayImage],
-    heads: &[GrayImage],
+    heads: HeadCue<'_>,
     cameras: &[CameraGeometry],
     grid: &GroundGrid,
     cfg: &HypothesisConfig,
@@ -241,8 +342,10 @@ fn blobs_of_cameras(
             let mask = line_mask(cfg.closing_length_px, toe_angle_px(&cameras[i], grid));
             let closed = threshold_and_close(&ground[i], cfg.probability_threshold, &mask);
             let mut blobs = extract_blobs(&closed, i, &cameras[i], grid, cfg)?;
+            let head_at = |c: u32, r: u32| heads.value(i, c, r).unwrap_or(0);
+            let head: Option<&dyn Fn(u32, u32) -> u8> = if matches!(heads, HeadCue::None) { None } else { Some(&head_at) };
             for b in &mut blobs {
-                let (more_m, at_border) = toe_end_extension(b, &ground[i], heads.get(i), grid, cfg);
+                let (more_m, at_border) = toe_end_extension(b, &ground[i], head, grid, cfg);
                 b.extent_m.1 += more_m;
                 b.truncated |= at_border;
             }
