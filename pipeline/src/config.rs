@@ -205,7 +205,7 @@ pub struct HypothesisConfig {
     /// (`probability.head_reference_rgb`) is at least this in [0, 1] within the
     /// corridor. A strongly tinted head is darker and bluer than the stem and scores 0
     /// on the probability map, so the walk on it alone stops below the head. At 1, off
-    /// (and the pipeline makes no head maps). Default 0.35, chosen by `sweeps/tune.toml`
+    /// (and the pipeline fits no head models). Default 0.35, chosen by `sweeps/tune.toml`
     /// with `toe_end_threshold` 0.08: on its held-out seeds 300–314, height RMSE 6.7 →
     /// 4.6 mm and precision 92.6 → 94.4 % against the walk on the probability alone
     /// (docs/perception.md). Soil scores under 0.4 on it almost everywhere, and the walk
