@@ -226,8 +226,8 @@ pub struct HypothesisConfig {
 }
 
 impl HypothesisConfig {
-    /// Whether the toe-end walk reads head maps (`toe_end_head_threshold` below 1): the
-    /// pipeline makes them only then.
+    /// Whether the toe-end walk reads the head cue (`toe_end_head_threshold` below 1):
+    /// the pipeline fits head models only then (or when it keeps head ground images).
     #[must_use]
     pub fn uses_head_map(&self) -> bool {
         self.toe_end_head_threshold < 1.0
