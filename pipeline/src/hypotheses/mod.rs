@@ -205,15 +205,7 @@ pub fn find_hypotheses_with_heads(
     if !(heads.is_empty() || heads.len() == 3) {
         return Err(HypothesisError::BadInput(format!("{} head images, need 3 or none", heads.len())));
     }
-    if let Some(g) = heads.iter().find(|g| g.width() != grid.width_px || g.height() != grid.height_px) {
-        return Err(HypothesisError::BadInput(format!(
-            "head image {}x{} does not match the grid {}x{}",
-            g.width(),
-            g.height(),
-            grid.width_px,
-            grid.height_px
-        )));
-    }
+    of_the_grid(heads, grid, "head image")?;
     find_with(ground, if heads.is_empty() { HeadCue::None } else { HeadCue::Images(heads) }, cameras, grid, cfg)
 }
 
@@ -297,6 +289,21 @@ impl HeadCue<'_> {
     }
 }
 
+/// [`HypothesisError::BadInput`] naming the first of `images` (a `what`) that is not of
+/// the grid's size.
+fn of_the_grid(images: &[GrayImage], grid: &GroundGrid, what: &str) -> Result<(), HypothesisError> {
+    match images.iter().find(|g| g.width() != grid.width_px || g.height() != grid.height_px) {
+        Some(g) => Err(HypothesisError::BadInput(format!(
+            "{what} {}x{} does not match the grid {}x{}",
+            g.width(),
+            g.height(),
+            grid.width_px,
+            grid.height_px
+        ))),
+        None => Ok(()),
+    }
+}
+
 /// Stage 3 with the head cue `heads` (the inputs' shapes checked here).
 fn find_with(
     ground: &[GrayImage],
@@ -308,15 +315,7 @@ fn find_with(
     if ground.len() != 3 || cameras.len() != 3 {
         return Err(HypothesisError::BadInput(format!("{} images and {} cameras, need 3 of each", ground.len(), cameras.len())));
     }
-    if let Some(g) = ground.iter().find(|g| g.width() != grid.width_px || g.height() != grid.height_px) {
-        return Err(HypothesisError::BadInput(format!(
-            "ground image {}x{} does not match the grid {}x{}",
-            g.width(),
-            g.height(),
-            grid.width_px,
-            grid.height_px
-        )));
-    }
+    of_the_grid(ground, grid, "ground image")?;
     let (mut out, per_camera) = blobs_of_cameras(ground, heads, cameras, grid, cfg)?;
     out.hypotheses = evaluate_triples(&out, &per_camera, cameras, grid, cfg);
     suppress(&mut out.hypotheses, cfg);
