@@ -15,8 +15,9 @@
 //!   h_i = l_i z_i / (d_i + l_i)
 //!   (the geometry eq. 4.4 garbles; docs/design.md §5.2), height = mean h_i;
 //! - accepted when mean S < max, t < max, mu_h on a blob pixel and ||Sigma_h||_F < max;
-//!   added here: a toe's far end found with a hysteresis threshold
-//!   ([`toe_end_extension`]: a purple head scores below the blob threshold);
+//!   added here: a toe's far end found with a hysteresis threshold on the probability
+//!   and a head cue ([`toe_end_extension`], [`HeadSampler`]: a purple head scores below
+//!   the blob threshold, a strongly tinted one 0);
 //!   added here: at least `min_height_toes` untruncated toes whose heights agree within
 //!   `max_height_spread_m`.
 //!
