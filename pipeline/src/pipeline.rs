@@ -353,10 +353,13 @@ impl Pipeline {
         // The flow's guess of U_k: the encoder's along x when there is a reading, else
         // the previous step's.
         let guess_m = odometry.map_or(self.last_motion_m, |o| [o.ground_displacement_m(), self.last_motion_m[1]]);
-        let heads: Vec<HeadSampler<'_>> =
-            (0..3).map(|i| HeadSampler { image: images[i], warp: &self.warp[i], model: head_models[i].as_ref() }).collect();
-        let heads = if self.config.hypotheses.uses_head_map() { heads.as_slice() } else { &[] };
-        let ((hyp, hyp_ms), (motion, flow_ms)) = self.hypotheses_and_motion(&ground, heads, &flow_img, guess_m);
+        // The walk's head cue, read cell by cell (none when the configuration is off).
+        let heads: Vec<HeadSampler<'_>> = if self.config.hypotheses.uses_head_map() {
+            (0..3).map(|i| HeadSampler { image: images[i], warp: &self.warp[i], model: head_models[i].as_ref() }).collect()
+        } else {
+            Vec::new()
+        };
+        let ((hyp, hyp_ms), (motion, flow_ms)) = self.hypotheses_and_motion(&ground, &heads, &flow_img, guess_m);
         let hyp = hyp?;
         let motion = motion?;
         let motion = match &odometry {
@@ -522,12 +525,7 @@ impl Pipeline {
         rayon::join(
             || {
                 let t = Instant::now();
-                let hyp = if heads.is_empty() {
-                    find_hypotheses_with_heads(ground, &[], &self.geometry, &self.grid, &self.config.hypotheses)
-                } else {
-                    find_hypotheses_with_head_samplers(ground, heads, &self.geometry, &self.grid, &self.config.hypotheses)
-                };
-                (hyp, ms(t))
+                (find_hypotheses_with_head_samplers(ground, heads, &self.geometry, &self.grid, &self.config.hypotheses), ms(t))
             },
             || {
                 let t = Instant::now();

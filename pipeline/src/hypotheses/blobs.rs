@@ -292,8 +292,12 @@ pub fn toe_end_extension(
                 // The toe reaches the border while it is still on: its end is not seen.
                 return (f64::from(last_on) * res, gap == 0);
             }
-            let (x, y) = (c as u32, r as u32);
-            hit |= on.is_some_and(|on| ground.get_pixel(x, y).0[0] >= on) || head.is_some_and(|(h, on)| h(x, y) >= on);
+            // Once the step is on, the rest of the corridor is only checked for the border
+            // (the head cue is a colour conversion a cell).
+            if !hit {
+                let (x, y) = (c as u32, r as u32);
+                hit = on.is_some_and(|on| ground.get_pixel(x, y).0[0] >= on) || head.is_some_and(|(h, on)| h(x, y) >= on);
+            }
         }
         if hit {
             last_on = k;

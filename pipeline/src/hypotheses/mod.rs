@@ -211,12 +211,12 @@ pub fn find_hypotheses_with_heads(
 }
 
 /// [`find_hypotheses`] with the head cue read cell by cell from each camera's image
-/// (`samplers`, one per camera): the same values as the ground images of
-/// [`HeadSampler::ground_image`], for only the cells the walk visits.
+/// (`samplers`, one per camera; empty for none): the same values as the ground images
+/// of [`HeadSampler::ground_image`], for only the cells the walk visits.
 ///
 /// # Errors
-/// As [`find_hypotheses`], and [`HypothesisError::BadInput`] unless there are three
-/// samplers whose maps are of the grid.
+/// As [`find_hypotheses`], and [`HypothesisError::BadInput`] unless `samplers` is empty
+/// or three samplers whose maps are of the grid.
 pub fn find_hypotheses_with_head_samplers(
     ground: &[GrayImage],
     samplers: &[HeadSampler<'_>],
@@ -224,8 +224,11 @@ pub fn find_hypotheses_with_head_samplers(
     grid: &GroundGrid,
     cfg: &HypothesisConfig,
 ) -> Result<HypothesisOutput, HypothesisError> {
+    if samplers.is_empty() {
+        return find_with(ground, HeadCue::None, cameras, grid, cfg);
+    }
     if samplers.len() != 3 || samplers.iter().any(|s| s.warp.grid != *grid) {
-        return Err(HypothesisError::BadInput(format!("{} head samplers, need 3 on the grid", samplers.len())));
+        return Err(HypothesisError::BadInput(format!("{} head samplers, need 3 on the grid or none", samplers.len())));
     }
     find_with(ground, HeadCue::Samplers(samplers), cameras, grid, cfg)
 }
