@@ -149,6 +149,11 @@ pub struct HypothesisConfig {
     /// each still gets its own base from the other two views, so 1 lets both be found,
     /// while ghosts built from two real spears' blobs still share two and are dropped.
     pub max_shared_blobs: usize,
+    /// A blob serving two accepted hypotheses gives its height (its far end) to the
+    /// one whose toe line at the base passes nearest the far end, if within this
+    /// distance (m); the others use it for the position only. 0: a shared blob gives no
+    /// height (docs/design.md §5.2.1).
+    pub shared_toe_max_offset_m: f64,
     /// Toe length from the blob's far end (its extent along the line from mu_h) instead
     /// of eq. 4.3's twice the centroid distance. Eq. 4.3 assumes the centroid is mid-toe;
     /// real toes are not uniform (the stem tapers, the head closes to a point, the
@@ -256,6 +261,7 @@ impl Default for HypothesisConfig {
             reject_truncated_blobs: false,
             min_separation_m: 0.01,
             max_shared_blobs: 1,
+            shared_toe_max_offset_m: 0.0,
             toe_length_from_extent: true,
             triangulate_tip: true,
             max_blobs_per_camera: 64,
@@ -434,7 +440,7 @@ impl PipelineConfig {
         use Bound::{AboveTo, Closed};
         let (p, g, h, f, t, d) = (&self.probability, &self.ground, &self.hypotheses, &self.flow, &self.tracking, &self.decision);
         let n = |v: usize| v as f64;
-        let checks: [(&str, f64, Bound); 51] = [
+        let checks: [(&str, f64, Bound); 52] = [
             ("probability.gamma", p.gamma, AboveTo(0.0, 10.0)),
             ("probability.principal_axis", n(p.principal_axis), Closed(0.0, 2.0)),
             ("probability.pca_sample_stride_px", n(p.pca_sample_stride_px), Closed(1.0, 256.0)),
@@ -461,6 +467,7 @@ impl PipelineConfig {
             ("hypotheses.max_triangle_side_m", h.max_triangle_side_m, AboveTo(0.0, 1.0)),
             ("hypotheses.min_separation_m", h.min_separation_m, Closed(0.0, 1.0)),
             ("hypotheses.max_shared_blobs", n(h.max_shared_blobs), Closed(0.0, 3.0)),
+            ("hypotheses.shared_toe_max_offset_m", h.shared_toe_max_offset_m, Closed(0.0, 0.1)),
             ("hypotheses.max_blobs_per_camera", n(h.max_blobs_per_camera), Closed(1.0, 10_000.0)),
             ("hypotheses.base_refine_length_m", h.base_refine_length_m, Closed(0.0, 0.5)),
             ("hypotheses.base_refine_halfwidth_m", h.base_refine_halfwidth_m, Closed(0.0, 0.1)),

@@ -338,3 +338,56 @@ fn the_toe_end_walk_follows_a_head_seen_on_the_head_map_only() {
     let e = find_hypotheses_with_heads(&prob, &head[..2], &cams, &grid, &on).unwrap_err();
     assert!(e.to_string().contains("2 head images"), "{e}");
 }
+
+/// Two spears of a crown 30 mm apart, nearly on one ray from camera 1: their toes merge
+/// there into one blob, whose far end is the taller one's tip. With
+/// `shared_toe_max_offset_m` that far end gives its height to the taller spear only
+/// (its toe line passes through it); with the default, to neither.
+#[test]
+fn a_blob_merged_from_two_toes_gives_its_height_to_the_spear_whose_line_reaches_its_far_end() {
+    let calib = Calibration::nominal(1024, 768).unwrap();
+    let cams: Vec<CameraGeometry> = calib.cameras.iter().map(|c| CameraGeometry { foot_m: c.foot_m(), height_m: c.centre_m().z }).collect();
+    let grid = GroundGrid::new(&GroundConfig::default()).unwrap();
+    let a = Vector2::new(0.42, 0.03);
+    let u = (a - cams[1].foot_m).normalize();
+    let (c, s) = (10f64.to_radians().cos(), 10f64.to_radians().sin());
+    let b = a + 0.03 * Vector2::new(c * u.x - s * u.y, s * u.x + c * u.y);
+    let (ha, hb) = (0.21, 0.24);
+    // The setting: merged in camera 1 only (toes 12 mm wide side by side at under 12 mm
+    // apart there, farther apart in the others).
+    let lateral = |cam: &CameraGeometry| (b - a).perp(&(a - cam.foot_m).normalize()).abs();
+    assert!(lateral(&cams[1]) < 0.008, "{}", lateral(&cams[1]));
+    assert!(lateral(&cams[0]) > 0.016 && lateral(&cams[2]) > 0.016, "{} {}", lateral(&cams[0]), lateral(&cams[2]));
+    let ground: Vec<GrayImage> = cams
+        .iter()
+        .map(|cam| {
+            let mut img = GrayImage::new(grid.width_px, grid.height_px);
+            draw_toe(&mut img, &grid, cam, a, ha, 0.012);
+            draw_toe(&mut img, &grid, cam, b, hb, 0.012);
+            img
+        })
+        .collect();
+    // Which toes gave the height shows in its variance: the floor
+    // `min_height_variance_m2` times 3 / (toes), plus their heights' spread (~0 here).
+    let floor = HypothesisConfig::default().min_height_variance_m2;
+    let found = |cfg: &HypothesisConfig, at: Vector2<f64>| {
+        let out = find_hypotheses(&ground, &cams, &grid, cfg).unwrap();
+        assert_eq!(out.blobs.iter().filter(|bl| bl.camera == 1).count(), 1, "camera 1's toes merge");
+        let h = out.accepted().find(|h| (h.mean_m - at).norm() < 0.004).expect("found");
+        (h.height_m, h.height_variance_m2 / floor)
+    };
+    // Without the rule the shared blob gives neither spear a height: two toes each.
+    let off = HypothesisConfig::default();
+    for (at, truth) in [(a, ha), (b, hb)] {
+        let (h, toes_var) = found(&off, at);
+        assert!((h - truth).abs() < 0.003, "{h:.4} m, true {truth}");
+        assert!(toes_var > 1.4, "two toes: {toes_var:.2} floors");
+    }
+    let rule = HypothesisConfig { shared_toe_max_offset_m: 0.003, ..off };
+    let (h, toes_var) = found(&rule, b);
+    assert!((h - hb).abs() < 0.003, "taller spear {h:.4} m, true {hb}");
+    assert!(toes_var < 1.1, "the taller spear's height rests on three toes: {toes_var:.2} floors");
+    // The shorter spear's line misses the far end by the toes' spacing: it does not get it.
+    let (h, toes_var) = found(&rule, a);
+    assert!((h - ha).abs() < 0.003 && toes_var > 1.4, "shorter spear {h:.4} m ({toes_var:.2} floors), true {ha}");
+}

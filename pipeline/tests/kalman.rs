@@ -22,6 +22,7 @@ fn hyp(x: f64, y: f64, h: f64, var_xy: f64, var_h: f64) -> Hypothesis {
         height_measured: true,
         t: 0.0,
         tip_m: None,
+        toe_directions: [Vector2::x(); 3],
         rejection: None,
     }
 }

@@ -130,7 +130,7 @@ impl StepChecks {
 }
 
 /// The best of each check over the run, for one spear.
-#[derive(Debug, Clone, Default, PartialEq, Eq, Serialize)]
+#[derive(Debug, Clone, Default, PartialEq, Serialize)]
 pub struct SpearTrace {
     /// Steps with the base on the ground grid.
     pub steps_in_view: u32,
@@ -146,6 +146,10 @@ pub struct SpearTrace {
     /// the match radius, by the rejections of the hypotheses there ([`REJECTIONS`]; a
     /// step counts once per distinct reason).
     pub hypothesis_rejections: BTreeMap<&'static str, u32>,
+    /// The height estimate (m) of the valid track nearest the base in the last step
+    /// one lay within the match radius: for a spear lost at the `decision`, the height
+    /// that kept it out of the window (null when no valid track came near).
+    pub valid_track_height_m: Option<f64>,
 }
 
 impl SpearTrace {
@@ -223,6 +227,14 @@ impl StageTrace {
                 track: step.tracks.iter().any(|t| near([t.state[0], t.state[1]], p, MATCH_RADIUS_M)),
                 valid_track: step.tracks.iter().any(|t| t.valid && near([t.state[0], t.state[1]], p, MATCH_RADIUS_M)),
             };
+            let nearest_valid = step
+                .tracks
+                .iter()
+                .filter(|t| t.valid && near([t.state[0], t.state[1]], p, MATCH_RADIUS_M))
+                .min_by(|a, b| dist([a.state[0], a.state[1]], p).total_cmp(&dist([b.state[0], b.state[1]], p)));
+            if let Some(t) = nearest_valid {
+                trace.valid_track_height_m = Some(t.state[2]);
+            }
             trace.steps_in_view += 1;
             trace.best_level = trace.best_level.max(checks.level());
             trace.probability_cameras = trace.probability_cameras.max(checks.probability_cameras);

@@ -22,6 +22,16 @@ use nalgebra::{Matrix2, Vector2, Vector3};
 /// refit lines do not intersect.
 #[must_use]
 pub fn refine_base(blobs: [&Blob; 3], vertices: [Vector2<f64>; 3], cfg: &HypothesisConfig) -> Option<[Vector2<f64>; 3]> {
+    refine_base_lines(blobs, vertices, cfg).map(|(v, _)| v)
+}
+
+/// [`refine_base`] with the refit lines' unit directions (oriented as the blobs'; a
+/// blob that kept its line keeps its direction).
+pub(super) fn refine_base_lines(
+    blobs: [&Blob; 3],
+    vertices: [Vector2<f64>; 3],
+    cfg: &HypothesisConfig,
+) -> Option<([Vector2<f64>; 3], [Vector2<f64>; 3])> {
     if !refine_enabled(cfg) {
         return None;
     }
@@ -72,7 +82,7 @@ pub fn refine_base(blobs: [&Blob; 3], vertices: [Vector2<f64>; 3], cfg: &Hypothe
             intersect_lines(&lines[1].0, &lines[1].1, &lines[2].0, &lines[2].1)?,
         ];
     }
-    Some(v)
+    Some((v, lines.map(|l| l.1)))
 }
 
 /// Whether the base refinement of [`refine_base`] runs.
@@ -82,11 +92,14 @@ pub(super) fn refine_enabled(cfg: &HypothesisConfig) -> bool {
 
 /// Evaluates the triple of blobs `idx` with triangle `vertices_m` (eqs. 4.1–4.3 and the
 /// acceptance test): mean, Steiner covariance, toe lengths and heights, the tip, the
-/// t-test and the first reason of rejection. `position_only[i]`: blob i gives the line
-/// but not a height (it serves two hypotheses).
+/// t-test and the first reason of rejection. `toe_directions`: the toes' lines' unit
+/// directions at the base (refit, [`refine_base_lines`]); `position_only[i]`: blob i
+/// gives the line but not a height (it serves two hypotheses).
+#[allow(clippy::too_many_arguments)]
 pub(super) fn evaluate(
     idx: [usize; 3],
     vertices_m: [Vector2<f64>; 3],
+    toe_directions: [Vector2<f64>; 3],
     position_only: [bool; 3],
     out: &HypothesisOutput,
     cameras: &[CameraGeometry],
@@ -147,6 +160,7 @@ pub(super) fn evaluate(
         height_measured,
         t,
         tip_m: tip.map(|(p, _)| p),
+        toe_directions,
         rejection,
     }
 }

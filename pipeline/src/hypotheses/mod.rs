@@ -45,7 +45,7 @@ pub use geometry::{height_from_toe, intersect_lines, steiner_matrix, tls_line, t
 use crate::config::HypothesisConfig;
 use crate::ground::{GroundGrid, GroundWarpMap};
 use crate::probability::ColourModel;
-use evaluate::{evaluate, refine_enabled, suppress};
+use evaluate::{evaluate, refine_base_lines, refine_enabled, suppress};
 use geometry::{longest_side, near_grid};
 use image::{GrayImage, RgbImage};
 use nalgebra::{Matrix2, Vector2, Vector3};
@@ -136,6 +136,10 @@ pub struct Hypothesis {
     /// The tip triangulated from the toes' far ends (`triangulate_tip`), rig ground
     /// frame, m: where a leaning spear reaches, for obstacle avoidance.
     pub tip_m: Option<Vector3<f64>>,
+    /// Unit directions of the toes' lines at the base, per camera (the lines refit near
+    /// the base, [`refine_base`]; a blob's own line where it was not refit), pointing
+    /// away from the camera's ground foot.
+    pub toe_directions: [Vector2<f64>; 3],
     /// `None` when accepted.
     pub rejection: Option<Rejection>,
 }
@@ -403,33 +407,56 @@ fn evaluate_triples(
                 if longest_side(&[a, b, c]) > side_limit {
                     continue;
                 }
-                let vertices = refine_base([b0, b1, b2], [a, b, c], cfg).unwrap_or([a, b, c]);
+                let (vertices, directions) =
+                    refine_base_lines([b0, b1, b2], [a, b, c], cfg).unwrap_or(([a, b, c], [b0.direction, b1.direction, b2.direction]));
                 if longest_side(&vertices) > cfg.max_triangle_side_m {
                     continue;
                 }
-                hypotheses.push(evaluate([i0, i1, i2], vertices, [false; 3], out, cameras, grid, cfg));
+                hypotheses.push(evaluate([i0, i1, i2], vertices, directions, [false; 3], out, cameras, grid, cfg));
             }
         }
     }
     hypotheses
 }
 
-/// A blob serving two accepted hypotheses holds two spears' toes: its far end is the
-/// taller one's tip, so it gives both a line but neither a height (both are evaluated
-/// again with that blob for the position only).
+/// A blob serving two accepted hypotheses holds two spears' toes: its far end is one
+/// spear's tip (the one whose toe reaches farther), so it gives both a line and, by
+/// default, neither a height (both are evaluated again with that blob for the position
+/// only). With `shared_toe_max_offset_m` > 0 the far end gives its height to the one
+/// hypothesis whose toe line at the base ([`Hypothesis::toe_directions`]) passes
+/// nearest it, if within that distance: the toes of two spears merged in one view run
+/// side by side, and the far end lies on its own spear's line.
 fn position_only_for_shared_blobs(out: &mut HypothesisOutput, cameras: &[CameraGeometry], grid: &GroundGrid, cfg: &HypothesisConfig) {
-    let mut uses = vec![0usize; out.blobs.len()];
-    for h in out.hypotheses.iter().filter(|h| h.accepted()) {
+    let mut users: Vec<Vec<usize>> = vec![Vec::new(); out.blobs.len()];
+    for (k, h) in out.hypotheses.iter().enumerate().filter(|(_, h)| h.accepted()) {
         for &b in &h.blobs {
-            uses[b] += 1;
+            users[b].push(k);
+        }
+    }
+    // Per shared blob, the hypothesis that keeps its height (if any).
+    let mut keeper: Vec<Option<usize>> = vec![None; out.blobs.len()];
+    if cfg.shared_toe_max_offset_m > 0.0 {
+        for (b, us) in users.iter().enumerate().filter(|(_, us)| us.len() >= 2) {
+            let blob = &out.blobs[b];
+            let end = blob.centroid_m + blob.direction * blob.extent_m.1;
+            let offset = |k: usize| {
+                let h = &out.hypotheses[k];
+                let slot = h.blobs.iter().position(|&x| x == b).unwrap_or(0);
+                (end - h.mean_m).perp(&h.toe_directions[slot]).abs()
+            };
+            keeper[b] =
+                us.iter().copied().min_by(|&a, &c| offset(a).total_cmp(&offset(c))).filter(|&k| offset(k) <= cfg.shared_toe_max_offset_m);
         }
     }
     for k in 0..out.hypotheses.len() {
         let h = &out.hypotheses[k];
-        if !h.accepted() || h.blobs.iter().all(|&b| uses[b] < 2) {
+        if !h.accepted() || h.blobs.iter().all(|&b| users[b].len() < 2) {
             continue;
         }
-        let position_only = h.blobs.map(|b| uses[b] >= 2);
-        out.hypotheses[k] = evaluate(h.blobs, h.vertices_m, position_only, out, cameras, grid, cfg);
+        let position_only = h.blobs.map(|b| users[b].len() >= 2 && keeper[b] != Some(k));
+        if position_only.iter().all(|p| !p) {
+            continue;
+        }
+        out.hypotheses[k] = evaluate(h.blobs, h.vertices_m, h.toe_directions, position_only, out, cameras, grid, cfg);
     }
 }
