@@ -25,13 +25,12 @@ pub fn refine_base(blobs: [&Blob; 3], vertices: [Vector2<f64>; 3], cfg: &Hypothe
     refine_base_lines(blobs, vertices, cfg).map(|(v, _)| v)
 }
 
+/// Three 2-D points or directions, one per camera (m, or unit vectors).
+pub(super) type PerCamera = [Vector2<f64>; 3];
+
 /// [`refine_base`] with the refit lines' unit directions (oriented as the blobs'; a
 /// blob that kept its line keeps its direction).
-pub(super) fn refine_base_lines(
-    blobs: [&Blob; 3],
-    vertices: [Vector2<f64>; 3],
-    cfg: &HypothesisConfig,
-) -> Option<([Vector2<f64>; 3], [Vector2<f64>; 3])> {
+pub(super) fn refine_base_lines(blobs: [&Blob; 3], vertices: PerCamera, cfg: &HypothesisConfig) -> Option<(PerCamera, PerCamera)> {
     if !refine_enabled(cfg) {
         return None;
     }
