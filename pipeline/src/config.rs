@@ -152,7 +152,8 @@ pub struct HypothesisConfig {
     /// A blob serving two accepted hypotheses gives its height (its far end) to the
     /// one whose toe line at the base passes nearest the far end, if within this
     /// distance (m); the others use it for the position only. 0: a shared blob gives no
-    /// height (docs/design.md §5.2.1).
+    /// height (docs/design.md §5.2.3). Off: `sweeps/tune.toml` found that it gains
+    /// recall on the tuning and held-out seeds at a precision under the defaults'.
     pub shared_toe_max_offset_m: f64,
     /// Toe length from the blob's far end (its extent along the line from mu_h) instead
     /// of eq. 4.3's twice the centroid distance. Eq. 4.3 assumes the centroid is mid-toe;

@@ -216,6 +216,11 @@ impl StageTrace {
                     blob_cams[b.camera] = true;
                 }
             }
+            let nearest_valid = step
+                .tracks
+                .iter()
+                .filter(|t| t.valid && near([t.state[0], t.state[1]], p, MATCH_RADIUS_M))
+                .min_by(|a, b| dist([a.state[0], a.state[1]], p).total_cmp(&dist([b.state[0], b.state[1]], p)));
             let near_base: Vec<&pipeline::hypotheses::Hypothesis> =
                 step.hypotheses.hypotheses.iter().filter(|hy| near([hy.mean_m.x, hy.mean_m.y], p, MATCH_RADIUS_M)).collect();
             let checks = StepChecks {
@@ -225,13 +230,8 @@ impl StageTrace {
                 blob_cameras: blob_cams.iter().map(|&b| u8::from(b)).sum(),
                 hypothesis: near_base.iter().any(|hy| hy.accepted()),
                 track: step.tracks.iter().any(|t| near([t.state[0], t.state[1]], p, MATCH_RADIUS_M)),
-                valid_track: step.tracks.iter().any(|t| t.valid && near([t.state[0], t.state[1]], p, MATCH_RADIUS_M)),
+                valid_track: nearest_valid.is_some(),
             };
-            let nearest_valid = step
-                .tracks
-                .iter()
-                .filter(|t| t.valid && near([t.state[0], t.state[1]], p, MATCH_RADIUS_M))
-                .min_by(|a, b| dist([a.state[0], a.state[1]], p).total_cmp(&dist([b.state[0], b.state[1]], p)));
             if let Some(t) = nearest_valid {
                 trace.valid_track_height_m = Some(t.state[2]);
             }
