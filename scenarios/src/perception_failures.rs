@@ -415,6 +415,61 @@ mod tests {
         assert_eq!(c.level(), 7);
     }
 
+    /// A step of the pipeline with only `tracks` (id, rig-frame state, valid).
+    fn step_with_tracks(tracks: &[(u64, [f64; 3], bool)]) -> StepOutput {
+        StepOutput {
+            frame: 0,
+            t_s: 0.0,
+            hypotheses: pipeline::hypotheses::HypothesisOutput::default(),
+            motion: pipeline::flow::GroundMotion {
+                displacement_m: [0.0; 2],
+                variance_m2: [0.0; 2],
+                tracked_points: 0,
+                seeded_points: 0,
+                measured: false,
+            },
+            tracks: tracks
+                .iter()
+                .map(|&(id, state, valid)| pipeline::TrackReport {
+                    record: pipeline::track_report::TrackRecord { track_id: id, length: 3, state, covariance: [[0.0; 3]; 3] },
+                    valid,
+                    in_view: true,
+                    targeted: false,
+                })
+                .collect(),
+            new_targets: Vec::new(),
+            associations: Vec::new(),
+            timings: pipeline::StageTimings::default(),
+            ground: Vec::new(),
+            head_ground: Vec::new(),
+            colour_models: Vec::new(),
+        }
+    }
+
+    #[test]
+    fn the_trace_keeps_the_height_of_the_last_valid_track_nearest_the_base() {
+        let bed = scenes::generate(&scenes::BedParams { length_m: 8.0, ..scenes::BedParams::default() }, 5).expect("bed");
+        let grid = GroundGrid::new(&pipeline::PipelineConfig::default().ground).expect("grid");
+        let i = isolated(&bed, true)[0];
+        let (bx, by) = (f64::from(bed.spears[i].base_m.x), f64::from(bed.spears[i].base_m.y));
+        // The rig frame puts the base mid-grid: x_rig = x_world - rig_x0.
+        let rig_x0 = bx - (grid.x_max_m - 0.5 * f64::from(grid.height_px) * grid.m_per_px);
+        let (x, y) = (bx - rig_x0, by);
+        let mut trace = StageTrace::default();
+        // No valid track near yet: an invalid one at the base does not count.
+        trace.observe(&bed, &grid, &step_with_tracks(&[(1, [x, y, 0.30], false)]), rig_x0, 0.3);
+        assert_eq!(trace.spears[&i].valid_track_height_m, None);
+        // Two valid tracks within the match radius: the nearer one's height.
+        let two = [(2, [x + 0.006, y, 0.21], true), (3, [x, y + 0.002, 0.262], true), (4, [x + 0.5, y, 0.23], true)];
+        trace.observe(&bed, &grid, &step_with_tracks(&two), rig_x0, 0.3);
+        assert_eq!(trace.spears[&i].valid_track_height_m, Some(0.262));
+        // A later step with no valid track near keeps it; one with a track near updates it.
+        trace.observe(&bed, &grid, &step_with_tracks(&[(4, [x + 0.5, y, 0.23], true)]), rig_x0, 0.3);
+        assert_eq!(trace.spears[&i].valid_track_height_m, Some(0.262));
+        trace.observe(&bed, &grid, &step_with_tracks(&[(3, [x, y + 0.001, 0.255], true)]), rig_x0, 0.3);
+        assert_eq!(trace.spears[&i].valid_track_height_m, Some(0.255));
+    }
+
     /// Spears of `bed` with no other spear's base within 50 mm.
     fn isolated(bed: &scenes::Bed, harvestable: bool) -> Vec<usize> {
         let xy = |i: usize| [f64::from(bed.spears[i].base_m.x), f64::from(bed.spears[i].base_m.y)];
