@@ -19,7 +19,7 @@ fn main() -> Result<()> {
         let rig = &run.rig_path;
         for s in &run.steps {
             let Ok(step) = replay.step(s) else { continue };
-            let x0 = if rig.is_constant() { rig.start_x_m() + rig.last_speed_m_per_s() * s.t_s } else { rig.x_at(s.t_s) };
+            let x0 = scenarios::closed_loop::targets::world_by_odometry(rig, s.t_s, 0.0, 0.0)[0];
             for (i, sp) in run.bed.spears.iter().enumerate().filter(|(_, sp)| sp.harvestable) {
                 let p = nalgebra::Vector2::new(f64::from(sp.base_m.x) - x0, f64::from(sp.base_m.y));
                 let others: Vec<(usize, nalgebra::Vector2<f64>)> = run

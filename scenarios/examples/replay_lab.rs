@@ -51,47 +51,45 @@ fn main() -> Result<()> {
                 continue;
             }
         };
-        let (mut matched, mut harvestable, mut targets, mut se, mut n) = (0, 0, 0, 0.0, 0usize);
-        let mut stages: BTreeMap<&str, usize> = BTreeMap::new();
-        let mut falses: BTreeMap<&str, usize> = BTreeMap::new();
         // Spears lost at the decision, by the valid track's last height against the window.
         let mut decision: BTreeMap<&str, usize> = BTreeMap::new();
+        let mut reports = Vec::new();
         for r in &runs {
             let p = r.replay(&config)?.perception;
-            matched += p.matched;
-            harvestable += p.harvestable;
-            targets += p.targets;
-            if let Some(h) = p.height_rmse_mm {
-                se += h * h * p.matched as f64;
-                n += p.matched;
+            for m in p.failures.iter().flat_map(|f| &f.missed).filter(|m| m.lost_at == "decision") {
+                let w = (config.decision.min_height_m, config.decision.max_height_m);
+                let kind = match m.trace.valid_track_height_m {
+                    None => "no_track_height",
+                    Some(0.0) => "never_measured",
+                    Some(h) if h <= w.0 => "short",
+                    Some(h) if h >= w.1 => "tall",
+                    Some(_) => "in_window",
+                };
+                *decision.entry(kind).or_default() += 1;
             }
-            if let Some(f) = &p.failures {
-                for (k, c) in &f.missed_by_stage {
-                    *stages.entry(k).or_default() += c;
-                }
-                for (k, c) in &f.false_by_kind {
-                    *falses.entry(k).or_default() += c;
-                }
-                for m in f.missed.iter().filter(|m| m.lost_at == "decision") {
-                    let w = (config.decision.min_height_m, config.decision.max_height_m);
-                    let kind = match m.trace.valid_track_height_m {
-                        None => "no_track_height",
-                        Some(0.0) => "never_measured",
-                        Some(h) if h <= w.0 => "short",
-                        Some(h) if h >= w.1 => "tall",
-                        Some(_) => "in_window",
-                    };
-                    *decision.entry(kind).or_default() += 1;
-                }
-            }
+            reports.push(serde_json::json!({ "perception": p }));
         }
-        stages.retain(|_, c| *c > 0);
-        falses.retain(|_, c| *c > 0);
+        // Pooled as sweeps and tunes pool (Wilson intervals).
+        let refs: Vec<&serde_json::Value> = reports.iter().collect();
+        let mut q = scenarios::sweep::points::pool_point(name.to_string(), serde_json::Map::new(), 0, &refs).perception;
+        q.missed_by_stage.retain(|_, c| *c > 0);
+        q.false_by_kind.retain(|_, c| *c > 0);
+        let pct = |v: f64| 100.0 * v;
         println!(
-            "{name:<24} recall {matched}/{harvestable} = {:.1} %  precision {matched}/{targets} = {:.1} %  height RMSE {:.2} mm  missed {stages:?} decision {decision:?} false {falses:?}  [{}]",
-            100.0 * matched as f64 / harvestable.max(1) as f64,
-            100.0 * matched as f64 / targets.max(1) as f64,
-            (se / n.max(1) as f64).sqrt(),
+            "{name:<24} recall {}/{} = {:.1} % ({:.0}-{:.0})  precision {}/{} = {:.1} % ({:.0}-{:.0})  height RMSE {}  missed {:?} decision {decision:?} false {:?}  [{}]",
+            q.matched,
+            q.harvestable,
+            pct(q.recall),
+            pct(q.recall_ci95[0]),
+            pct(q.recall_ci95[1]),
+            q.matched,
+            q.targets,
+            pct(q.precision),
+            pct(q.precision_ci95[0]),
+            pct(q.precision_ci95[1]),
+            q.height_rmse_mm.map_or_else(|| "-".to_string(), |h| format!("{h:.2} mm")),
+            q.missed_by_stage,
+            q.false_by_kind,
             sets.join(" ")
         );
     }

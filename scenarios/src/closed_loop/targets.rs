@@ -218,7 +218,7 @@ pub(crate) fn refusal(issued: &[IssuedTarget], extent_m: [f64; 3], track_id: u64
 /// World position of a rig-ground-frame point at `t_s` on the rig's nominal travel
 /// `rig` (what the robot's controller knows from the wheel encoder between the frame
 /// and the cut), m.
-pub(crate) fn world_by_odometry(rig: &scenes::RigPath, t_s: f64, x_m: f64, y_m: f64) -> [f64; 2] {
+pub fn world_by_odometry(rig: &scenes::RigPath, t_s: f64, x_m: f64, y_m: f64) -> [f64; 2] {
     if rig.is_constant() { [x_m + rig.start_x_m() + rig.last_speed_m_per_s() * t_s, y_m] } else { [x_m + rig.x_at(t_s), y_m] }
 }
 
